@@ -1,0 +1,228 @@
+"""
+FIVE: Fuzzy rule Interpolation based on the Vague Environment, in pure torch and batched.
+
+Everything here follows ``FRIQ_SPEC.md`` sections 3-5 and the paper's equations (6), (8)-(11).
+No Stable-Baselines3 import: this module is the mathematics only, so that it can be tested and
+reused (policies, reduction, tools) on its own.
+
+Conventions:
+
+* a rule base has ``R`` rules over ``m`` antecedent dimensions (state dimensions plus the action);
+* ``coordinates`` are points mapped into the vague environment (``v_n(x)`` of spec section 3);
+* distances are passed around *squared* because the squared distance of a full-grid rule base
+  factors into a state part and an action part (the policy uses that); only the Shepard weights
+  take the square root, implicitly, through the power ``lambda / 2``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch as th
+
+#: Two points are an *exact hit* (spec section 4) when their scaled distance, in vague-environment
+#: units, is at most this. With Ruspini scaling one unit is the spacing of neighbouring cores, so
+#: 1e-9 is far below any meaningful difference yet far above float64 rounding of coordinates
+#: computed from float32 observations that sit on a core.
+HIT_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class RuspiniScaling:
+    """
+    Scaling derived from a triangular Ruspini partition (spec section 3, item 1).
+
+    On ``[c_i, c_i+1]`` the scaling is the membership slope ``1 / (c_i+1 - c_i)`` so ``v(c_i) = i``;
+    outside the outermost cores the outermost segment's slope continues (linear extrapolation).
+
+    :param cores: strictly increasing core points, at least two
+    """
+
+    cores: tuple[float, ...]
+
+    def coordinates(self, x: th.Tensor) -> th.Tensor:
+        cores = th.as_tensor(self.cores, dtype=x.dtype, device=x.device)
+        # Segment index 1..n-1 of the right end point; clamping extrapolates the outer segments.
+        right = th.searchsorted(cores, x.contiguous()).clamp(1, len(self.cores) - 1)
+        left_core = cores[right - 1]
+        return (right - 1).to(x.dtype) + (x - left_core) / (cores[right] - left_core)
+
+
+@dataclass(frozen=True)
+class ConstantScaling:
+    """
+    Constant scaling factor ("steepness") ``k``: ``v(x) = k * x`` (spec section 3, item 2).
+
+    :param factor: the factor, > 0
+    """
+
+    factor: float
+
+    def coordinates(self, x: th.Tensor) -> th.Tensor:
+        return x * self.factor
+
+
+@dataclass(frozen=True)
+class PiecewiseLinearScaling:
+    """
+    Piecewise-linear scaling function through points ``(x_j, s_j)`` (spec section 3, item 3).
+
+    ``v`` is the exact integral of the scaling function from ``x_0``: quadratic inside a segment
+    (trapezoid rule is exact there) and linear with the end slope outside the end points.
+
+    :param points: strictly increasing ``x_j``
+    :param values: scaling values ``s_j >= 0`` at those points, not all zero
+    """
+
+    points: tuple[float, ...]
+    values: tuple[float, ...]
+
+    def coordinates(self, x: th.Tensor) -> th.Tensor:
+        xs = th.as_tensor(self.points, dtype=x.dtype, device=x.device)
+        ss = th.as_tensor(self.values, dtype=x.dtype, device=x.device)
+        widths = xs[1:] - xs[:-1]
+        # v at every knot: cumulative trapezoid areas.
+        knot_values = th.cat([xs.new_zeros(1), th.cumsum(0.5 * (ss[1:] + ss[:-1]) * widths, 0)])
+        segment = (th.searchsorted(xs, x.contiguous()) - 1).clamp(0, len(self.points) - 2)
+        x0, s0, v0 = xs[segment], ss[segment], knot_values[segment]
+        slope_change = (ss[segment + 1] - s0) / widths[segment]
+        t = x - x0
+        inside = v0 + s0 * t + 0.5 * slope_change * t * t
+        below = ss[0] * (x - xs[0])
+        above = knot_values[-1] + ss[-1] * (x - xs[-1])
+        return th.where(x < xs[0], below, th.where(x > xs[-1], above, inside))
+
+
+Scaling = RuspiniScaling | ConstantScaling | PiecewiseLinearScaling
+
+
+def vague_coordinates(points: th.Tensor, scalings: Sequence[Scaling]) -> th.Tensor:
+    """
+    Map points into the vague environment, one scaling function per dimension (spec section 3).
+
+    :param points: ``[..., m]`` points in the original units
+    :param scalings: ``m`` scaling functions
+    :return: ``[..., m]`` vague-environment coordinates ``v_n(x_n)``
+    """
+    if points.shape[-1] != len(scalings):
+        raise ValueError(f"points have {points.shape[-1]} dimensions but {len(scalings)} scaling functions were given")
+    return th.stack([scaling.coordinates(points[..., n]) for n, scaling in enumerate(scalings)], dim=-1)
+
+
+def squared_scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.Tensor) -> th.Tensor:
+    """
+    Squared scaled distances (8) of ``B`` points to ``R`` rules, both in vague coordinates.
+
+    Differences are formed explicitly (no ``|a|^2 + |b|^2 - 2ab`` expansion) so that a point on a
+    rule gives exactly 0 and exact hits are not lost to cancellation.
+
+    :param point_coordinates: ``[B, m]``
+    :param rule_coordinates: ``[R, m]``
+    :return: ``[B, R]``
+    """
+    diff = point_coordinates.unsqueeze(-2) - rule_coordinates
+    return (diff * diff).sum(-1)
+
+
+def scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.Tensor) -> th.Tensor:
+    """
+    Scaled distances (8) ``delta_k(x)`` of ``B`` points to ``R`` rules.
+
+    :param point_coordinates: ``[B, m]`` vague coordinates
+    :param rule_coordinates: ``[R, m]`` vague coordinates
+    :return: ``[B, R]``
+    """
+    return squared_scaled_distance(point_coordinates, rule_coordinates).sqrt()
+
+
+def rescaled_squared_distance(point_coordinates: th.Tensor, rule_coordinates: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """
+    Squared scaled distances divided by a per-point scale, for coordinates so large (or spread so
+    widely) that squaring would overflow float64 (distances up to about 1e308).
+
+    Shepard weights only depend on ratios of distances, so ``shepard_weights(sq, lam, tol / scale)``
+    on the result equals the weights of the unscaled distances.
+
+    :param point_coordinates: ``[B, m]``
+    :param rule_coordinates: ``[R, m]``
+    :return: ``([B, R]`` squared distances of ``diff / scale``, ``[B, 1]`` scale per point)
+    """
+    diff = point_coordinates.unsqueeze(-2) - rule_coordinates
+    scale = diff.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(th.finfo(diff.dtype).tiny)
+    diff = diff / scale
+    return (diff * diff).sum(-1), scale.squeeze(-1)
+
+
+def exact_hits(squared_distance: th.Tensor, hit_tolerance: float | th.Tensor = HIT_TOLERANCE) -> th.Tensor:
+    """
+    Which rules the point hits exactly: scaled distance at most ``hit_tolerance`` (spec section 4).
+
+    :param squared_distance: ``[..., R]`` squared scaled distances
+    :param hit_tolerance: tolerance on the (unsquared) distance, vague-environment units; a tensor
+        broadcastable to ``[..., 1]`` gives one tolerance per point (see :func:`rescaled_squared_distance`)
+    :return: boolean ``[..., R]``
+    """
+    return squared_distance <= hit_tolerance * hit_tolerance
+
+
+def shepard_weights(
+    squared_distance: th.Tensor, lam: float, hit_tolerance: float | th.Tensor = HIT_TOLERANCE
+) -> th.Tensor:
+    """
+    Normalised Shepard weights of FIVE (9), which are also the update weights ``dQ~/dq_k`` of (10).
+
+    Without an exact hit: ``w_k = delta_k^-lambda / sum_j delta_j^-lambda``. It is evaluated as a
+    softmax of ``-lambda/2 * log(delta_k^2)``, which subtracts the largest logit first: the same as
+    ``(delta_min / delta_k)^lambda`` normalised, and free of overflow and underflow for any lambda.
+    With exact hits: the hit rules share the weight equally (their mean), the others get 0.
+
+    :param squared_distance: ``[..., R]`` squared scaled distances (``inf`` allowed: weight 0)
+    :param lam: Shepard power lambda > 0
+    :param hit_tolerance: see :func:`exact_hits`
+    :return: ``[..., R]`` non-negative weights summing to 1 along the last dimension
+    """
+    hits = exact_hits(squared_distance, hit_tolerance)
+    any_hit = hits.any(dim=-1, keepdim=True)
+    # The log of a hit's distance is never used (replaced below); the floor keeps log(0) out.
+    floor = th.finfo(squared_distance.dtype).tiny
+    logits = (-0.5 * lam) * squared_distance.clamp_min(floor).log()
+    neg_inf = th.tensor(float("-inf"), dtype=logits.dtype, device=logits.device)
+    logits = th.where(any_hit, th.where(hits, th.zeros_like(logits), neg_inf), logits)
+    return th.softmax(logits, dim=-1)
+
+
+def interpolate(weights: th.Tensor, q: th.Tensor) -> th.Tensor:
+    """
+    The FIVE conclusion (9): ``Q~(x) = sum_k w_k q_k`` with normalised weights.
+
+    :param weights: ``[..., R]`` normalised weights from :func:`shepard_weights`
+    :param q: ``[R]`` rule consequents
+    :return: ``[...]`` conclusions, each within ``[min q, max q]``
+    """
+    return weights @ q
+
+
+def five_conclusion(
+    point_coordinates: th.Tensor,
+    rule_coordinates: th.Tensor,
+    q: th.Tensor,
+    lam: float,
+    hit_tolerance: float = HIT_TOLERANCE,
+) -> th.Tensor:
+    """
+    FIVE inference (6), (9) for ``B`` points from scratch: distances, weights, conclusion.
+
+    This is the plain reference path (rescaled distances, so any finite coordinates work); the
+    policy uses a factored, faster path and is tested against this one.
+
+    :param point_coordinates: ``[B, m]`` vague coordinates
+    :param rule_coordinates: ``[R, m]`` vague coordinates
+    :param q: ``[R]`` consequents
+    :param lam: Shepard power
+    :param hit_tolerance: see :func:`exact_hits`
+    :return: ``[B]``
+    """
+    squared_distance, scale = rescaled_squared_distance(point_coordinates, rule_coordinates)
+    weights = shepard_weights(squared_distance, lam, hit_tolerance / scale)
+    return interpolate(weights, q)

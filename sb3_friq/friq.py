@@ -1,0 +1,381 @@
+"""FRIQ-learning: Q-learning whose action-value function is a FIVE rule base (Vincze & Kovacs, 2009)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_friq.policies import DEFAULT_CORES_PER_DIMENSION, FiveRuleBase, check_action_space, check_observation_space
+
+SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
+
+#: Bounds at or beyond this magnitude count as "unbounded" (Gymnasium uses float32 max or inf).
+UNBOUNDED = 1e30
+
+
+def _check_fraction(name: str, value: float, low_open: bool = False) -> None:
+    if not isinstance(value, int | float) or not math.isfinite(value) or value < 0 or value > 1 or (low_open and value == 0):
+        interval = "(0, 1]" if low_open else "[0, 1]"
+        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+
+
+class FRIQ(OffPolicyAlgorithm):
+    """
+    Fuzzy Rule Interpolation-based Q-learning (FRIQ-learning), Vincze & Kovacs, CIIS 2009.
+
+    Q-learning (2) with a FIVE rule base as the action-value function: every transition moves each rule's
+    consequent by ``alpha * (r + gamma * max_u Q~(s', A_u) - Q~(s, a))`` times its normalised weight (11).
+
+    :param policy: ``"FiveRuleBase"`` or a policy class
+    :param env: the environment (Box observations; Discrete or 1-D Box actions)
+    :param learning_rate: alpha of (11), in (0, 1]; a float or a schedule of the remaining progress
+    :param buffer_size: replay buffer size (the online mode only reads the newest transitions from it)
+    :param learning_starts: steps of random action cores before learning starts
+    :param batch_size: minibatch size, with ``replay=True`` only
+    :param gamma: discount factor in [0, 1]
+    :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
+    :param gradient_steps: with ``replay=True``, minibatch updates per ``train()`` call (-1: one per
+        collected transition); with ``replay=False`` every new transition is used once whatever this is
+    :param replay: ``False`` (the paper): the update (11) on each new transition, in the order they
+        happened (envs in index order within a step). ``True``: minibatches sampled from the replay buffer
+    :param exploration_fraction: fraction of training over which epsilon decays linearly
+    :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
+    :param exploration_final_eps: final epsilon
+    :param core_samples: random steps used to place the cores of unbounded observation dimensions
+    :param core_quantiles: lowest and highest quantile of those samples that the outer cores sit on
+    :param stats_window_size: episodes averaged in the rollout logs
+    :param tensorboard_log: TensorBoard log directory (None: no logging)
+    :param policy_kwargs: arguments of the policy (``state_cores``, ``action_cores``, ``scaling``, ``lam``...)
+    :param verbose: 0 none, 1 info (including the cores chosen from data), 2 debug
+    :param seed: random seed
+    :param device: torch device; FIVE on small rule bases is fastest on the CPU
+    :param _init_setup_model: build the model at construction (``load()`` passes False)
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"FiveRuleBase": FiveRuleBase}
+    policy: FiveRuleBase
+    exploration_schedule: Schedule
+
+    def __init__(
+        self,
+        policy: str | type[FiveRuleBase],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 0.3,
+        buffer_size: int = 100_000,
+        learning_starts: int = 0,
+        batch_size: int = 32,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        replay: bool = False,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.01,
+        core_samples: int = 2_000,
+        core_quantiles: tuple[float, float] = (0.02, 0.98),
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not callable(learning_rate):
+            _check_fraction("learning_rate (alpha)", learning_rate, low_open=True)
+        _check_fraction("gamma", gamma)
+        _check_fraction("exploration_fraction", exploration_fraction)
+        _check_fraction("exploration_initial_eps", exploration_initial_eps)
+        _check_fraction("exploration_final_eps", exploration_final_eps)
+        if not isinstance(batch_size, int) or batch_size < 1:
+            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        if not isinstance(learning_starts, int) or learning_starts < 0:
+            raise ValueError(f"learning_starts must be an integer >= 0, got {learning_starts!r}")
+        if not (0 <= core_quantiles[0] < core_quantiles[1] <= 1):
+            raise ValueError(f"core_quantiles must be (low, high) with 0 <= low < high <= 1, got {core_quantiles!r}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=1.0,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            support_multi_env=True,
+            supported_action_spaces=(spaces.Discrete, spaces.Box),
+        )
+        self.replay = replay
+        self.exploration_fraction = exploration_fraction
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.core_samples = core_samples
+        self.core_quantiles = tuple(core_quantiles)
+        # "epsilon" of the epsilon-greedy choice among action cores
+        self.exploration_rate = 0.0
+        # Online mode: replay-buffer positions written and already used for updates. Equal at every save
+        # (nothing pending), so they stay consistent with a fresh buffer after load().
+        self._positions_written = 0
+        self._positions_trained = 0
+        self._n_updates = 0
+        self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
+        if self.observation_space is not None:
+            check_observation_space(self.observation_space)
+            check_action_space(self.action_space)
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ set-up
+    def _setup_model(self) -> None:
+        if self.env is not None and self._needs_data_cores():
+            self.policy_kwargs["state_cores"] = self._cores_from_data()
+        super()._setup_model()
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+    def _needs_data_cores(self) -> bool:
+        cores = self.policy_kwargs.get("state_cores")
+        if self.policy_kwargs.get("rules") is not None or not (cores is None or isinstance(cores, int | np.integer)):
+            return False
+        assert isinstance(self.observation_space, spaces.Box)
+        bounds = np.concatenate([self.observation_space.low, self.observation_space.high]).astype(np.float64)
+        return bool(np.any(~np.isfinite(bounds) | (np.abs(bounds) >= UNBOUNDED)))
+
+    def _cores_from_data(self) -> list[list[float]]:
+        """
+        Place the cores of unbounded dimensions on quantiles of a short random rollout (bounded dimensions
+        get evenly spread cores over their bounds), then re-seed the env so that learning starts as if fresh.
+        """
+        assert self.env is not None and isinstance(self.observation_space, spaces.Box)
+        requested = self.policy_kwargs.get("state_cores")
+        count = DEFAULT_CORES_PER_DIMENSION if requested is None else int(requested)
+        if count < 2:
+            raise ValueError(f"state_cores as a count must be >= 2, got {requested}")
+        env: VecEnv = self.env
+        rng = np.random.default_rng(self.seed)
+        if self.seed is not None:
+            env.seed(self.seed)
+        samples = [env.reset()]
+        steps = max(1, self.core_samples // env.num_envs)
+        for _ in range(steps):
+            if isinstance(self.action_space, spaces.Box):
+                actions = rng.uniform(self.action_space.low, self.action_space.high, size=(env.num_envs, 1)).astype(
+                    self.action_space.dtype
+                )
+            else:
+                actions = rng.integers(self.action_space.n, size=env.num_envs) + int(self.action_space.start)
+            obs, _, _, _ = env.step(actions)
+            samples.append(obs)
+        data = np.concatenate(samples).astype(np.float64)
+        if self.seed is not None:
+            env.seed(self.seed)
+        levels = np.linspace(self.core_quantiles[0], self.core_quantiles[1], count)
+        low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
+        cores = []
+        for n in range(data.shape[1]):
+            if np.isfinite(low[n]) and np.isfinite(high[n]) and max(abs(low[n]), abs(high[n])) < UNBOUNDED:
+                dim_cores = np.linspace(low[n], high[n], count)
+            else:
+                dim_cores = np.quantile(data[:, n], levels)
+                if not np.all(np.diff(dim_cores) > 0):
+                    # Too few distinct values for distinct quantiles: spread over the observed range instead.
+                    lo, hi = data[:, n].min(), data[:, n].max()
+                    lo, hi = (lo - 1.0, hi + 1.0) if hi - lo < 1e-6 else (lo, hi)
+                    dim_cores = np.linspace(lo, hi, count)
+            cores.append([float(v) for v in dim_cores])
+        if self.verbose >= 1:
+            print(f"FRIQ: state cores from {len(data)} random-rollout observations (quantiles {self.core_quantiles}):")
+            for n, dim_cores in enumerate(cores):
+                print(f"  dimension {n}: " + ", ".join(f"{v:.4g}" for v in dim_cores))
+        return cores
+
+    # ------------------------------------------------------------------ acting
+    def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
+        """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
+        with th.no_grad():
+            greedy = self.policy.q_values(th.as_tensor(observation)).argmax(dim=1).cpu().numpy()
+        if epsilon > 0:
+            explore = np.random.rand(len(greedy)) < epsilon
+            if explore.any():
+                greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=len(greedy)), greedy)
+        return greedy
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Epsilon-greedy action among the action cores (greedy when ``deterministic``).
+
+        :param observation: one observation or a batch
+        :param state: unused (no recurrent state)
+        :param episode_start: unused
+        :param deterministic: greedy if True
+        :return: the actions and ``None``
+        """
+        if deterministic or self.exploration_rate <= 0:
+            return self.policy.predict(observation, state, episode_start, deterministic=True)
+        obs = np.asarray(observation)
+        vectorized = obs.ndim == 2
+        indices = self._epsilon_greedy_indices(obs.reshape(-1, self.policy.n_state_dims), self.exploration_rate)
+        actions = self.policy.action_from_index(indices)
+        if not vectorized:
+            actions = actions[0]
+        return actions, None
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        # Warm-up and exploration both pick action *cores* (never arbitrary Box values).
+        if self.num_timesteps < learning_starts:
+            indices = np.random.randint(self.policy.n_actions, size=n_envs)
+        else:
+            assert self._last_obs is not None, "self._last_obs was not set"
+            indices = self._epsilon_greedy_indices(self._last_obs, self.exploration_rate)  # type: ignore[arg-type]
+        action = self.policy.action_from_index(indices)
+        if isinstance(self.action_space, spaces.Box):
+            return action, self.policy.scale_action(action)
+        return action, action
+
+    def _store_transition(self, replay_buffer: ReplayBuffer, *args: Any, **kwargs: Any) -> None:
+        super()._store_transition(replay_buffer, *args, **kwargs)
+        self._positions_written += 1
+
+    def _on_step(self) -> None:
+        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    # ------------------------------------------------------------------ learning
+    def _new_transitions(self) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """The transitions written since the last online update, oldest first, envs in index order."""
+        buffer = self.replay_buffer
+        assert buffer is not None
+        count = min(self._positions_written - self._positions_trained, buffer.buffer_size)
+        self._positions_trained = self._positions_written
+        positions = (buffer.pos - count + np.arange(count)) % buffer.buffer_size
+        obs = buffer._normalize_obs(buffer.observations[positions], self._vec_normalize_env)
+        next_obs = buffer._normalize_obs(buffer.next_observations[positions], self._vec_normalize_env)
+        # Truncation by a time limit is not termination: bootstrap through it (spec section 5).
+        terminated = buffer.dones[positions] * (1 - buffer.timeouts[positions])
+        rewards = buffer._normalize_reward(buffer.rewards[positions], self._vec_normalize_env)
+        flat = buffer.n_envs * count
+        return (
+            th.as_tensor(obs.reshape(flat, -1)),
+            th.as_tensor(buffer.actions[positions].reshape(flat, -1)),
+            th.as_tensor(next_obs.reshape(flat, -1)),
+            th.as_tensor(rewards.reshape(flat), dtype=th.float64),
+            th.as_tensor(terminated.reshape(flat), dtype=th.float64),
+        )
+
+    def _buffer_actions_to_indices(self, actions: th.Tensor) -> th.Tensor:
+        """Replay-buffer actions back to action-core indices (Box actions are stored scaled to [-1, 1])."""
+        actions_np = actions.cpu().numpy()
+        if isinstance(self.action_space, spaces.Box):
+            actions_np = self.policy.unscale_action(actions_np)
+        return self.policy.action_index(actions_np)
+
+    def train(self, gradient_steps: int, batch_size: int) -> None:
+        self.policy.set_training_mode(True)
+        alpha = self.lr_schedule(self._current_progress_remaining)
+        self.logger.record("train/learning_rate", alpha)
+        rule_q = self.policy.rule_q
+
+        if not self.replay:
+            # The paper's online FRIQ-learning: update (11) on every new transition, one after the other,
+            # so that each update sees the consequents left by the previous one (tabular Q-learning on hits).
+            obs, actions, next_obs, rewards, terminated = self._new_transitions()
+            action_indices = self._buffer_actions_to_indices(actions)
+            with th.no_grad():
+                for i in range(len(rewards)):
+                    next_q = self.policy.q_values(next_obs[i : i + 1])  # Q~(s', A_u) (9)
+                    target = rewards[i] + self.gamma * (1.0 - terminated[i]) * next_q.max()
+                    weights, hits = self.policy.update_weights(obs[i : i + 1], action_indices[i : i + 1])  # (10)
+                    q_sa = weights[0] @ rule_q  # Q~(s, a) (9)
+                    delta_q = alpha * (target - q_sa)  # (11)
+                    rule_q.add_(delta_q * weights[0])
+                    self._td_abs_sum += abs(float(target - q_sa))
+                    self._hit_count += int(hits[0])
+                    self._stat_count += 1
+                    self._n_updates += 1
+            return
+
+        for _ in range(gradient_steps):
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            action_indices = self._buffer_actions_to_indices(replay_data.actions)
+            with th.no_grad():
+                next_q = self.policy.q_values(replay_data.next_observations).max(dim=1).values
+                # ReplayBuffer.sample already turns timeouts into non-terminal dones.
+                dones = replay_data.dones.reshape(-1).to(th.float64)
+                target = replay_data.rewards.reshape(-1).to(th.float64) + self.gamma * (1.0 - dones) * next_q
+                weights, hits = self.policy.update_weights(replay_data.observations, action_indices)  # (10)
+                td_error = target - weights @ rule_q
+                # (11) for every sampled transition from the same consequents; a rule's increments are averaged
+                # when their weights add up to more than 1, so no rule moves further than one transition moves it.
+                weight_mass = weights.sum(dim=0).clamp_min(1.0)
+                rule_q.add_(alpha * (td_error @ weights) / weight_mass)
+            self._td_abs_sum += float(td_error.abs().sum())
+            self._hit_count += int(hits.sum())
+            self._stat_count += len(td_error)
+            self._n_updates += 1
+
+    # ------------------------------------------------------------------ logging
+    def dump_logs(self) -> None:
+        if self._n_updates > 0:
+            q = self.policy.rule_q
+            self.logger.record("train/n_updates", self._n_updates)
+            self.logger.record("train/n_rules", self.policy.n_rules)
+            self.logger.record("train/q_mean", float(q.mean()))
+            self.logger.record("train/q_abs_max", float(q.abs().max()))
+            if self._stat_count:
+                self.logger.record("train/td_error", self._td_abs_sum / self._stat_count)
+                self.logger.record("train/exact_hit_rate", self._hit_count / self._stat_count)
+                self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
+            self.logger.record("train/q_histogram", q.detach().cpu(), exclude=("stdout", "log", "json", "csv"))
+        super().dump_logs()
+
+    def learn(
+        self: SelfFRIQ,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "FRIQ",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfFRIQ:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "exploration_schedule"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy"], []
+

@@ -1,0 +1,545 @@
+"""The FIVE rule-base policy: holds the rules, answers Q~(s, a) and explains itself."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+
+from sb3_friq import five
+from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScaling, Scaling
+
+#: Cores per state dimension when only bounds are known.
+DEFAULT_CORES_PER_DIMENSION = 5
+#: Action cores of a 1-D Box action space when none are given (spec section 2 leaves the count open).
+DEFAULT_BOX_ACTION_CORES = 11
+#: Beyond this magnitude of vague coordinates squared distances could overflow float64: use the rescaled path.
+_LARGE_COORDINATE = 1e150
+
+ScalingSpec = str | float | dict[str, Sequence[float]] | tuple[Sequence[float], Sequence[float]]
+
+
+def check_observation_space(observation_space: spaces.Space) -> spaces.Box:
+    """
+    FIVE works on real vectors: accept a flat ``Box`` only.
+
+    :param observation_space: the space to check
+    :return: the same space
+    """
+    if not isinstance(observation_space, spaces.Box):
+        raise ValueError(
+            f"FRIQ needs a Box observation space (a vector of real state variables), got {observation_space}. "
+            "Flatten or encode other spaces with a wrapper first."
+        )
+    if len(observation_space.shape) != 1:
+        raise ValueError(
+            f"FRIQ needs a flat (1-D) Box observation space, got shape {observation_space.shape}; "
+            "image-shaped or multi-dimensional observations need a wrapper such as gymnasium.wrappers.FlattenObservation."
+        )
+    return observation_space
+
+
+def check_action_space(action_space: spaces.Space) -> spaces.Discrete | spaces.Box:
+    """
+    The action is one antecedent dimension: accept ``Discrete`` and 1-D ``Box``.
+
+    :param action_space: the space to check
+    :return: the same space
+    """
+    if isinstance(action_space, spaces.Discrete):
+        if action_space.n < 2:
+            raise ValueError(f"FRIQ needs at least 2 discrete actions, got {action_space}")
+        return action_space
+    if isinstance(action_space, spaces.Box):
+        if action_space.shape != (1,):
+            raise ValueError(
+                f"FRIQ supports Box action spaces of shape (1,) only (one action antecedent), got shape "
+                f"{action_space.shape}. Use a Discrete space or one action dimension."
+            )
+        if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+            raise ValueError(f"FRIQ needs finite bounds on a Box action space, got {action_space}")
+        return action_space
+    raise ValueError(f"FRIQ supports Discrete and 1-D Box action spaces, got {action_space}")
+
+
+def check_cores(cores: Any, name: str) -> tuple[float, ...]:
+    """
+    Validate one dimension's cores: finite, at least two, strictly increasing.
+
+    :param cores: a sequence of numbers
+    :param name: how to name the dimension in errors
+    :return: the cores as a tuple of floats
+    """
+    try:
+        values = np.asarray(cores, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"cores of {name} must be a sequence of numbers, got {cores!r}") from error
+    if values.ndim != 1:
+        raise ValueError(f"cores of {name} must be a flat sequence of numbers, got shape {values.shape}")
+    if len(values) < 2:
+        raise ValueError(f"{name} needs at least 2 cores, got {len(values)}: {values.tolist()}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"cores of {name} must be finite, got {values.tolist()}")
+    if not np.all(np.diff(values) > 0):
+        raise ValueError(f"cores of {name} must be strictly increasing (no duplicates), got {values.tolist()}")
+    return tuple(float(v) for v in values)
+
+
+def _build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Scaling:
+    """Turn one dimension's scaling specification into a scaling function (spec section 3)."""
+    if isinstance(spec, str):
+        if spec == "ruspini":
+            return RuspiniScaling(cores)
+        raise ValueError(f"unknown scaling {spec!r} for {name}: use 'ruspini', a factor > 0, or piecewise points")
+    if isinstance(spec, bool):
+        raise ValueError(f"scaling of {name} must be 'ruspini', a number > 0 or piecewise points, got {spec!r}")
+    if isinstance(spec, int | float | np.floating | np.integer):
+        factor = float(spec)
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"scaling factor of {name} must be finite and > 0, got {spec!r}")
+        return ConstantScaling(factor)
+    if isinstance(spec, dict):
+        if set(spec) != {"points", "values"}:
+            raise ValueError(f"piecewise scaling of {name} needs exactly the keys 'points' and 'values', got {sorted(spec)}")
+        points, values = spec["points"], spec["values"]
+    elif isinstance(spec, tuple | list) and len(spec) == 2:
+        points, values = spec
+    else:
+        raise ValueError(f"scaling of {name} must be 'ruspini', a number > 0 or (points, values), got {spec!r}")
+    xs = check_cores(points, f"the piecewise scaling points of {name}")
+    ss = np.asarray(values, dtype=np.float64)
+    if ss.shape != (len(xs),):
+        raise ValueError(f"piecewise scaling of {name} needs one value per point: {len(xs)} points, values {ss.tolist()}")
+    if not (np.all(np.isfinite(ss)) and np.all(ss >= 0) and np.any(ss > 0)):
+        raise ValueError(f"piecewise scaling values of {name} must be finite, >= 0 and not all 0, got {ss.tolist()}")
+    return PiecewiseLinearScaling(xs, tuple(float(s) for s in ss))
+
+
+class FiveRuleBase(BasePolicy):
+    """
+    Policy whose action-value function is a FIVE fuzzy rule base (spec sections 2-4).
+
+    Rule ``k`` is a point ``a_k`` in the ``m = N + 1`` antecedent dimensions (N state variables, then the
+    action) with a singleton consequent ``q_k``. The default rule base is the full grid over the cores in
+    ``itertools.product`` order (first state dimension slowest, action fastest); rule numbers shown to
+    users are 1-based in that order.
+
+    :param observation_space: flat ``Box``
+    :param action_space: ``Discrete(n)`` (n >= 2) or ``Box`` of shape ``(1,)``
+    :param lr_schedule: unused (FRIQ's learning rate lives in the algorithm), accepted for SB3
+    :param state_cores: one strictly increasing sequence per observation dimension, or an int (cores per
+        dimension spread evenly over finite bounds). ``None``: the cores of ``rules`` if given, else
+        ``DEFAULT_CORES_PER_DIMENSION`` per dimension over the bounds. FRIQ fills this in from data for
+        unbounded observations before it builds the policy.
+    :param action_cores: the candidate actions ``A_1..A_U`` as antecedent values. Discrete: ``n`` values
+        (default ``0..n-1``, the action indices). Box: values within the bounds (default
+        ``linspace(low, high, 11)``).
+    :param scaling: ``"ruspini"`` for every dimension, or one entry per dimension (states, then action):
+        ``"ruspini"``, a constant factor ``> 0``, or piecewise-linear ``{"points": [...], "values": [...]}``
+    :param lam: Shepard power lambda (default: ``m``, the number of antecedents)
+    :param q_init: initial consequent of every generated rule
+    :param rules: an explicit (sparse) rule base ``{"points": [[...] * m] * R, "q": [...] * R}`` in original
+        units instead of the full grid (``q`` optional, default ``q_init``)
+    :param labels: optional linguistic labels, one list per dimension with one label per core
+    :param hit_tolerance: exact-hit tolerance in vague-environment units (spec section 4)
+    """
+
+    rule_points: th.Tensor
+    rule_q: th.Tensor
+    rule_coordinates: th.Tensor
+    action_values: th.Tensor
+    action_coordinates: th.Tensor
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule | None = None,
+        state_cores: Sequence[Sequence[float]] | int | None = None,
+        action_cores: Sequence[float] | None = None,
+        scaling: str | Sequence[ScalingSpec] = "ruspini",
+        lam: float | None = None,
+        q_init: float = 0.0,
+        rules: dict[str, Any] | None = None,
+        labels: Sequence[Sequence[str]] | None = None,
+        hit_tolerance: float = five.HIT_TOLERANCE,
+        **kwargs: Any,
+    ) -> None:
+        check_observation_space(observation_space)
+        check_action_space(action_space)
+        super().__init__(observation_space, action_space, **kwargs)
+        self.n_state_dims = int(observation_space.shape[0])
+        self.n_antecedents = self.n_state_dims + 1
+
+        if not (isinstance(q_init, int | float) and math.isfinite(q_init)):
+            raise ValueError(f"q_init must be a finite number, got {q_init!r}")
+        if not (isinstance(hit_tolerance, int | float) and math.isfinite(hit_tolerance) and hit_tolerance >= 0):
+            raise ValueError(f"hit_tolerance must be a finite number >= 0, got {hit_tolerance!r}")
+        self.q_init = float(q_init)
+        self.hit_tolerance = float(hit_tolerance)
+        self.lam = float(self.n_antecedents if lam is None else lam)
+        if not (math.isfinite(self.lam) and self.lam > 0):
+            raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
+        if self.lam < self.n_antecedents / 2:
+            warnings.warn(
+                f"lam={self.lam} is well below the number of antecedents ({self.n_antecedents}, the default): "
+                "Shepard interpolation then lets distant rules weigh on every conclusion",
+                stacklevel=2,
+            )
+
+        self.action_cores = self._make_action_cores(action_cores)
+        rule_points, rule_q = self._check_rules(rules) if rules is not None else (None, None)
+        self.state_cores = self._make_state_cores(state_cores, rule_points)
+        self.cores = (*self.state_cores, self.action_cores)
+        self.scaling = scaling
+        self.scalings = self._make_scalings(scaling)
+        self.labels = self._check_labels(labels)
+
+        if rule_points is None:
+            rule_points = th.tensor(list(itertools.product(*self.cores)), dtype=th.float64)
+            rule_q = th.full((len(rule_points),), self.q_init, dtype=th.float64)
+        self.register_buffer("rule_points", rule_points)
+        self.register_buffer("rule_q", rule_q)
+        # Derived state, rebuilt from the above whenever the rules change or are loaded.
+        self.register_buffer("rule_coordinates", th.empty(0, self.n_antecedents, dtype=th.float64), persistent=False)
+        self.register_buffer("action_values", th.tensor(self.action_cores, dtype=th.float64), persistent=False)
+        self.register_buffer("action_coordinates", th.empty(0, dtype=th.float64), persistent=False)
+        self.register_buffer("_action_squared_distance", th.empty(0, 0, dtype=th.float64), persistent=False)
+        self._refresh()
+
+    # ------------------------------------------------------------------ construction and validation
+    def _make_action_cores(self, action_cores: Sequence[float] | None) -> tuple[float, ...]:
+        if isinstance(self.action_space, spaces.Discrete):
+            n = int(self.action_space.n)
+            if action_cores is None:
+                return tuple(float(i) for i in range(n))
+            cores = check_cores(action_cores, "the action")
+            if len(cores) != n:
+                raise ValueError(f"a Discrete({n}) action space needs exactly {n} action cores, got {len(cores)}")
+            return cores
+        low, high = float(self.action_space.low[0]), float(self.action_space.high[0])
+        if action_cores is None:
+            return tuple(float(v) for v in np.linspace(low, high, DEFAULT_BOX_ACTION_CORES))
+        cores = check_cores(action_cores, "the action")
+        if cores[0] < low or cores[-1] > high:
+            raise ValueError(f"action cores must lie within the action bounds [{low}, {high}], got {list(cores)}")
+        return cores
+
+    def _make_state_cores(
+        self, state_cores: Sequence[Sequence[float]] | int | None, rule_points: th.Tensor | None
+    ) -> tuple[tuple[float, ...], ...]:
+        space = self.observation_space
+        assert isinstance(space, spaces.Box)
+        if state_cores is None and rule_points is not None:
+            # A sparse rule base defines its partitions by the values its rules use.
+            return tuple(
+                check_cores(np.unique(rule_points[:, n].numpy()), f"observation dimension {n} (from the rules)")
+                for n in range(self.n_state_dims)
+            )
+        if state_cores is None or isinstance(state_cores, int | np.integer):
+            count = DEFAULT_CORES_PER_DIMENSION if state_cores is None else int(state_cores)
+            if count < 2:
+                raise ValueError(f"state_cores as a count must be >= 2, got {state_cores}")
+            low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+            unbounded = [n for n in range(self.n_state_dims) if not (np.isfinite(low[n]) and np.isfinite(high[n]))]
+            if unbounded or np.any(np.abs(np.concatenate([low, high])) >= 1e30):
+                raise ValueError(
+                    f"observation dimensions {unbounded or 'with huge bounds'} have no finite bounds to spread "
+                    "cores over: pass state_cores explicitly (one sequence per dimension), or let FRIQ derive them from data"
+                )
+            return tuple(check_cores(np.linspace(low[n], high[n], count), f"observation dimension {n}") for n in range(self.n_state_dims))
+        if isinstance(state_cores, str) or len(state_cores) != self.n_state_dims:
+            raise ValueError(
+                f"state_cores needs one sequence of cores per observation dimension ({self.n_state_dims}), got {state_cores!r}"
+            )
+        return tuple(check_cores(cores, f"observation dimension {n}") for n, cores in enumerate(state_cores))
+
+    def _make_scalings(self, scaling: str | Sequence[ScalingSpec]) -> tuple[Scaling, ...]:
+        names = [f"observation dimension {n}" for n in range(self.n_state_dims)] + ["the action"]
+        if isinstance(scaling, str):
+            specs: Sequence[ScalingSpec] = [scaling] * self.n_antecedents
+        else:
+            specs = scaling
+            if len(specs) != self.n_antecedents:
+                raise ValueError(
+                    f"scaling needs one entry per antecedent ({self.n_state_dims} state dimensions + the action = "
+                    f"{self.n_antecedents}), got {len(specs)}"
+                )
+        return tuple(_build_scaling(spec, cores, name) for spec, cores, name in zip(specs, self.cores, names))
+
+    def _check_rules(self, rules: dict[str, Any]) -> tuple[th.Tensor, th.Tensor]:
+        if not isinstance(rules, dict) or "points" not in rules:
+            raise ValueError("rules must be a dict with 'points' ([R, m] antecedent core values) and optionally 'q' ([R])")
+        points = np.asarray(rules["points"], dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != self.n_antecedents or len(points) == 0:
+            raise ValueError(
+                f"rules['points'] must have shape [R >= 1, {self.n_antecedents}] (state dimensions + action), got {points.shape}"
+            )
+        q = np.asarray(rules.get("q", np.full(len(points), self.q_init)), dtype=np.float64)
+        if q.shape != (len(points),):
+            raise ValueError(f"rules['q'] must have one consequent per rule ({len(points)}), got shape {q.shape}")
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(q))):
+            raise ValueError("rules must have finite points and consequents (found NaN or inf)")
+        unique, first_index, counts = np.unique(points, axis=0, return_index=True, return_counts=True)
+        if np.any(counts > 1):
+            duplicate = unique[counts > 1][0]
+            raise ValueError(f"rules must not repeat a point; duplicated: {duplicate.tolist()}")
+        return th.tensor(points), th.tensor(q)
+
+    def _check_labels(self, labels: Sequence[Sequence[str]] | None) -> tuple[tuple[str, ...], ...] | None:
+        if labels is None:
+            return None
+        if len(labels) != self.n_antecedents:
+            raise ValueError(f"labels needs one list per antecedent ({self.n_antecedents}), got {len(labels)}")
+        for n, (dim_labels, cores) in enumerate(zip(labels, self.cores)):
+            if len(dim_labels) != len(cores):
+                raise ValueError(f"labels of dimension {n} need one label per core ({len(cores)}), got {len(dim_labels)}")
+        return tuple(tuple(str(label) for label in dim_labels) for dim_labels in labels)
+
+    def _refresh(self) -> None:
+        """Recompute everything derived from the rules (after a change of rules, device or a load)."""
+        self.rule_coordinates = five.vague_coordinates(self.rule_points, self.scalings)
+        self.action_coordinates = self.scalings[-1].coordinates(self.action_values.to(self.rule_points.device))
+        self.action_values = self.action_values.to(self.rule_points.device)
+        # Squared distance along the action antecedent, [U, R]: the action half of the factored (8).
+        action_diff = self.action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
+        self._action_squared_distance = action_diff * action_diff
+        self._max_rule_coordinate = float(self.rule_coordinates.abs().max()) if self.n_rules else 0.0
+
+    def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> FiveRuleBase:
+        result = super()._apply(fn, *args, **kwargs)
+        self._refresh()
+        return result
+
+    def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str, *args: Any, **kwargs: Any) -> None:
+        # A rule base that grew or shrank: take the saved size instead of failing on a size mismatch.
+        for name in ("rule_points", "rule_q"):
+            saved = state_dict.get(prefix + name)
+            if saved is not None and saved.shape != getattr(self, name).shape:
+                setattr(self, name, th.empty_like(saved, device=getattr(self, name).device))
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+        self._refresh()
+
+    def set_rules(self, points: th.Tensor, q: th.Tensor) -> None:
+        """
+        Replace the whole rule base (used by construction and reduction).
+
+        :param points: ``[R, m]`` antecedent values
+        :param q: ``[R]`` consequents
+        """
+        checked_points, checked_q = self._check_rules({"points": th.as_tensor(points).cpu(), "q": th.as_tensor(q).cpu()})
+        device = self.rule_q.device
+        self.rule_points = checked_points.to(device)
+        self.rule_q = checked_q.to(device)
+        self._refresh()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def device(self) -> th.device:
+        """The rules' device (the policy has no parameters, so SB3's default would always say CPU)."""
+        return self.rule_q.device
+
+    @property
+    def n_rules(self) -> int:
+        """Number of rules in the rule base."""
+        return int(self.rule_q.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        """Number of candidate actions (action cores)."""
+        return len(self.action_cores)
+
+    # ------------------------------------------------------------------ inference
+    def _state_tensor(self, obs: PyTorchObs) -> th.Tensor:
+        assert isinstance(obs, th.Tensor)
+        state = obs.to(device=self.rule_q.device, dtype=th.float64).reshape(-1, self.n_state_dims)
+        finite = th.isfinite(state)
+        if not bool(finite.all()):
+            bad = sorted({int(n) for n in th.nonzero(~finite)[:, 1]})
+            raise ValueError(f"observation has NaN or inf in dimension(s) {bad}: {state[~finite].tolist()}")
+        return state
+
+    def _state_squared_distance(self, state_coordinates: th.Tensor) -> th.Tensor:
+        """Squared distance along the state antecedents, ``[B, R]``: the state half of the factored (8)."""
+        return five.squared_scaled_distance(state_coordinates, self.rule_coordinates[:, :-1])
+
+    def _weights(self, state: th.Tensor, action_coordinates: th.Tensor, per_row: bool) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Normalised weights (9)/(10) for states ``[B, N]`` paired with action coordinates.
+
+        :param per_row: ``True``: ``action_coordinates`` is ``[B]``, one action per state, result ``[B, R]``;
+            ``False``: ``[U]``, every action for every state, result ``[B, U, R]``
+        :return: weights and a boolean exact-hit flag per pair
+        """
+        state_coordinates = five.vague_coordinates(state, self.scalings[:-1])
+        largest = float(state_coordinates.abs().max()) if state_coordinates.numel() else 0.0
+        if largest + self._max_rule_coordinate > _LARGE_COORDINATE or float(action_coordinates.abs().max()) > _LARGE_COORDINATE:
+            return self._weights_rescaled(state_coordinates, action_coordinates, per_row)
+        state_part = self._state_squared_distance(state_coordinates)
+        action_diff = action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
+        if per_row:
+            squared_distance = state_part + action_diff * action_diff
+        elif action_coordinates is self.action_coordinates:
+            squared_distance = state_part.unsqueeze(1) + self._action_squared_distance
+        else:
+            squared_distance = state_part.unsqueeze(1) + action_diff * action_diff
+        weights = five.shepard_weights(squared_distance, self.lam, self.hit_tolerance)
+        hits = five.exact_hits(squared_distance, self.hit_tolerance).any(dim=-1)
+        return weights, hits
+
+    def _weights_rescaled(
+        self, state_coordinates: th.Tensor, action_coordinates: th.Tensor, per_row: bool
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """The plain, overflow-free path for enormous coordinates (see :func:`five.rescaled_squared_distance`)."""
+        batch = state_coordinates.shape[0]
+        if per_row:
+            points = th.cat([state_coordinates, action_coordinates.reshape(batch, 1)], dim=1)
+        else:
+            n_actions = action_coordinates.shape[0]
+            points = th.cat(
+                [state_coordinates.repeat_interleave(n_actions, 0), action_coordinates.repeat(batch).unsqueeze(1)], dim=1
+            )
+        squared_distance, scale = five.rescaled_squared_distance(points, self.rule_coordinates)
+        tolerance = self.hit_tolerance / scale
+        weights = five.shepard_weights(squared_distance, self.lam, tolerance)
+        hits = five.exact_hits(squared_distance, tolerance).any(dim=-1)
+        if not per_row:
+            weights, hits = weights.reshape(batch, -1, self.n_rules), hits.reshape(batch, -1)
+        return weights, hits
+
+    def q_values(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        ``Q~(s, A_u)`` for every action core (9).
+
+        :param obs: ``[B, N]`` observations (or one ``[N]``)
+        :return: ``[B, U]`` float64
+        """
+        weights, _ = self._weights(self._state_tensor(obs), self.action_coordinates, per_row=False)
+        return five.interpolate(weights, self.rule_q)
+
+    def update_weights(self, obs: PyTorchObs, action_index: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        The update weights ``dQ~(s, a)/dq_k`` (10) and whether each pair was an exact hit.
+
+        :param obs: ``[B, N]`` observations
+        :param action_index: ``[B]`` indices into the action cores
+        :return: ``[B, R]`` weights and ``[B]`` exact-hit flags
+        """
+        action_index = th.as_tensor(action_index, device=self.rule_q.device).long().reshape(-1)
+        return self._weights(self._state_tensor(obs), self.action_coordinates[action_index], per_row=True)
+
+    def rule_weights(self, obs: PyTorchObs, action_index: th.Tensor) -> th.Tensor:
+        """
+        The normalised update weights (10) of every rule for ``(s, A_a)``: 1 for the hit rule on an exact hit.
+
+        :param obs: ``[B, N]`` observations
+        :param action_index: ``[B]`` indices into the action cores
+        :return: ``[B, R]``, each row non-negative and summing to 1
+        """
+        return self.update_weights(obs, action_index)[0]
+
+    def action_from_index(self, action_index: np.ndarray) -> np.ndarray:
+        """
+        Environment actions for action-core indices.
+
+        :param action_index: ``[B]`` integer indices
+        :return: ``[B]`` ints for Discrete, ``[B, 1]`` float32 core values for Box
+        """
+        if isinstance(self.action_space, spaces.Discrete):
+            return np.asarray(action_index, dtype=np.int64) + int(self.action_space.start)
+        return np.asarray(self.action_cores, dtype=self.action_space.dtype)[np.asarray(action_index)].reshape(-1, 1)
+
+    def action_index(self, actions: np.ndarray | th.Tensor) -> th.Tensor:
+        """
+        Action-core indices of environment actions (Box: the nearest core).
+
+        :param actions: ``[B]`` or ``[B, 1]`` environment actions
+        :return: ``[B]`` long tensor
+        """
+        actions = th.as_tensor(np.asarray(actions), device=self.rule_q.device).reshape(-1)
+        if isinstance(self.action_space, spaces.Discrete):
+            return actions.long() - int(self.action_space.start)
+        return (actions.to(th.float64).unsqueeze(1) - self.action_values).abs().argmin(dim=1)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        # Greedy over the action cores; argmax returns the first maximum on ties (spec section 5).
+        index = self.q_values(observation).argmax(dim=1)
+        if isinstance(self.action_space, spaces.Discrete):
+            return index + int(self.action_space.start)
+        return self.action_values[index].to(th.float32).unsqueeze(1)
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
+    # ------------------------------------------------------------------ interpretability
+    def _antecedent_labels(self, point: np.ndarray) -> list[str] | None:
+        if self.labels is None:
+            return None
+        names = []
+        for value, cores, dim_labels in zip(point, self.cores, self.labels):
+            nearest = int(np.argmin(np.abs(np.asarray(cores) - value)))
+            names.append(dim_labels[nearest] if math.isclose(cores[nearest], value, abs_tol=1e-12) else f"{value:g}")
+        return names
+
+    def _rule_row(self, k: int, points: np.ndarray, q: np.ndarray) -> dict[str, Any]:
+        row: dict[str, Any] = {"rule": k + 1, "antecedents": tuple(float(v) for v in points[k]), "q": float(q[k])}
+        names = self._antecedent_labels(points[k])
+        if names is not None:
+            row["labels"] = tuple(names)
+        return row
+
+    def rules_table(self) -> list[dict[str, Any]]:
+        """
+        Every rule: 1-based ``rule`` number, ``antecedents`` (state values then action), ``q``, and ``labels``
+        when the rule base has linguistic labels.
+        """
+        points, q = self.rule_points.cpu().numpy(), self.rule_q.cpu().numpy()
+        return [self._rule_row(k, points, q) for k in range(self.n_rules)]
+
+    def explain(self, obs: np.ndarray, action: float | int | np.ndarray, threshold: float = 0.01) -> list[dict[str, Any]]:
+        """
+        The rules that take part in ``Q~(obs, action)``: every rule whose normalised weight exceeds
+        ``threshold``, sorted by rule number.
+
+        :param obs: one observation ``[N]``
+        :param action: an environment action (Discrete: the action; Box: any value, used as it is)
+        :param threshold: smallest weight to report
+        :return: dicts with ``rule``, ``weight``, ``q``, ``antecedents`` (and ``labels``)
+        """
+        obs_tensor = th.as_tensor(np.asarray(obs, dtype=np.float64).reshape(1, -1))
+        if isinstance(self.action_space, spaces.Discrete):
+            value = self.action_values[self.action_index(np.asarray([action]))]
+        else:
+            value = th.as_tensor(np.asarray(action, dtype=np.float64).reshape(1), device=self.rule_q.device)
+        with th.no_grad():
+            weights, _ = self._weights(self._state_tensor(obs_tensor), self.scalings[-1].coordinates(value), per_row=True)
+        weights_np = weights[0].cpu().numpy()
+        points, q = self.rule_points.cpu().numpy(), self.rule_q.cpu().numpy()
+        rows = []
+        for k in np.nonzero(weights_np > threshold)[0]:
+            row = self._rule_row(int(k), points, q)
+            row["weight"] = float(weights_np[k])
+            rows.append(row)
+        return rows
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            state_cores=[list(c) for c in self.state_cores],
+            action_cores=list(self.action_cores),
+            scaling=self.scaling,
+            lam=self.lam,
+            q_init=self.q_init,
+            labels=self.labels,
+            hit_tolerance=self.hit_tolerance,
+        )
+        # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
+        return data
