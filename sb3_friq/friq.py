@@ -138,7 +138,7 @@ class FRIQ(OffPolicyAlgorithm):
         self._positions_trained = 0
         self._n_updates = 0
         self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
-        if self.observation_space is not None:
+        if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
             check_action_space(self.action_space)
         if _init_setup_model:
