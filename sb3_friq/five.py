@@ -166,9 +166,7 @@ def exact_hits(squared_distance: th.Tensor, hit_tolerance: float | th.Tensor = H
     return squared_distance <= hit_tolerance * hit_tolerance
 
 
-def shepard_weights(
-    squared_distance: th.Tensor, lam: float, hit_tolerance: float | th.Tensor = HIT_TOLERANCE
-) -> th.Tensor:
+def shepard_weights(squared_distance: th.Tensor, lam: float, hit_tolerance: float | th.Tensor = HIT_TOLERANCE) -> th.Tensor:
     """
     Normalised Shepard weights of FIVE (9), which are also the update weights ``dQ~/dq_k`` of (10).
 

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import math
+import pathlib
+from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -15,7 +18,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_friq.policies import DEFAULT_CORES_PER_DIMENSION, FiveRuleBase, check_action_space, check_observation_space
+from sb3_friq.persistence import atomic_save, check_model_file
+from sb3_friq.policies import FiveRuleBase, check_action_space, check_observation_space, core_counts
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
@@ -122,7 +126,8 @@ class FRIQ(OffPolicyAlgorithm):
             seed=seed,
             sde_support=False,
             support_multi_env=True,
-            supported_action_spaces=(spaces.Discrete, spaces.Box),
+            # FRIQ checks its spaces itself, with a ValueError that says what is supported (SB3 would assert).
+            supported_action_spaces=None,
         )
         self.replay = replay
         self.exploration_fraction = exploration_fraction
@@ -152,9 +157,11 @@ class FRIQ(OffPolicyAlgorithm):
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
+
     def _needs_data_cores(self) -> bool:
-        cores = self.policy_kwargs.get("state_cores")
-        if self.policy_kwargs.get("rules") is not None or not (cores is None or isinstance(cores, int | np.integer)):
+        assert isinstance(self.observation_space, spaces.Box)
+        counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
+        if self.policy_kwargs.get("rules") is not None or counts is None:
             return False
         assert isinstance(self.observation_space, spaces.Box)
         bounds = np.concatenate([self.observation_space.low, self.observation_space.high]).astype(np.float64)
@@ -166,10 +173,8 @@ class FRIQ(OffPolicyAlgorithm):
         get evenly spread cores over their bounds), then re-seed the env so that learning starts as if fresh.
         """
         assert self.env is not None and isinstance(self.observation_space, spaces.Box)
-        requested = self.policy_kwargs.get("state_cores")
-        count = DEFAULT_CORES_PER_DIMENSION if requested is None else int(requested)
-        if count < 2:
-            raise ValueError(f"state_cores as a count must be >= 2, got {requested}")
+        counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
+        assert counts is not None
         env: VecEnv = self.env
         rng = np.random.default_rng(self.seed)
         if self.seed is not None:
@@ -188,19 +193,18 @@ class FRIQ(OffPolicyAlgorithm):
         data = np.concatenate(samples).astype(np.float64)
         if self.seed is not None:
             env.seed(self.seed)
-        levels = np.linspace(self.core_quantiles[0], self.core_quantiles[1], count)
         low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
         cores = []
         for n in range(data.shape[1]):
             if np.isfinite(low[n]) and np.isfinite(high[n]) and max(abs(low[n]), abs(high[n])) < UNBOUNDED:
-                dim_cores = np.linspace(low[n], high[n], count)
+                dim_cores = np.linspace(low[n], high[n], counts[n])
             else:
-                dim_cores = np.quantile(data[:, n], levels)
+                dim_cores = np.quantile(data[:, n], np.linspace(*self.core_quantiles, counts[n]))
                 if not np.all(np.diff(dim_cores) > 0):
                     # Too few distinct values for distinct quantiles: spread over the observed range instead.
                     lo, hi = data[:, n].min(), data[:, n].max()
                     lo, hi = (lo - 1.0, hi + 1.0) if hi - lo < 1e-6 else (lo, hi)
-                    dim_cores = np.linspace(lo, hi, count)
+                    dim_cores = np.linspace(lo, hi, counts[n])
             cores.append([float(v) for v in dim_cores])
         if self.verbose >= 1:
             print(f"FRIQ: state cores from {len(data)} random-rollout observations (quantiles {self.core_quantiles}):")
@@ -245,9 +249,7 @@ class FRIQ(OffPolicyAlgorithm):
             actions = actions[0]
         return actions, None
 
-    def _sample_action(
-        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
         # Warm-up and exploration both pick action *cores* (never arbitrary Box values).
         if self.num_timesteps < learning_starts:
             indices = np.random.randint(self.policy.n_actions, size=n_envs)
@@ -373,9 +375,52 @@ class FRIQ(OffPolicyAlgorithm):
             progress_bar=progress_bar,
         )
 
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """
+        Save the model (SB3 zip archive). The archive is written to a temporary file and renamed into place,
+        so a failed save never leaves a half-written file nor damages an earlier one at ``path``.
+
+        :param path: where to save (``.zip`` is added when there is no suffix)
+        :param exclude: attributes not to save, in addition to the default ones
+        :param include: attributes to save even if excluded by default
+        """
+        atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfFRIQ],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "cpu",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfFRIQ:
+        """
+        Load a FRIQ model, after checking that the file exists, is a complete SB3 archive and was saved by FRIQ.
+        Raises ``FileNotFoundError`` or ``ValueError`` naming the problem; SB3's own check of the env's spaces
+        follows.
+
+        :param path: the model file
+        :param env: environment to attach (its spaces must match the saved ones)
+        :param device: torch device (default CPU, like the constructor)
+        :param custom_objects: objects replacing saved ones on load, as in SB3
+        :param print_system_info: print the saving and the current system's versions
+        :param force_reset: reset the env before training
+        :param kwargs: attributes to change on the loaded model
+        """
+        if not isinstance(path, io.BufferedIOBase):
+            path = check_model_file(path)
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "exploration_schedule"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy"], []
-

@@ -93,6 +93,29 @@ def check_cores(cores: Any, name: str) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
 
+def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
+    """
+    Cores per dimension when ``state_cores`` gives counts (``None``, an int, or one int per dimension);
+    ``None`` when it gives the cores themselves.
+
+    :param state_cores: the ``state_cores`` argument of :class:`FiveRuleBase`
+    :param n_dims: number of observation dimensions
+    """
+    if state_cores is None:
+        counts = [DEFAULT_CORES_PER_DIMENSION] * n_dims
+    elif isinstance(state_cores, int | np.integer) and not isinstance(state_cores, bool):
+        counts = [int(state_cores)] * n_dims
+    elif isinstance(state_cores, Sequence) and all(isinstance(c, int | np.integer) for c in state_cores):
+        if len(state_cores) != n_dims:
+            raise ValueError(f"state_cores needs one count per observation dimension ({n_dims}), got {list(state_cores)}")
+        counts = [int(c) for c in state_cores]
+    else:
+        return None
+    if min(counts) < 2:
+        raise ValueError(f"every dimension needs at least 2 cores, got state_cores={state_cores!r}")
+    return counts
+
+
 def _build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Scaling:
     """Turn one dimension's scaling specification into a scaling function (spec section 3)."""
     if isinstance(spec, str):
@@ -135,10 +158,10 @@ class FiveRuleBase(BasePolicy):
     :param observation_space: flat ``Box``
     :param action_space: ``Discrete(n)`` (n >= 2) or ``Box`` of shape ``(1,)``
     :param lr_schedule: unused (FRIQ's learning rate lives in the algorithm), accepted for SB3
-    :param state_cores: one strictly increasing sequence per observation dimension, or an int (cores per
-        dimension spread evenly over finite bounds). ``None``: the cores of ``rules`` if given, else
-        ``DEFAULT_CORES_PER_DIMENSION`` per dimension over the bounds. FRIQ fills this in from data for
-        unbounded observations before it builds the policy.
+    :param state_cores: one strictly increasing sequence per observation dimension, or counts (an int for
+        every dimension, or one int per dimension) of cores spread evenly over finite bounds. ``None``: the
+        cores of ``rules`` if given, else ``DEFAULT_CORES_PER_DIMENSION`` per dimension over the bounds.
+        For unbounded observations FRIQ places counted cores on quantiles of data before it builds the policy.
     :param action_cores: the candidate actions ``A_1..A_U`` as antecedent values. Discrete: ``n`` values
         (default ``0..n-1``, the action indices). Box: values within the bounds (default
         ``linspace(low, high, 11)``).
@@ -244,10 +267,8 @@ class FiveRuleBase(BasePolicy):
                 check_cores(np.unique(rule_points[:, n].numpy()), f"observation dimension {n} (from the rules)")
                 for n in range(self.n_state_dims)
             )
-        if state_cores is None or isinstance(state_cores, int | np.integer):
-            count = DEFAULT_CORES_PER_DIMENSION if state_cores is None else int(state_cores)
-            if count < 2:
-                raise ValueError(f"state_cores as a count must be >= 2, got {state_cores}")
+        counts = core_counts(state_cores, self.n_state_dims)
+        if counts is not None:
             low, high = space.low.astype(np.float64), space.high.astype(np.float64)
             unbounded = [n for n in range(self.n_state_dims) if not (np.isfinite(low[n]) and np.isfinite(high[n]))]
             if unbounded or np.any(np.abs(np.concatenate([low, high])) >= 1e30):
@@ -255,7 +276,10 @@ class FiveRuleBase(BasePolicy):
                     f"observation dimensions {unbounded or 'with huge bounds'} have no finite bounds to spread "
                     "cores over: pass state_cores explicitly (one sequence per dimension), or let FRIQ derive them from data"
                 )
-            return tuple(check_cores(np.linspace(low[n], high[n], count), f"observation dimension {n}") for n in range(self.n_state_dims))
+            return tuple(
+                check_cores(np.linspace(low[n], high[n], counts[n]), f"observation dimension {n}")
+                for n in range(self.n_state_dims)
+            )
         if isinstance(state_cores, str) or len(state_cores) != self.n_state_dims:
             raise ValueError(
                 f"state_cores needs one sequence of cores per observation dimension ({self.n_state_dims}), got {state_cores!r}"
@@ -281,14 +305,15 @@ class FiveRuleBase(BasePolicy):
         points = np.asarray(rules["points"], dtype=np.float64)
         if points.ndim != 2 or points.shape[1] != self.n_antecedents or len(points) == 0:
             raise ValueError(
-                f"rules['points'] must have shape [R >= 1, {self.n_antecedents}] (state dimensions + action), got {points.shape}"
+                f"rules['points'] must have shape [R >= 1, {self.n_antecedents}] (state dimensions + action), "
+                f"got {points.shape}"
             )
         q = np.asarray(rules.get("q", np.full(len(points), self.q_init)), dtype=np.float64)
         if q.shape != (len(points),):
             raise ValueError(f"rules['q'] must have one consequent per rule ({len(points)}), got shape {q.shape}")
         if not (np.all(np.isfinite(points)) and np.all(np.isfinite(q))):
             raise ValueError("rules must have finite points and consequents (found NaN or inf)")
-        unique, first_index, counts = np.unique(points, axis=0, return_index=True, return_counts=True)
+        unique, counts = np.unique(points, axis=0, return_counts=True)
         if np.any(counts > 1):
             duplicate = unique[counts > 1][0]
             raise ValueError(f"rules must not repeat a point; duplicated: {duplicate.tolist()}")
@@ -381,7 +406,10 @@ class FiveRuleBase(BasePolicy):
         """
         state_coordinates = five.vague_coordinates(state, self.scalings[:-1])
         largest = float(state_coordinates.abs().max()) if state_coordinates.numel() else 0.0
-        if largest + self._max_rule_coordinate > _LARGE_COORDINATE or float(action_coordinates.abs().max()) > _LARGE_COORDINATE:
+        if (
+            largest + self._max_rule_coordinate > _LARGE_COORDINATE
+            or float(action_coordinates.abs().max()) > _LARGE_COORDINATE
+        ):
             return self._weights_rescaled(state_coordinates, action_coordinates, per_row)
         state_part = self._state_squared_distance(state_coordinates)
         action_diff = action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]

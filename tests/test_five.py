@@ -38,7 +38,7 @@ rule_bases = st.integers(min_value=1, max_value=4).flatmap(
 @settings(max_examples=200, deadline=None)
 @given(rule_bases, st.floats(0.5, 12), st.integers(0, 2**31 - 1))
 def test_weights_are_a_convex_combination(rule_base, lam, seed):
-    m, rules, points = rule_base
+    _, rules, points = rule_base
     rule_coords, point_coords = th.tensor(rules, dtype=th.float64), th.tensor(points, dtype=th.float64)
     q = th.tensor(np.random.default_rng(seed).normal(size=len(rules)) * 100)
     weights = five.shepard_weights(five.squared_scaled_distance(point_coords, rule_coords), lam)
@@ -52,7 +52,7 @@ def test_weights_are_a_convex_combination(rule_base, lam, seed):
 @settings(max_examples=150, deadline=None)
 @given(rule_bases, st.floats(0.5, 12))
 def test_batched_equals_plain_loop(rule_base, lam):
-    m, rules, points = rule_base
+    _, rules, points = rule_base
     rule_coords, point_coords = th.tensor(rules, dtype=th.float64), th.tensor(points, dtype=th.float64)
     q = th.linspace(-3.0, 7.0, len(rules), dtype=th.float64)
     batched = five.five_conclusion(point_coords, rule_coords, q, lam)

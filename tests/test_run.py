@@ -51,7 +51,7 @@ def test_two_envs_with_time_limit_and_all_gradient_steps():
     model.learn(2000)
     obs = env.reset()
     for _ in range(6):
-        obs, rewards, dones, _ = env.step(model.predict(obs, deterministic=True)[0])
+        obs, _, dones, _ = env.step(model.predict(obs, deterministic=True)[0])
     assert dones.all()
 
 

@@ -27,7 +27,7 @@ def test_tensorboard_keys_and_continuation(tmp_path):
     assert (tmp_path / "FRIQ_1").is_dir()
     events = read(tmp_path / "FRIQ_1")
     scalars = set(events.Tags()["scalars"])
-    assert TRAIN_KEYS <= scalars
+    assert scalars >= TRAIN_KEYS
     assert {"rollout/exploration_rate", "rollout/ep_rew_mean", "rollout/ep_len_mean", "time/fps"} <= scalars
     assert "train/q_histogram" in events.Tags()["histograms"]
     n_rules = events.Scalars("train/n_rules")

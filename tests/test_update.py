@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 

@@ -1,0 +1,31 @@
+# Set-up on a fresh machine is part of every target: the environment is created when missing.
+VENV   ?= .venv
+PYTHON ?= python3
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: train test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	# The CPU build of torch first (a plain "torch" requirement would pull a CUDA build of several GB).
+	$(PY) -m pip install -q torch==2.13.0 || $(PY) -m pip install -q "torch>=2.3"
+	$(PY) -m pip install -q -e ".[tests,plots]"
+	touch $(STAMP)
+
+train: $(STAMP)
+	$(PY) scripts/train_cartpole.py
+
+test: $(STAMP)
+	$(PY) -m ruff check sb3_friq tests benchmarks scripts
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check sb3_friq tests benchmarks scripts
+	$(PY) -m ruff format --check sb3_friq tests benchmarks scripts
+
+bench: $(STAMP)
+	$(PY) benchmarks/cartpole.py
+
+clean:
+	rm -rf runs logs friq_cartpole.zip friq_cartpole_curve.png .pytest_cache

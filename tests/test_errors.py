@@ -1,0 +1,191 @@
+"""Bad input gets a clear error that names the problem, and nothing is half-built or half-written."""
+
+import zipfile
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import DQN
+
+from sb3_friq import FRIQ, FiveRuleBase
+from tests.envs import GridWorld, ScriptedEnv
+
+
+class SpaceEnv(gym.Env):
+    def __init__(self, observation_space, action_space):
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+BOX2 = spaces.Box(-1.0, 1.0, shape=(2,))
+
+
+@pytest.mark.parametrize(
+    "observation_space, match",
+    [
+        (spaces.Dict({"a": BOX2}), "Box observation space"),
+        (spaces.Discrete(3), "Box observation space"),
+        (spaces.Box(0, 255, shape=(8, 8, 3), dtype=np.uint8), "flat"),
+    ],
+)
+def test_unsupported_observation_spaces(observation_space, match):
+    with pytest.raises(ValueError, match=match):
+        FRIQ("FiveRuleBase", SpaceEnv(observation_space, spaces.Discrete(2)))
+
+
+@pytest.mark.parametrize(
+    "action_space, match",
+    [
+        (spaces.MultiDiscrete([2, 2]), "Discrete and 1-D Box"),
+        (spaces.MultiBinary(2), "Discrete and 1-D Box"),
+        (spaces.Box(-1.0, 1.0, shape=(2,)), r"shape \(1,\)"),
+        (spaces.Discrete(1), "at least 2"),
+    ],
+)
+def test_unsupported_action_spaces(action_space, match):
+    with pytest.raises(ValueError, match=match):
+        FRIQ("FiveRuleBase", SpaceEnv(BOX2, action_space), policy_kwargs=dict(state_cores=3))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(state_cores=[[0.0, 1.0], [1.0, 0.5]]), "strictly increasing"),
+        (dict(state_cores=[[0.0, 1.0], [0.5, 0.5, 1.0]]), "strictly increasing"),
+        (dict(state_cores=[[0.0, 1.0], [0.0, float("nan")]]), "finite"),
+        (dict(state_cores=[[0.0, 1.0], [0.0, float("inf")]]), "finite"),
+        (dict(state_cores=[[0.0, 1.0], [0.5]]), "at least 2"),
+        (dict(state_cores=[[0.0, 1.0]]), "one sequence of cores per observation dimension"),
+        (dict(state_cores=1), "at least 2"),
+        (dict(state_cores=3, scaling=["ruspini", "ruspini", 0.0]), "> 0"),
+        (dict(state_cores=3, scaling=["ruspini", "ruspini", float("nan")]), "> 0"),
+        (dict(state_cores=3, scaling=["ruspini", "ruspini"]), "one entry per antecedent"),
+        (dict(state_cores=3, scaling=["ruspini", {"points": [1.0, 0.0], "values": [1, 1]}, "ruspini"]), "strictly increasing"),
+        (dict(state_cores=3, scaling="steep"), "unknown scaling"),
+        (dict(state_cores=3, lam=0.0), "lam"),
+        (dict(state_cores=3, lam=-2.0), "lam"),
+        (dict(state_cores=3, q_init=float("nan")), "q_init"),
+        (dict(rules={"points": [[0.0, 0.0]], "q": [1.0]}), r"shape \[R >= 1, 3\]"),
+        (dict(rules={"points": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}), "duplicated"),
+        (dict(rules={"points": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], "q": [1.0]}), "one consequent per rule"),
+        (dict(state_cores=3, action_cores=[0.0, 1.0, 2.0]), "exactly 2 action cores"),
+    ],
+)
+def test_bad_rule_base_settings(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FiveRuleBase(BOX2, spaces.Discrete(2), **kwargs)
+
+
+def test_box_action_cores_outside_bounds():
+    with pytest.raises(ValueError, match="within the action bounds"):
+        FiveRuleBase(BOX2, spaces.Box(-1.0, 1.0, shape=(1,)), state_cores=3, action_cores=[-2.0, 0.0])
+
+
+def test_unbounded_observations_need_cores():
+    with pytest.raises(ValueError, match="no finite bounds"):
+        FiveRuleBase(spaces.Box(-np.inf, np.inf, shape=(2,)), spaces.Discrete(2))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(learning_rate=0.0), r"learning_rate \(alpha\) must be in \(0, 1\]"),
+        (dict(learning_rate=1.5), r"learning_rate \(alpha\) must be in \(0, 1\]"),
+        (dict(gamma=1.01), r"gamma must be in \[0, 1\]"),
+        (dict(gamma=-0.1), r"gamma must be in \[0, 1\]"),
+        (dict(exploration_initial_eps=2.0), "exploration_initial_eps"),
+        (dict(exploration_final_eps=-0.5), "exploration_final_eps"),
+        (dict(exploration_fraction=1.5), "exploration_fraction"),
+        (dict(batch_size=0), "batch_size"),
+    ],
+)
+def test_hyperparameters_out_of_range(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FRIQ("FiveRuleBase", GridWorld(3), **kwargs)
+
+
+def test_nan_observation_names_the_dimension_and_updates_nothing():
+    observations = np.array([[0.25, 0.5], [0.5, 0.25], [0.75, float("nan")]])
+    env = ScriptedEnv(observations, rewards=[1.0, 1.0, 1.0])
+    model = FRIQ("FiveRuleBase", env, policy_kwargs=dict(state_cores=[[0.0, 1.0], [0.0, 1.0]]), seed=0)
+    with pytest.raises(ValueError, match=r"NaN or inf in dimension\(s\) \[1\]"):
+        model.learn(10)
+    # The first transition was learnt; the one into the NaN observation changed no rule.
+    q_after_first = model.policy.rule_q.clone()
+    assert model._n_updates == 1
+    with pytest.raises(ValueError, match="NaN or inf"):
+        model.policy.q_values(th.tensor([[float("inf"), 0.0]]))
+    assert th.equal(model.policy.rule_q, q_after_first)
+
+
+@pytest.fixture
+def saved(tmp_path):
+    model = FRIQ("FiveRuleBase", GridWorld(3), policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(30)
+    path = tmp_path / "model.zip"
+    model.save(path)
+    return model, path
+
+
+def test_load_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no FRIQ model file"):
+        FRIQ.load(tmp_path / "absent")
+
+
+def test_load_not_a_zip(tmp_path):
+    path = tmp_path / "notes.zip"
+    path.write_text("hello")
+    with pytest.raises(ValueError, match="not a zip archive"):
+        FRIQ.load(path)
+
+
+def test_load_truncated(saved, tmp_path):
+    _, path = saved
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(ValueError, match="not a zip archive|truncated or damaged|damaged"):
+        FRIQ.load(truncated)
+
+
+def test_load_zip_that_is_not_a_model(tmp_path):
+    path = tmp_path / "other.zip"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("readme.txt", "hi")
+    with pytest.raises(ValueError, match="not an SB3 model"):
+        FRIQ.load(path)
+
+
+def test_load_model_of_another_algorithm(tmp_path):
+    DQN("MlpPolicy", "CartPole-v1", learning_starts=0).save(tmp_path / "dqn.zip")
+    with pytest.raises(ValueError, match="another algorithm"):
+        FRIQ.load(tmp_path / "dqn.zip")
+
+
+def test_load_with_mismatched_env(saved):
+    _, path = saved
+    with pytest.raises(ValueError, match="Observation spaces do not match"):
+        FRIQ.load(path, env=gym.make("CartPole-v1"))
+
+
+def test_failed_save_keeps_the_earlier_file(saved, monkeypatch):
+    model, path = saved
+    before = path.read_bytes()
+
+    def broken_state_dict(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(model.policy, "state_dict", broken_state_dict)
+    with pytest.raises(RuntimeError, match="disk full"):
+        model.save(path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in path.parent.iterdir()) == ["model.zip"]  # no temporary left behind
+    monkeypatch.undo()
+    assert FRIQ.load(path).policy.n_rules == model.policy.n_rules
