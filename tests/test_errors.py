@@ -151,7 +151,7 @@ def test_load_truncated(saved, tmp_path):
     _, path = saved
     truncated = tmp_path / "truncated.zip"
     truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    with pytest.raises(ValueError, match="not a zip archive|truncated or damaged|damaged"):
+    with pytest.raises(ValueError, match=r"not a zip archive|truncated or damaged|damaged"):
         FRIQ.load(truncated)
 
 
