@@ -17,7 +17,7 @@ Conventions:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch as th
 
@@ -29,7 +29,29 @@ HIT_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
-class RuspiniScaling:
+class _CachedTensors:
+    """Keeps tensor copies of a scaling's constants per (dtype, device): building them costs more than using them."""
+
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
+
+    def _tensor(self, name: str, values: tuple[float, ...], like: th.Tensor) -> th.Tensor:
+        key = (name, like.dtype, like.device)
+        tensor = self._cache.get(key)
+        if tensor is None:
+            tensor = self._cache[key] = th.as_tensor(values, dtype=like.dtype, device=like.device)
+        return tensor
+
+    def __getstate__(self) -> dict:
+        # Pickle the definition, not the cache.
+        return {k: v for k, v in self.__dict__.items() if k != "_cache"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_cache", {})
+
+
+@dataclass(frozen=True)
+class RuspiniScaling(_CachedTensors):
     """
     Scaling derived from a triangular Ruspini partition (spec section 3, item 1).
 
@@ -42,7 +64,7 @@ class RuspiniScaling:
     cores: tuple[float, ...]
 
     def coordinates(self, x: th.Tensor) -> th.Tensor:
-        cores = th.as_tensor(self.cores, dtype=x.dtype, device=x.device)
+        cores = self._tensor("cores", self.cores, x)
         # Segment index 1..n-1 of the right end point; clamping extrapolates the outer segments.
         right = th.searchsorted(cores, x.contiguous()).clamp(1, len(self.cores) - 1)
         left_core = cores[right - 1]
@@ -64,7 +86,7 @@ class ConstantScaling:
 
 
 @dataclass(frozen=True)
-class PiecewiseLinearScaling:
+class PiecewiseLinearScaling(_CachedTensors):
     """
     Piecewise-linear scaling function through points ``(x_j, s_j)`` (spec section 3, item 3).
 
@@ -79,8 +101,8 @@ class PiecewiseLinearScaling:
     values: tuple[float, ...]
 
     def coordinates(self, x: th.Tensor) -> th.Tensor:
-        xs = th.as_tensor(self.points, dtype=x.dtype, device=x.device)
-        ss = th.as_tensor(self.values, dtype=x.dtype, device=x.device)
+        xs = self._tensor("points", self.points, x)
+        ss = self._tensor("values", self.values, x)
         widths = xs[1:] - xs[:-1]
         # v at every knot: cumulative trapezoid areas.
         knot_values = th.cat([xs.new_zeros(1), th.cumsum(0.5 * (ss[1:] + ss[:-1]) * widths, 0)])

@@ -142,6 +142,7 @@ class FRIQ(OffPolicyAlgorithm):
         self._positions_written = 0
         self._positions_trained = 0
         self._n_updates = 0
+        self._greedy_cache: tuple[np.ndarray, th.Tensor, tuple[int, int]] | None = None
         self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
         if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
@@ -213,10 +214,21 @@ class FRIQ(OffPolicyAlgorithm):
         return cores
 
     # ------------------------------------------------------------------ acting
+    def _q_version(self) -> tuple[int, int]:
+        """Identifies the current consequents: changes with every in-place update, replacement or load."""
+        return id(self.policy.rule_q), self.policy.rule_q._version
+
+    def _greedy_q(self, observation: np.ndarray) -> th.Tensor:
+        """``Q~(s, A_u)``, from the learning loop's cache when it holds exactly these observations and consequents."""
+        cache = self._greedy_cache
+        if cache is not None and cache[2] == self._q_version() and np.array_equal(cache[0], observation):
+            return cache[1]
+        with th.no_grad():
+            return self.policy.q_values(th.as_tensor(observation))
+
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
-        with th.no_grad():
-            greedy = self.policy.q_values(th.as_tensor(observation)).argmax(dim=1).cpu().numpy()
+        greedy = self._greedy_q(observation).argmax(dim=1).cpu().numpy()
         if epsilon > 0:
             explore = np.random.rand(len(greedy)) < epsilon
             if explore.any():
@@ -309,18 +321,27 @@ class FRIQ(OffPolicyAlgorithm):
             # so that each update sees the consequents left by the previous one (tabular Q-learning on hits).
             obs, actions, next_obs, rewards, terminated = self._new_transitions()
             action_indices = self._buffer_actions_to_indices(actions)
+            n = len(rewards)
             with th.no_grad():
-                for i in range(len(rewards)):
-                    next_q = self.policy.q_values(next_obs[i : i + 1])  # Q~(s', A_u) (9)
-                    target = rewards[i] + self.gamma * (1.0 - terminated[i]) * next_q.max()
-                    weights, hits = self.policy.update_weights(obs[i : i + 1], action_indices[i : i + 1])  # (10)
-                    q_sa = weights[0] @ rule_q  # Q~(s, a) (9)
-                    delta_q = alpha * (target - q_sa)  # (11)
-                    rule_q.add_(delta_q * weights[0])
-                    self._td_abs_sum += abs(float(target - q_sa))
-                    self._hit_count += int(hits[0])
-                    self._stat_count += 1
-                    self._n_updates += 1
+                # The weights of (s, A_u) and (s', A_u) do not depend on q: one batched FIVE pass for all (9), (10).
+                weights, hits = self.policy.all_action_weights(th.cat([obs, next_obs]))
+                rows = th.arange(n)
+                update_weights = weights[rows, action_indices]  # dQ~(s, a)/dq_k (10), [n, R]
+                next_weights = weights[n:]  # [n, U, R]
+                bootstrap = self.gamma * (1.0 - terminated)
+                td_abs = th.empty(n, dtype=th.float64)
+                for i in range(n):
+                    target = rewards[i] + bootstrap[i] * (next_weights[i] @ rule_q).max()  # r + gamma max_u Q~(s', A_u)
+                    td_error = target - update_weights[i] @ rule_q  # ... - Q~(s, a)
+                    rule_q.add_(update_weights[i], alpha=float(alpha * td_error))  # (11)
+                    td_abs[i] = td_error.abs()
+                # Q~(s', .) after the updates, for the next greedy choice (saves recomputing (9) there).
+                last = slice(n - self.n_envs, n) if n >= self.n_envs else slice(0, 0)
+                self._greedy_cache = (next_obs[last].numpy(), (next_weights[last] @ rule_q), self._q_version())
+            self._td_abs_sum += float(td_abs.sum())
+            self._hit_count += int(hits[rows, action_indices].sum())
+            self._stat_count += n
+            self._n_updates += n
             return
 
         for _ in range(gradient_steps):
@@ -420,7 +441,7 @@ class FRIQ(OffPolicyAlgorithm):
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "exploration_schedule"]
+        return [*super()._excluded_save_params(), "exploration_schedule", "_greedy_cache"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy"], []

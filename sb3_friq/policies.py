@@ -450,8 +450,18 @@ class FiveRuleBase(BasePolicy):
         :param obs: ``[B, N]`` observations (or one ``[N]``)
         :return: ``[B, U]`` float64
         """
-        weights, _ = self._weights(self._state_tensor(obs), self.action_coordinates, per_row=False)
+        weights, _ = self.all_action_weights(obs)
         return five.interpolate(weights, self.rule_q)
+
+    def all_action_weights(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Normalised weights (9)/(10) of every rule for every ``(s, A_u)``; they do not depend on the consequents,
+        so the learning loop computes them once per transition and reuses them across its updates.
+
+        :param obs: ``[B, N]`` observations
+        :return: ``[B, U, R]`` weights and ``[B, U]`` exact-hit flags
+        """
+        return self._weights(self._state_tensor(obs), self.action_coordinates, per_row=False)
 
     def update_weights(self, obs: PyTorchObs, action_index: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
