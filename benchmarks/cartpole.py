@@ -138,8 +138,10 @@ def main() -> None:
             )
 
     lines = [
-        f"Command: `python benchmarks/cartpole.py{' --quick' if args.quick else ''}`; {date.today().isoformat()}; {machine()}.",
-        f"{args.steps} steps, {args.seeds} seeds; final evaluation: 20 deterministic episodes; SB3 loop floor {floor:.0f} steps/s.",
+        f"Command: `python benchmarks/cartpole.py{' --quick' if args.quick else ''}`; {date.today().isoformat()}; "
+        f"{machine()}.",
+        f"{args.steps} steps, {args.seeds} seeds; final evaluation: 20 deterministic episodes; "
+        f"SB3 loop floor {floor:.0f} steps/s.",
         "",
         "| algorithm | seeds with final >= 475 | final mean +- std over seeds | seeds reaching 475 at an evaluation |"
         " median first step at 475 | wall s (median) | steps/s (median) | speed / DQN | speed / loop floor |",

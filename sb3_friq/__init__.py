@@ -1,8 +1,11 @@
 """sb3_friq: FRIQ-learning (fuzzy rule interpolation-based Q-learning) for Stable-Baselines3."""
 
+from sb3_friq.envs import register_envs
 from sb3_friq.friq import FRIQ
-from sb3_friq.policies import FiveRuleBase
+from sb3_friq.policies import FiveRuleBase, TakagiSugenoRuleBase
+
+register_envs()
 
 __version__ = "0.1.0"
 
-__all__ = ["FRIQ", "FiveRuleBase", "__version__"]
+__all__ = ["FRIQ", "FiveRuleBase", "TakagiSugenoRuleBase", "__version__"]

@@ -19,7 +19,13 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.persistence import atomic_save, check_model_file
-from sb3_friq.policies import FiveRuleBase, check_action_space, check_observation_space, core_counts
+from sb3_friq.policies import (
+    FiveRuleBase,
+    TakagiSugenoRuleBase,
+    check_action_space,
+    check_observation_space,
+    core_counts,
+)
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
@@ -66,7 +72,10 @@ class FRIQ(OffPolicyAlgorithm):
     :param _init_setup_model: build the model at construction (``load()`` passes False)
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"FiveRuleBase": FiveRuleBase}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "FiveRuleBase": FiveRuleBase,
+        "TakagiSugenoRuleBase": TakagiSugenoRuleBase,
+    }
     policy: FiveRuleBase
     exploration_schedule: Schedule
 

@@ -396,14 +396,18 @@ class FiveRuleBase(BasePolicy):
         """Squared distance along the state antecedents, ``[B, R]``: the state half of the factored (8)."""
         return five.squared_scaled_distance(state_coordinates, self.rule_coordinates[:, :-1])
 
-    def _weights(self, state: th.Tensor, action_coordinates: th.Tensor, per_row: bool) -> tuple[th.Tensor, th.Tensor]:
+    def _weights(self, state: th.Tensor, action_values: th.Tensor | None, per_row: bool) -> tuple[th.Tensor, th.Tensor]:
         """
-        Normalised weights (9)/(10) for states ``[B, N]`` paired with action coordinates.
+        Normalised weights (9)/(10) for states ``[B, N]`` paired with actions.
 
-        :param per_row: ``True``: ``action_coordinates`` is ``[B]``, one action per state, result ``[B, R]``;
-            ``False``: ``[U]``, every action for every state, result ``[B, U, R]``
+        :param action_values: ``None``: every action core for every state, result ``[B, U, R]``; else ``[B]``
+            action values, one per state (``per_row=True``), result ``[B, R]``
         :return: weights and a boolean exact-hit flag per pair
         """
+        if action_values is None:
+            action_coordinates = self.action_coordinates
+        else:
+            action_coordinates = self.scalings[-1].coordinates(action_values)
         state_coordinates = five.vague_coordinates(state, self.scalings[:-1])
         largest = float(state_coordinates.abs().max()) if state_coordinates.numel() else 0.0
         if (
@@ -411,14 +415,13 @@ class FiveRuleBase(BasePolicy):
             or float(action_coordinates.abs().max()) > _LARGE_COORDINATE
         ):
             return self._weights_rescaled(state_coordinates, action_coordinates, per_row)
+        # (8) factored: squared state distance [B, R] plus squared action distance ([U, R] is precomputed).
         state_part = self._state_squared_distance(state_coordinates)
-        action_diff = action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
-        if per_row:
-            squared_distance = state_part + action_diff * action_diff
-        elif action_coordinates is self.action_coordinates:
+        if action_values is None:
             squared_distance = state_part.unsqueeze(1) + self._action_squared_distance
         else:
-            squared_distance = state_part.unsqueeze(1) + action_diff * action_diff
+            action_diff = action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
+            squared_distance = state_part + action_diff * action_diff
         weights = five.shepard_weights(squared_distance, self.lam, self.hit_tolerance)
         hits = five.exact_hits(squared_distance, self.hit_tolerance).any(dim=-1)
         return weights, hits
@@ -461,7 +464,7 @@ class FiveRuleBase(BasePolicy):
         :param obs: ``[B, N]`` observations
         :return: ``[B, U, R]`` weights and ``[B, U]`` exact-hit flags
         """
-        return self._weights(self._state_tensor(obs), self.action_coordinates, per_row=False)
+        return self._weights(self._state_tensor(obs), None, per_row=False)
 
     def update_weights(self, obs: PyTorchObs, action_index: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -472,7 +475,7 @@ class FiveRuleBase(BasePolicy):
         :return: ``[B, R]`` weights and ``[B]`` exact-hit flags
         """
         action_index = th.as_tensor(action_index, device=self.rule_q.device).long().reshape(-1)
-        return self._weights(self._state_tensor(obs), self.action_coordinates[action_index], per_row=True)
+        return self._weights(self._state_tensor(obs), self.action_values[action_index], per_row=True)
 
     def rule_weights(self, obs: PyTorchObs, action_index: th.Tensor) -> th.Tensor:
         """
@@ -558,7 +561,7 @@ class FiveRuleBase(BasePolicy):
         else:
             value = th.as_tensor(np.asarray(action, dtype=np.float64).reshape(1), device=self.rule_q.device)
         with th.no_grad():
-            weights, _ = self._weights(self._state_tensor(obs_tensor), self.scalings[-1].coordinates(value), per_row=True)
+            weights, _ = self._weights(self._state_tensor(obs_tensor), value, per_row=True)
         weights_np = weights[0].cpu().numpy()
         points, q = self.rule_points.cpu().numpy(), self.rule_q.cpu().numpy()
         rows = []
@@ -581,3 +584,66 @@ class FiveRuleBase(BasePolicy):
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data
+
+
+def ruspini_memberships(x: th.Tensor, cores: th.Tensor) -> th.Tensor:
+    """
+    Memberships of ``x`` in a triangular Ruspini partition: each triangle peaks at its core and reaches 0 at
+    the neighbouring cores; outside the outermost cores the outermost membership stays 1 (spec section 1).
+
+    :param x: ``[B]`` values
+    :param cores: ``[K]`` strictly increasing cores
+    :return: ``[B, K]`` memberships, each row summing to 1
+    """
+    right = th.searchsorted(cores, x.contiguous()).clamp(1, len(cores) - 1)
+    position = (right - 1).to(x.dtype) + (x - cores[right - 1]) / (cores[right] - cores[right - 1])
+    position = position.clamp(0, len(cores) - 1)
+    return (1.0 - (position.unsqueeze(-1) - th.arange(len(cores), dtype=x.dtype, device=x.device)).abs()).clamp_min(0.0)
+
+
+class TakagiSugenoRuleBase(FiveRuleBase):
+    """
+    The paper's baseline, FQ-learning with a 0-order Takagi-Sugeno model (paper (3)-(5), spec section 1):
+    ``Q~(s, a) = sum over the full grid of prod_n mu_n(s_n) * mu_u(a) * q``, and the update weight of a rule
+    is that product. Ruspini triangular memberships on the same cores; everything else as :class:`FiveRuleBase`
+    (``scaling`` and ``lam`` are unused). The rule base must be the full grid.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        if kwargs.get("rules") is not None:
+            raise ValueError("TakagiSugenoRuleBase needs the full grid of rules: it does not take an explicit rule base")
+        super().__init__(*args, **kwargs)
+
+    def _refresh(self) -> None:
+        super()._refresh()
+        device = self.rule_points.device
+        self._core_tensors = [th.tensor(cores, dtype=th.float64, device=device) for cores in self.cores]
+        # Which core of each dimension every rule sits on, [R, m].
+        self._rule_core_index = th.stack(
+            [
+                th.searchsorted(cores, self.rule_points[:, n].contiguous()).clamp(0, len(cores) - 1)
+                for n, cores in enumerate(self._core_tensors)
+            ],
+            dim=1,
+        )
+
+    def set_rules(self, points: th.Tensor, q: th.Tensor) -> None:
+        raise ValueError("TakagiSugenoRuleBase keeps the full grid: rules cannot be inserted or removed")
+
+    def _weights(self, state: th.Tensor, action_values: th.Tensor | None, per_row: bool) -> tuple[th.Tensor, th.Tensor]:
+        # (4), (5): product of the memberships of every antecedent, one factor per dimension.
+        state_weight = th.ones(state.shape[0], self.n_rules, dtype=th.float64, device=state.device)
+        for n in range(self.n_state_dims):
+            memberships = ruspini_memberships(state[:, n], self._core_tensors[n])
+            state_weight = state_weight * memberships[:, self._rule_core_index[:, n]]
+        if action_values is None:
+            # At the action cores the action memberships are 1 for their own core, 0 elsewhere.
+            action_weight = (self._rule_core_index[:, -1] == th.arange(self.n_actions, device=state.device).unsqueeze(1)).to(
+                th.float64
+            )
+            weights = state_weight.unsqueeze(1) * action_weight
+        else:
+            memberships = ruspini_memberships(action_values, self._core_tensors[-1])
+            weights = state_weight * memberships[:, self._rule_core_index[:, -1]]
+        hits = weights.amax(dim=-1) >= 1.0 - 1e-12
+        return weights, hits
