@@ -204,6 +204,10 @@ def shepard_weights(squared_distance: th.Tensor, lam: float, hit_tolerance: floa
     """
     hits = exact_hits(squared_distance, hit_tolerance)
     any_hit = hits.any(dim=-1, keepdim=True)
+    if bool(any_hit.all()):
+        # Every point hits a rule (observations on the cores of a grid): the hit rules' mean, no logarithms.
+        hit_weights = hits.to(squared_distance.dtype)
+        return hit_weights / hit_weights.sum(dim=-1, keepdim=True)
     # The log of a hit's distance is never used (replaced below); the floor keeps log(0) out.
     floor = th.finfo(squared_distance.dtype).tiny
     logits = (-0.5 * lam) * squared_distance.clamp_min(floor).log()

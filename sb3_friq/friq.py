@@ -22,15 +22,13 @@ from sb3_friq.persistence import atomic_save, check_model_file
 from sb3_friq.policies import (
     FiveRuleBase,
     TakagiSugenoRuleBase,
+    bounded_dimensions,
     check_action_space,
     check_observation_space,
     core_counts,
 )
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
-
-#: Bounds at or beyond this magnitude count as "unbounded" (Gymnasium uses float32 max or inf).
-UNBOUNDED = 1e30
 
 
 def _check_fraction(name: str, value: float, low_open: bool = False) -> None:
@@ -173,9 +171,7 @@ class FRIQ(OffPolicyAlgorithm):
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
         if self.policy_kwargs.get("rules") is not None or counts is None:
             return False
-        assert isinstance(self.observation_space, spaces.Box)
-        bounds = np.concatenate([self.observation_space.low, self.observation_space.high]).astype(np.float64)
-        return bool(np.any(~np.isfinite(bounds) | (np.abs(bounds) >= UNBOUNDED)))
+        return not bool(bounded_dimensions(self.observation_space).all())
 
     def _cores_from_data(self) -> list[list[float]]:
         """
@@ -204,9 +200,10 @@ class FRIQ(OffPolicyAlgorithm):
         if self.seed is not None:
             env.seed(self.seed)
         low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
+        bounded = bounded_dimensions(self.observation_space)
         cores = []
         for n in range(data.shape[1]):
-            if np.isfinite(low[n]) and np.isfinite(high[n]) and max(abs(low[n]), abs(high[n])) < UNBOUNDED:
+            if bounded[n]:
                 dim_cores = np.linspace(low[n], high[n], counts[n])
             else:
                 dim_cores = np.quantile(data[:, n], np.linspace(*self.core_quantiles, counts[n]))

@@ -21,6 +21,8 @@ from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScalin
 DEFAULT_CORES_PER_DIMENSION = 5
 #: Action cores of a 1-D Box action space when none are given (spec section 2 leaves the count open).
 DEFAULT_BOX_ACTION_CORES = 11
+#: Bounds at or beyond this magnitude count as unbounded (Gymnasium spaces often use float32 max instead of inf).
+UNBOUNDED = 1e30
 #: Beyond this magnitude of vague coordinates squared distances could overflow float64: use the rescaled path.
 _LARGE_COORDINATE = 1e150
 
@@ -91,6 +93,17 @@ def check_cores(cores: Any, name: str) -> tuple[float, ...]:
     if not np.all(np.diff(values) > 0):
         raise ValueError(f"cores of {name} must be strictly increasing (no duplicates), got {values.tolist()}")
     return tuple(float(v) for v in values)
+
+
+def bounded_dimensions(space: spaces.Box) -> np.ndarray:
+    """
+    Which dimensions of a Box have finite bounds that cores can be spread over.
+
+    :param space: the observation space
+    :return: boolean ``[N]``
+    """
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    return np.isfinite(low) & np.isfinite(high) & (np.abs(low) < UNBOUNDED) & (np.abs(high) < UNBOUNDED)
 
 
 def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
@@ -270,11 +283,11 @@ class FiveRuleBase(BasePolicy):
         counts = core_counts(state_cores, self.n_state_dims)
         if counts is not None:
             low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-            unbounded = [n for n in range(self.n_state_dims) if not (np.isfinite(low[n]) and np.isfinite(high[n]))]
-            if unbounded or np.any(np.abs(np.concatenate([low, high])) >= 1e30):
+            unbounded = np.nonzero(~bounded_dimensions(space))[0].tolist()
+            if unbounded:
                 raise ValueError(
-                    f"observation dimensions {unbounded or 'with huge bounds'} have no finite bounds to spread "
-                    "cores over: pass state_cores explicitly (one sequence per dimension), or let FRIQ derive them from data"
+                    f"observation dimensions {unbounded} have no finite bounds to spread cores over: pass state_cores "
+                    "explicitly (one sequence per dimension), or let FRIQ derive them from data"
                 )
             return tuple(
                 check_cores(np.linspace(low[n], high[n], counts[n]), f"observation dimension {n}")

@@ -1,0 +1,158 @@
+"""
+The FRIQ paper's experiment on its cart-pole (spec section 7), with its 2268-rule base and parameters.
+
+Variant (a): x quantised to two s1 states {-1, 1}; variant (b): three s1 states {-1, 0, 1} with the same 2268
+rules, so that every observation with s1 = 0 is answered by interpolation between the s1 = -1 and s1 = +1 rules.
+Both with FIVE (FiveRuleBase) and with the paper's baseline, FQ-learning with a 0-order Takagi-Sugeno model
+(TakagiSugenoRuleBase). Paper learning parameters: alpha 0.3, gamma 1; exploration either off (the reference
+framework's default: deterministic runs) or epsilon 0.001 decaying by 0.99 per episode (several seeds).
+Framework initial state (1, 0, 0, 0) and quantisation.
+
+Per episode: steps survived and cumulative reward (CSV), two figures (steps, reward; all runs on each), and per
+run the first episode that reaches 1000 steps and the share of 1000-step episodes after it.
+
+    python benchmarks/paper_cartpole.py                  # 150 episodes, exploration off + 2 seeds with epsilon
+    python benchmarks/paper_cartpole.py --episodes 40 --seeds 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import ConstantSchedule
+
+from sb3_friq import FRIQ
+from sb3_friq.envs import PAPER_CARTPOLE_ID
+from sb3_friq.paper import PAPER_EPSILON, PAPER_EPSILON_DECAY, PAPER_LEARNING, paper_policy_kwargs
+
+VARIANTS = {"a": "two_s1", "b": "three_s1"}
+SUCCESS = 1000
+INITIAL_STATE = "martin"
+
+
+class EpisodeSchedule(BaseCallback):
+    """Stops after a number of episodes; optionally decays epsilon per episode as the paper does."""
+
+    def __init__(self, episodes: int, epsilon: float) -> None:
+        super().__init__()
+        self.episodes, self.epsilon, self.done = episodes, epsilon, 0
+
+    def _on_training_start(self) -> None:
+        self.model.exploration_schedule = ConstantSchedule(self.epsilon)  # type: ignore[attr-defined]
+
+    def _on_step(self) -> bool:
+        if self.locals["dones"][0]:
+            self.done += 1
+            # Runs before FRIQ._on_step reads the schedule for the next action.
+            self.model.exploration_schedule = ConstantSchedule(self.epsilon * PAPER_EPSILON_DECAY**self.done)  # type: ignore[attr-defined]
+        return self.done < self.episodes
+
+
+def run(policy: str, variant: str, epsilon: float, seed: int, episodes: int) -> dict[str, Any]:
+    env = gym.make(PAPER_CARTPOLE_ID, initial_state=INITIAL_STATE, quantize=VARIANTS[variant])
+    model = FRIQ(policy, env, **PAPER_LEARNING, policy_kwargs=paper_policy_kwargs(), seed=seed)
+    start = time.perf_counter()
+    model.learn(episodes * SUCCESS, callback=EpisodeSchedule(episodes, epsilon))
+    wall = time.perf_counter() - start
+    monitor = model.get_env().envs[0]  # type: ignore[union-attr]
+    steps = monitor.get_episode_lengths()[:episodes]
+    rewards = monitor.get_episode_rewards()[:episodes]
+    successes = [i for i, n in enumerate(steps) if n >= SUCCESS]
+    first = successes[0] + 1 if successes else None
+    after = steps[successes[0] :] if successes else []
+    return dict(
+        policy="FIVE" if policy == "FiveRuleBase" else "Takagi-Sugeno",
+        variant=variant,
+        epsilon=epsilon,
+        seed=seed,
+        steps=steps,
+        rewards=rewards,
+        first_success=first,
+        success_share_after=float(np.mean([n >= SUCCESS for n in after])) if after else 0.0,
+        mean_steps_first_20=float(np.mean(steps[:20])),
+        total_steps=int(sum(steps)),
+        wall=wall,
+        rules_touched=int((model.policy.rule_q != 0).sum()),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=150)
+    parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1], help="seeds of the runs with epsilon > 0")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    plan = [(policy, variant, 0.0, 0) for policy in ("FiveRuleBase", "TakagiSugenoRuleBase") for variant in "ab"]
+    plan += [("FiveRuleBase", variant, PAPER_EPSILON, seed) for seed in args.seeds for variant in "ab"]
+    results = []
+    for policy, variant, epsilon, seed in plan:
+        result = run(policy, variant, epsilon, seed, args.episodes)
+        results.append(result)
+        print(
+            f"{result['policy']:13s} ({variant}) eps {epsilon:<5} seed {seed}: first 1000-step episode "
+            f"{result['first_success']}, 1000-step share after it {result['success_share_after']:.2f}, "
+            f"mean steps of episodes 1-20 {result['mean_steps_first_20']:.0f}, {result['total_steps']} steps in "
+            f"{result['wall']:.0f} s",
+            flush=True,
+        )
+
+    with open(args.out / "paper_cartpole.csv", "w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["policy", "variant", "epsilon", "seed", "episode", "steps", "reward"])
+        for r in results:
+            for episode, (steps, reward) in enumerate(zip(r["steps"], r["rewards"]), start=1):
+                writer.writerow([r["policy"], r["variant"], r["epsilon"], r["seed"], episode, steps, f"{reward:.3f}"])
+
+    lines = [
+        "| model | variant | exploration | seed | first 1000-step episode | share of 1000-step episodes from then on "
+        "| mean steps, episodes 1-20 | steps in all | wall s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        exploration = "off" if r["epsilon"] == 0 else f"eps {r['epsilon']} x 0.99/episode"
+        lines.append(
+            f"| {r['policy']} | ({r['variant']}) {VARIANTS[r['variant']]} | {exploration} | {r['seed']} "
+            f"| {r['first_success'] or 'not reached'} | {r['success_share_after']:.2f} | {r['mean_steps_first_20']:.0f} "
+            f"| {r['total_steps']} | {r['wall']:.0f} |"
+        )
+    table = "\n".join(lines)
+    print("\n" + table)
+    (args.out / "paper_cartpole.md").write_text(table + "\n")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures = (("steps", "steps survived", "paper_steps.png"), ("rewards", "cumulative reward", "paper_rewards.png"))
+    for key, ylabel, name in figures:
+        fig, ax = plt.subplots(figsize=(9, 4.8))
+        for r in results:
+            style = "-" if r["variant"] == "a" else "--"
+            label = f"{r['policy']} ({r['variant']}) " + ("eps off" if r["epsilon"] == 0 else f"eps seed {r['seed']}")
+            ax.plot(np.arange(1, len(r[key]) + 1), r[key], style, lw=1.2, label=label)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel)
+        if key == "rewards":
+            ax.set_yscale("symlog", linthresh=1e3)
+        ax.set_title(f"Paper cart-pole, 2268 rules: (a) two s1 states, (b) three s1 states; {ylabel} per episode")
+        ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        fig.savefig(args.out / name, dpi=110)
+        plt.close(fig)
+    print(f"wrote {args.out}/paper_cartpole.csv, paper_cartpole.md, paper_steps.png, paper_rewards.png")
+
+
+if __name__ == "__main__":
+    main()
