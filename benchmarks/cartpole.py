@@ -1,5 +1,6 @@
 """
-FRIQ (package defaults) against SB3 DQN (RL Zoo's tuned CartPole-v1 settings) on CartPole-v1, in one run.
+FRIQ (its documented CartPole-v1 settings, sb3_friq.presets) against SB3 DQN (RL Zoo's tuned CartPole-v1
+settings) on CartPole-v1, in one run.
 
 Same protocol for both: 50,000 steps, an evaluation every 5,000 steps (10 deterministic episodes), then a
 final evaluation over 20 deterministic episodes on a separately seeded env. Wall time counts learn() only
@@ -29,6 +30,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_friq import FRIQ
+from sb3_friq.presets import preset
 
 ENV_ID = "CartPole-v1"
 THRESHOLD = 475.0
@@ -66,7 +68,7 @@ def run(algo: str, seed: int, steps: int, eval_freq: int, log_dir: Path) -> dict
     env = make_vec_env(ENV_ID, n_envs=1, seed=seed)
     eval_env = make_vec_env(ENV_ID, n_envs=1, seed=10_000 + seed)
     if algo == "FRIQ":
-        model = FRIQ("FiveRuleBase", env, seed=seed)
+        model = FRIQ("FiveRuleBase", env, seed=seed, **preset(ENV_ID))
     else:
         model = DQN("MlpPolicy", env, seed=seed, **DQN_ZOO)
     callback = TimedEvalCallback(
@@ -180,7 +182,7 @@ def main() -> None:
     ax.axhline(THRESHOLD, color="grey", ls="--", lw=1)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation reward (10 greedy episodes)")
-    ax.set_title("CartPole-v1: FRIQ defaults vs DQN (RL Zoo settings), min-max band over seeds")
+    ax.set_title("CartPole-v1: FRIQ (preset) vs DQN (RL Zoo settings), min-max band over seeds")
     ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(args.out / "cartpole_curves.png", dpi=110)

@@ -416,6 +416,8 @@ class FRIQ(OffPolicyAlgorithm):
         :param exclude: attributes not to save, in addition to the default ones
         :param include: attributes to save even if excluded by default
         """
+        # The exploration and replay-sampling random stream, so that load() resumes it exactly.
+        self._saved_rng_state = np.random.get_state()
         atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
 
     @classmethod
@@ -434,6 +436,10 @@ class FRIQ(OffPolicyAlgorithm):
         Raises ``FileNotFoundError`` or ``ValueError`` naming the problem; SB3's own check of the env's spaces
         follows.
 
+        Resuming is exact: the random stream of exploration (and replay sampling) continues where it was at
+        ``save()``; with the same env and ``force_reset=False``, training N steps, saving, loading and training M
+        more (``reset_num_timesteps=False``) gives the same rule base as N + M steps in one go.
+
         :param path: the model file
         :param env: environment to attach (its spaces must match the saved ones)
         :param device: torch device (default CPU, like the constructor)
@@ -444,7 +450,12 @@ class FRIQ(OffPolicyAlgorithm):
         """
         if not isinstance(path, io.BufferedIOBase):
             path = check_model_file(path)
-        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
+        rng_state = getattr(model, "_saved_rng_state", None)
+        if rng_state is not None:
+            np.random.set_state(rng_state)
+        return model
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "exploration_schedule", "_greedy_cache"]

@@ -1,5 +1,5 @@
 """
-`make train`: FRIQ on CartPole-v1 with the package defaults.
+`make train`: FRIQ on CartPole-v1 with the package's documented CartPole-v1 settings (sb3_friq.presets).
 
 Writes TensorBoard logs under runs/, the model to friq_cartpole.zip, evaluation results under
 runs/eval/, and a learning-curve picture to friq_cartpole_curve.png; prints the final evaluation.
@@ -19,6 +19,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import load_results
 
 from sb3_friq import FRIQ
+from sb3_friq.presets import preset
 
 
 def main() -> None:
@@ -38,7 +39,7 @@ def main() -> None:
         eval_env, n_eval_episodes=10, eval_freq=5_000, log_path=str(runs / "eval"), deterministic=True, verbose=0
     )
 
-    model = FRIQ("FiveRuleBase", env, tensorboard_log=str(runs), seed=args.seed, verbose=1)
+    model = FRIQ("FiveRuleBase", env, tensorboard_log=str(runs), seed=args.seed, verbose=1, **preset("CartPole-v1"))
     print(f"FRIQ on CartPole-v1: {model.policy.n_rules} rules, training {args.steps} steps")
     start = time.perf_counter()
     model.learn(args.steps, callback=eval_callback, progress_bar=True)

@@ -91,3 +91,18 @@ def test_predict_exploration():
     assert len(set(greedy.tolist())) == 1
     single, _ = model.predict(obs[0], deterministic=True)
     assert np.ndim(single) == 0 and single == greedy[0]
+
+
+def test_cartpole_preset_builds_the_documented_rule_base():
+    from sb3_friq.presets import preset
+
+    kwargs = preset("CartPole-v1")
+    model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **kwargs)
+    assert model.policy.n_rules == 5**4 * 2
+    assert model.gamma == 0.95 and np.all(model.policy.rule_q.numpy() == 20.0)
+    # alpha decays linearly from 0.3 at the start to 0 at the end of training.
+    assert model.lr_schedule(1.0) == pytest.approx(0.3) and model.lr_schedule(0.0) == pytest.approx(0.0)
+    kwargs["policy_kwargs"]["q_init"] = -1.0
+    assert preset("CartPole-v1")["policy_kwargs"]["q_init"] == 20.0  # a fresh copy each time
+    with pytest.raises(ValueError, match="no FRIQ preset"):
+        preset("Pong-v5")

@@ -1,0 +1,46 @@
+"""
+Documented FRIQ settings per environment (like the RL Zoo's hyperparameter files): ``FRIQ("FiveRuleBase", env_id,
+**preset(env_id))``. Each entry says why its values were chosen; ``benchmarks/`` measures them.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+from stable_baselines3.common.utils import LinearSchedule
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # 5 cores per state variable at physically meaningful points (the failure limits x = +-2.4 and
+    # theta = +-0.21 rad are the outer cores): 5^4 * 2 = 1250 rules that read as "if theta is slightly
+    # positive and theta_dot is ...". The action antecedent gets a factor of 100, so that the two discrete
+    # actions never interpolate into each other. gamma 0.95 keeps Q-values of "safe" states apart from
+    # "doomed" ones; q_init = 1 / (1 - gamma) is optimistic (systematic exploration); alpha decays linearly
+    # from 0.3 to 0 over training so that the greedy policy settles.
+    "CartPole-v1": dict(
+        learning_rate=LinearSchedule(0.3, 0.0, 1.0),
+        gamma=0.95,
+        policy_kwargs=dict(
+            state_cores=[
+                [-2.4, -0.8, 0.0, 0.8, 2.4],
+                [-2.0, -0.5, 0.0, 0.5, 2.0],
+                [-0.21, -0.07, 0.0, 0.07, 0.21],
+                [-2.0, -0.5, 0.0, 0.5, 2.0],
+            ],
+            scaling=["ruspini", "ruspini", "ruspini", "ruspini", 100.0],
+            q_init=20.0,
+        ),
+    ),
+}
+
+
+def preset(env_id: str) -> dict[str, Any]:
+    """
+    A fresh copy of the documented FRIQ keyword arguments for ``env_id``.
+
+    :param env_id: a Gymnasium id listed in ``PRESETS``
+    :return: keyword arguments for :class:`~sb3_friq.FRIQ`
+    """
+    if env_id not in PRESETS:
+        raise ValueError(f"no FRIQ preset for {env_id!r}; presets exist for {sorted(PRESETS)}")
+    return copy.deepcopy(PRESETS[env_id])
