@@ -202,18 +202,33 @@ def shepard_weights(squared_distance: th.Tensor, lam: float, hit_tolerance: floa
     :param hit_tolerance: see :func:`exact_hits`
     :return: ``[..., R]`` non-negative weights summing to 1 along the last dimension
     """
+    return shepard_weights_and_hits(squared_distance, lam, hit_tolerance)[0]
+
+
+def shepard_weights_and_hits(
+    squared_distance: th.Tensor, lam: float, hit_tolerance: float | th.Tensor = HIT_TOLERANCE
+) -> tuple[th.Tensor, th.Tensor]:
+    """
+    :func:`shepard_weights` and, per point, whether it hit a rule exactly (spec section 4).
+
+    Points with a hit take the cheap path (no logarithms); only the others go through the softmax.
+
+    :return: ``[..., R]`` weights and boolean ``[...]`` exact-hit flags
+    """
     hits = exact_hits(squared_distance, hit_tolerance)
-    any_hit = hits.any(dim=-1, keepdim=True)
-    if bool(any_hit.all()):
-        # Every point hits a rule (observations on the cores of a grid): the hit rules' mean, no logarithms.
+    hit_points = hits.any(dim=-1)
+    if bool(hit_points.all()):
+        # Every point hits a rule (observations on the cores of a grid): the hit rules' mean.
         hit_weights = hits.to(squared_distance.dtype)
-        return hit_weights / hit_weights.sum(dim=-1, keepdim=True)
-    # The log of a hit's distance is never used (replaced below); the floor keeps log(0) out.
-    floor = th.finfo(squared_distance.dtype).tiny
-    logits = (-0.5 * lam) * squared_distance.clamp_min(floor).log()
-    neg_inf = th.tensor(float("-inf"), dtype=logits.dtype, device=logits.device)
-    logits = th.where(any_hit, th.where(hits, th.zeros_like(logits), neg_inf), logits)
-    return th.softmax(logits, dim=-1)
+        return hit_weights / hit_weights.sum(dim=-1, keepdim=True), hit_points
+    if not bool(hit_points.any()):
+        return th.softmax((-0.5 * lam) * squared_distance.log(), dim=-1), hit_points
+    # Some points hit, some do not: each kind on its own path.
+    weights = hits.to(squared_distance.dtype)
+    weights = weights / weights.sum(dim=-1, keepdim=True).clamp_min(1.0)
+    missed = ~hit_points
+    weights[missed] = th.softmax((-0.5 * lam) * squared_distance[missed].log(), dim=-1)
+    return weights, hit_points
 
 
 def interpolate(weights: th.Tensor, q: th.Tensor) -> th.Tensor:

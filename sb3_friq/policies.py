@@ -435,9 +435,7 @@ class FiveRuleBase(BasePolicy):
         else:
             action_diff = action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
             squared_distance = state_part + action_diff * action_diff
-        weights = five.shepard_weights(squared_distance, self.lam, self.hit_tolerance)
-        hits = five.exact_hits(squared_distance, self.hit_tolerance).any(dim=-1)
-        return weights, hits
+        return five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
 
     def _weights_rescaled(
         self, state_coordinates: th.Tensor, action_coordinates: th.Tensor, per_row: bool
@@ -453,8 +451,7 @@ class FiveRuleBase(BasePolicy):
             )
         squared_distance, scale = five.rescaled_squared_distance(points, self.rule_coordinates)
         tolerance = self.hit_tolerance / scale
-        weights = five.shepard_weights(squared_distance, self.lam, tolerance)
-        hits = five.exact_hits(squared_distance, tolerance).any(dim=-1)
+        weights, hits = five.shepard_weights_and_hits(squared_distance, self.lam, tolerance)
         if not per_row:
             weights, hits = weights.reshape(batch, -1, self.n_rules), hits.reshape(batch, -1)
         return weights, hits
