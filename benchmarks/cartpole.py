@@ -2,8 +2,9 @@
 FRIQ (its documented CartPole-v1 settings, sb3_friq.presets) against SB3 DQN (RL Zoo's tuned CartPole-v1
 settings) on CartPole-v1, in one run.
 
-Same protocol for both: 50,000 steps, an evaluation every 5,000 steps (10 deterministic episodes), then a
-final evaluation over 20 deterministic episodes on a separately seeded env. Wall time counts learn() only
+Same protocol for both: 50,000 steps, an evaluation every 5,000 steps (20 deterministic episodes, EvalCallback),
+then a final evaluation over 20 deterministic episodes on a separately seeded env. "Reaches 475" means an
+evaluation during training with a mean of at least 475. Wall time counts learn() only
 (time spent in evaluations is subtracted). Also measures the SB3 collection-loop floor (DQN, random actions,
 no training) so that speeds can be read as ratios on a shared, noisy machine.
 
@@ -17,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 from datetime import date
 from pathlib import Path
@@ -72,7 +74,7 @@ def run(algo: str, seed: int, steps: int, eval_freq: int, log_dir: Path) -> dict
     else:
         model = DQN("MlpPolicy", env, seed=seed, **DQN_ZOO)
     callback = TimedEvalCallback(
-        eval_env, n_eval_episodes=10, eval_freq=eval_freq, log_path=str(log_dir / f"{algo}_{seed}"), deterministic=True
+        eval_env, n_eval_episodes=20, eval_freq=eval_freq, log_path=str(log_dir / f"{algo}_{seed}"), deterministic=True
     )
     start = time.perf_counter()
     model.learn(steps, callback=callback)
@@ -115,6 +117,7 @@ def machine() -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=50_000)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 10,000 steps")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
@@ -128,7 +131,7 @@ def main() -> None:
     floor = loop_floor(min(args.steps, 20_000))
     print(f"SB3 loop floor: {floor:.0f} steps/s")
     results = []
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         for algo in ("FRIQ", "DQN"):
             result = run(algo, seed, args.steps, eval_freq, args.out / "eval")
             results.append(result)
@@ -140,13 +143,13 @@ def main() -> None:
             )
 
     lines = [
-        f"Command: `python benchmarks/cartpole.py{' --quick' if args.quick else ''}`; {date.today().isoformat()}; "
+        f"Command: `python {' '.join(sys.argv)}`; {date.today().isoformat()}; "
         f"{machine()}.",
         f"{args.steps} steps, {args.seeds} seeds; final evaluation: 20 deterministic episodes; "
         f"SB3 loop floor {floor:.0f} steps/s.",
         "",
-        "| algorithm | seeds with final >= 475 | final mean +- std over seeds | seeds reaching 475 at an evaluation |"
-        " median first step at 475 | wall s (median) | steps/s (median) | speed / DQN | speed / loop floor |",
+        "| algorithm | seeds reaching 475 at an evaluation | median first step at 475 | seeds with final >= 475 |"
+        " final mean +- std over seeds | wall s (median) | steps/s (median) | speed / DQN | speed / loop floor |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     speed = {a: float(np.median([r["steps_per_s"] for r in results if r["algo"] == a])) for a in ("FRIQ", "DQN")}
@@ -155,8 +158,8 @@ def main() -> None:
         finals = np.array([r["final_mean"] for r in rows])
         reaches = [r["first_reach"] for r in rows if r["first_reach"] is not None]
         lines.append(
-            f"| {algo} | {int((finals >= THRESHOLD).sum())}/{len(rows)} | {finals.mean():.1f} +- {finals.std():.1f} "
-            f"| {len(reaches)}/{len(rows)} | {int(np.median(reaches)) if reaches else '-'} "
+            f"| {algo} | {len(reaches)}/{len(rows)} | {int(np.median(reaches)) if reaches else '-'} "
+            f"| {int((finals >= THRESHOLD).sum())}/{len(rows)} | {finals.mean():.1f} +- {finals.std():.1f} "
             f"| {np.median([r['wall'] for r in rows]):.1f} | {speed[algo]:.0f} | {speed[algo] / speed['DQN']:.2f} "
             f"| {speed[algo] / floor:.3f} |"
         )
@@ -181,7 +184,7 @@ def main() -> None:
         ax.fill_between(rows[0]["timesteps"], curves.min(axis=0), curves.max(axis=0), color=color, alpha=0.2)
     ax.axhline(THRESHOLD, color="grey", ls="--", lw=1)
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("evaluation reward (10 greedy episodes)")
+    ax.set_ylabel("evaluation reward (20 greedy episodes)")
     ax.set_title("CartPole-v1: FRIQ (preset) vs DQN (RL Zoo settings), min-max band over seeds")
     ax.legend(loc="lower right")
     fig.tight_layout()

@@ -11,21 +11,22 @@ from typing import Any
 from stable_baselines3.common.utils import LinearSchedule
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # 5 cores per state variable at physically meaningful points (the failure limits x = +-2.4 and
-    # theta = +-0.21 rad are the outer cores): 5^4 * 2 = 1250 rules that read as "if theta is slightly
-    # positive and theta_dot is ...". The action antecedent gets a factor of 100, so that the two discrete
-    # actions never interpolate into each other. gamma 0.95 keeps Q-values of "safe" states apart from
-    # "doomed" ones; q_init = 1 / (1 - gamma) is optimistic (systematic exploration); alpha decays linearly
-    # from 0.3 to 0 over training so that the greedy policy settles.
+    # Cores at physically meaningful points, the failure limits x = +-2.4 and theta = +-0.21 rad being the
+    # outer ones; 7 cores for the pole (theta, theta_dot), 5 for the cart: 5 * 5 * 7 * 7 * 2 = 2450 rules that
+    # read as "if theta is slightly positive and theta_dot is ...". The action antecedent gets a factor of 100
+    # so that the two discrete actions never interpolate into each other. gamma 0.95 keeps the Q-values of
+    # "safe" states apart from "doomed" ones; q_init = 1 / (1 - gamma) is optimistic (systematic exploration);
+    # alpha decays linearly from 0.5 to 0 over training so that the greedy policy settles.
+    # Chosen among the settings tried in the notes of benchmarks/RESULTS.md.
     "CartPole-v1": dict(
-        learning_rate=LinearSchedule(0.3, 0.0, 1.0),
+        learning_rate=LinearSchedule(0.5, 0.0, 1.0),
         gamma=0.95,
         policy_kwargs=dict(
             state_cores=[
                 [-2.4, -0.8, 0.0, 0.8, 2.4],
                 [-2.0, -0.5, 0.0, 0.5, 2.0],
-                [-0.21, -0.07, 0.0, 0.07, 0.21],
-                [-2.0, -0.5, 0.0, 0.5, 2.0],
+                [-0.21, -0.1, -0.04, 0.0, 0.04, 0.1, 0.21],
+                [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0],
             ],
             scaling=["ruspini", "ruspini", "ruspini", "ruspini", 100.0],
             q_init=20.0,
