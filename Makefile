@@ -24,8 +24,11 @@ lint: $(STAMP)
 	$(PY) -m ruff check sb3_friq tests benchmarks scripts
 	$(PY) -m ruff format --check sb3_friq tests benchmarks scripts
 
+# Benchmarks print tables and write figures under benchmarks/results/ (about 45 minutes on 2 cores).
 bench: $(STAMP)
 	$(PY) benchmarks/cartpole.py
+	$(PY) benchmarks/paper_cartpole.py
+	$(PY) benchmarks/paper_tables.py
 
 clean:
 	rm -rf runs logs friq_cartpole.zip friq_cartpole_curve.png .pytest_cache

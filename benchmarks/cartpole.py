@@ -143,8 +143,7 @@ def main() -> None:
             )
 
     lines = [
-        f"Command: `python {' '.join(sys.argv)}`; {date.today().isoformat()}; "
-        f"{machine()}.",
+        f"Command: `python {' '.join(sys.argv)}`; {date.today().isoformat()}; {machine()}.",
         f"{args.steps} steps, {args.seeds} seeds; final evaluation: 20 deterministic episodes; "
         f"SB3 loop floor {floor:.0f} steps/s.",
         "",

@@ -11,7 +11,7 @@ Framework initial state (1, 0, 0, 0) and quantisation.
 Per episode: steps survived and cumulative reward (CSV), two figures (steps, reward; all runs on each), and per
 run the first episode that reaches 1000 steps and the share of 1000-step episodes after it.
 
-    python benchmarks/paper_cartpole.py                  # 150 episodes, exploration off + 2 seeds with epsilon
+    python benchmarks/paper_cartpole.py                  # 600 episodes, exploration off + 2 seeds with epsilon (~25 min)
     python benchmarks/paper_cartpole.py --episodes 40 --seeds 0
 """
 
@@ -86,7 +86,7 @@ def run(policy: str, variant: str, epsilon: float, seed: int, episodes: int) -> 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=150)
+    parser.add_argument("--episodes", type=int, default=600)
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1], help="seeds of the runs with epsilon > 0")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     args = parser.parse_args()

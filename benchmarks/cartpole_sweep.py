@@ -1,0 +1,93 @@
+"""
+The settings tried on CartPole-v1 before the preset was chosen (sb3_friq.presets), one run per (setting, seed).
+
+Each run: FRIQ for 50,000 steps, an evaluation every 5,000 steps (10 deterministic episodes, eval env seeded
+1000 + seed), then a final evaluation over 20 deterministic episodes. Prints one JSON line per run.
+
+    python benchmarks/cartpole_sweep.py --settings preset --seeds 0 1 2 3 4 5 6 7
+    python benchmarks/cartpole_sweep.py --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.utils import LinearSchedule
+
+from sb3_friq import FRIQ
+from sb3_friq.presets import preset
+
+ACTION_FACTOR = ["ruspini"] * 4 + [100.0]
+CORES_5 = [[-2.4, -0.8, 0, 0.8, 2.4], [-2, -0.5, 0, 0.5, 2], [-0.21, -0.07, 0, 0.07, 0.21], [-2, -0.5, 0, 0.5, 2]]
+CORES_5577 = [
+    [-2.4, -0.8, 0, 0.8, 2.4],
+    [-2, -0.5, 0, 0.5, 2],
+    [-0.21, -0.1, -0.04, 0, 0.04, 0.1, 0.21],
+    [-2, -1, -0.3, 0, 0.3, 1, 2],
+]
+
+
+def decay(start: float) -> LinearSchedule:
+    return LinearSchedule(start, 0.0, 1.0)
+
+
+SETTINGS: dict[str, dict[str, Any]] = {
+    "defaults": {},
+    "defaults+optimistic": dict(policy_kwargs=dict(q_init=100.0)),
+    "data-cores+action100+optimistic": dict(policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=100.0)),
+    "cores5+gamma0.99+decay0.3": dict(
+        learning_rate=decay(0.3), policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=100.0, state_cores=CORES_5)
+    ),
+    "cores5+gamma0.95+decay0.3": dict(
+        learning_rate=decay(0.3), gamma=0.95, policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=20.0, state_cores=CORES_5)
+    ),
+    "cores5+gamma0.95+decay0.5": dict(
+        learning_rate=decay(0.5), gamma=0.95, policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=20.0, state_cores=CORES_5)
+    ),
+    "cores5577+gamma0.95+decay0.3": dict(
+        learning_rate=decay(0.3), gamma=0.95, policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=20.0, state_cores=CORES_5577)
+    ),
+    "preset": preset("CartPole-v1"),  # cores 5577, gamma 0.95, alpha 0.5 -> 0
+}
+
+
+def run(name: str, seed: int, steps: int) -> dict[str, Any]:
+    kwargs = dict(SETTINGS[name])
+    model = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, **kwargs)
+    eval_env = make_vec_env("CartPole-v1", n_envs=1, seed=1000 + seed)
+    callback = EvalCallback(eval_env, n_eval_episodes=10, eval_freq=5000, verbose=0, log_path=tempfile.mkdtemp())
+    start = time.perf_counter()
+    model.learn(steps, callback=callback)
+    wall = time.perf_counter() - start
+    final, _ = evaluate_policy(model, eval_env, n_eval_episodes=20)
+    curve = [round(float(r)) for r in np.mean(callback.evaluations_results, axis=1)]
+    return dict(setting=name, seed=seed, evals=curve, final20=float(final), wall=round(wall))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--settings", nargs="*", default=list(SETTINGS))
+    parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1])
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--list", action="store_true")
+    args = parser.parse_args()
+    if args.list:
+        print("\n".join(SETTINGS))
+        return
+    th.set_num_threads(1)
+    for name in args.settings:
+        for seed in args.seeds:
+            print(json.dumps(run(name, seed, args.steps)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
