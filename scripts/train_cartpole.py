@@ -16,7 +16,6 @@ import torch as th
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import load_results
 
 from sb3_friq import FRIQ
 from sb3_friq.presets import preset
@@ -57,10 +56,11 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    episodes = load_results(str(monitor_dir))
+    monitor = env.envs[0]  # the Monitor wrapper make_vec_env put around the env
+    lengths, rewards = np.array(monitor.get_episode_lengths()), np.array(monitor.get_episode_rewards())
     evaluations = np.load(runs / "eval" / "evaluations.npz")
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(np.cumsum(episodes["l"]), episodes["r"], ".", ms=2, alpha=0.4, label="training episodes (epsilon-greedy)")
+    ax.plot(np.cumsum(lengths), rewards, ".", ms=2, alpha=0.4, label="training episodes (epsilon-greedy)")
     eval_mean = evaluations["results"].mean(axis=1)
     ax.plot(evaluations["timesteps"], eval_mean, "o-", label="evaluation (greedy, 10 episodes)")
     ax.axhline(475, color="grey", ls="--", lw=1, label="solved (475)")
