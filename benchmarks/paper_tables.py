@@ -17,7 +17,7 @@ import torch as th
 
 from sb3_friq import FRIQ
 from sb3_friq.envs import PAPER_CARTPOLE_ID
-from sb3_friq.paper import PAPER_LABELS, label_state, paper_policy_kwargs
+from sb3_friq.paper import PAPER_LABELS, label_state, paper_agent_kwargs
 
 TABLE_ONE_RULES = (1, 2, 3, 11, 21, 22, 106, 107, 1134, 1135, 2267, 2268)
 
@@ -41,16 +41,7 @@ def main() -> None:
     th.set_num_threads(1)
 
     env = gym.make(PAPER_CARTPOLE_ID, initial_state="framework", quantize="three_s1")
-    model = FRIQ(
-        "FiveRuleBase",
-        env,
-        learning_rate=0.3,
-        gamma=1.0,
-        exploration_initial_eps=0.0,
-        exploration_final_eps=0.0,
-        policy_kwargs=paper_policy_kwargs(),
-        seed=args.seed,
-    )
+    model = FRIQ("FiveRuleBase", env, seed=args.seed, **paper_agent_kwargs())
     if args.train:
         model.learn(args.train)
     policy = model.policy

@@ -53,6 +53,22 @@ def paper_policy_kwargs(**overrides: Any) -> dict[str, Any]:
     return kwargs
 
 
+def paper_agent_kwargs(**policy_overrides: Any) -> dict[str, Any]:
+    """
+    Keyword arguments of :class:`~sb3_friq.FRIQ` for the paper's agent: alpha 0.3, gamma 1, the 2268-rule base,
+    and exploration off (the reference framework's default, which makes runs deterministic).
+
+    :param policy_overrides: entries of ``policy_kwargs`` to change
+    :return: the keyword arguments
+    """
+    return dict(
+        **PAPER_LEARNING,
+        exploration_initial_eps=0.0,
+        exploration_final_eps=0.0,
+        policy_kwargs=paper_policy_kwargs(**policy_overrides),
+    )
+
+
 def paper_rule_count() -> int:
     """2268: the size of the paper's full grid."""
     return math.prod(len(cores) for cores in PAPER_STATE_CORES) * len(PAPER_ACTION_CORES)

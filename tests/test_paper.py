@@ -11,7 +11,14 @@ from stable_baselines3.common.env_checker import check_env
 
 from sb3_friq import FRIQ, TakagiSugenoRuleBase
 from sb3_friq.envs import PAPER_CARTPOLE_ID, CartPolePaperEnv, quantize
-from sb3_friq.paper import PAPER_ACTION_CORES, PAPER_STATE_CORES, label_state, paper_policy_kwargs, paper_rule_count
+from sb3_friq.paper import (
+    PAPER_ACTION_CORES,
+    PAPER_STATE_CORES,
+    label_state,
+    paper_agent_kwargs,
+    paper_policy_kwargs,
+    paper_rule_count,
+)
 
 
 def hand_step(state, action):
@@ -126,16 +133,7 @@ def test_variant_a_without_exploration_is_discrete_q_learning():
     episodes = 12
     expected = tabular_run(episodes, alpha=0.3, gamma=1.0)
     env = gym.make(PAPER_CARTPOLE_ID, initial_state="martin", quantize="two_s1")
-    model = FRIQ(
-        "FiveRuleBase",
-        env,
-        learning_rate=0.3,
-        gamma=1.0,
-        exploration_initial_eps=0.0,
-        exploration_final_eps=0.0,
-        policy_kwargs=paper_policy_kwargs(),
-        seed=0,
-    )
+    model = FRIQ("FiveRuleBase", env, seed=0, **paper_agent_kwargs())
     model.learn(sum(steps for steps, _ in expected))
     monitor = model.get_env().envs[0]
     lengths, rewards = monitor.get_episode_lengths(), monitor.get_episode_rewards()
@@ -146,16 +144,7 @@ def test_variant_a_without_exploration_is_discrete_q_learning():
 
 def test_variant_b_interpolates_between_s1_rules():
     env = gym.make(PAPER_CARTPOLE_ID, initial_state="martin", quantize="three_s1")
-    model = FRIQ(
-        "FiveRuleBase",
-        env,
-        learning_rate=0.3,
-        gamma=1.0,
-        exploration_initial_eps=0.0,
-        exploration_final_eps=0.0,
-        policy_kwargs=paper_policy_kwargs(),
-        seed=0,
-    )
+    model = FRIQ("FiveRuleBase", env, seed=0, **paper_agent_kwargs())
     first_obs = th.as_tensor(label_state(("Z", "Z", "Z", "P")))  # x = 0: s1 = 0, between the rules' N and P
     weights = model.policy.rule_weights(first_obs.unsqueeze(0), th.tensor([0]))[0]  # greedy first action: AN10
     model.learn(1)
