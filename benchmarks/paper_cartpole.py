@@ -6,13 +6,14 @@ rules, so that every observation with s1 = 0 is answered by interpolation betwee
 Both with FIVE (FiveRuleBase) and with the paper's baseline, FQ-learning with a 0-order Takagi-Sugeno model
 (TakagiSugenoRuleBase). Paper learning parameters: alpha 0.3, gamma 1; exploration either off (the reference
 framework's default: deterministic runs) or epsilon 0.001 decaying by 0.99 per episode (several seeds).
-Framework initial state (1, 0, 0, 0) and quantisation.
+Martín's initial state (0, 0, 0, 0.01) by default (``--initial-state framework`` for (1, 0, 0, 0)), the
+framework's quantisation.
 
 Per episode: steps survived and cumulative reward (CSV), two figures (steps, reward; all runs on each), and per
 run the first episode that reaches 1000 steps and the share of 1000-step episodes after it.
 
     python benchmarks/paper_cartpole.py                  # 600 episodes, exploration off + 2 seeds with epsilon (~25 min)
-    python benchmarks/paper_cartpole.py --episodes 40 --seeds 0
+    python benchmarks/paper_cartpole.py --initial-state framework --seeds   # exploration off only
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from sb3_friq.paper import PAPER_EPSILON, PAPER_EPSILON_DECAY, PAPER_LEARNING, p
 
 VARIANTS = {"a": "two_s1", "b": "three_s1"}
 SUCCESS = 1000
-INITIAL_STATE = "martin"
 
 
 class EpisodeSchedule(BaseCallback):
@@ -56,8 +56,8 @@ class EpisodeSchedule(BaseCallback):
         return self.done < self.episodes
 
 
-def run(policy: str, variant: str, epsilon: float, seed: int, episodes: int) -> dict[str, Any]:
-    env = gym.make(PAPER_CARTPOLE_ID, initial_state=INITIAL_STATE, quantize=VARIANTS[variant])
+def run(policy: str, variant: str, epsilon: float, seed: int, episodes: int, initial_state: str) -> dict[str, Any]:
+    env = gym.make(PAPER_CARTPOLE_ID, initial_state=initial_state, quantize=VARIANTS[variant])
     model = FRIQ(policy, env, **PAPER_LEARNING, policy_kwargs=paper_policy_kwargs(), seed=seed)
     start = time.perf_counter()
     model.learn(episodes * SUCCESS, callback=EpisodeSchedule(episodes, epsilon))
@@ -88,6 +88,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=600)
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1], help="seeds of the runs with epsilon > 0")
+    parser.add_argument(
+        "--initial-state",
+        default="martin",
+        choices=["martin", "framework"],
+        help="Martin's (0, 0, 0, 0.01), where (a) and (b) differ from the first step, or the framework's (1, 0, 0, 0)",
+    )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     args = parser.parse_args()
     th.set_num_threads(1)
@@ -97,7 +103,7 @@ def main() -> None:
     plan += [("FiveRuleBase", variant, PAPER_EPSILON, seed) for seed in args.seeds for variant in "ab"]
     results = []
     for policy, variant, epsilon, seed in plan:
-        result = run(policy, variant, epsilon, seed, args.episodes)
+        result = run(policy, variant, epsilon, seed, args.episodes, args.initial_state)
         results.append(result)
         print(
             f"{result['policy']:13s} ({variant}) eps {epsilon:<5} seed {seed}: first 1000-step episode "
@@ -107,7 +113,8 @@ def main() -> None:
             flush=True,
         )
 
-    with open(args.out / "paper_cartpole.csv", "w", newline="") as file:
+    suffix = "" if args.initial_state == "martin" else f"_{args.initial_state}"
+    with open(args.out / f"paper_cartpole{suffix}.csv", "w", newline="") as file:
         writer = csv.writer(file)
         writer.writerow(["policy", "variant", "epsilon", "seed", "episode", "steps", "reward"])
         for r in results:
@@ -128,14 +135,17 @@ def main() -> None:
         )
     table = "\n".join(lines)
     print("\n" + table)
-    (args.out / "paper_cartpole.md").write_text(table + "\n")
+    (args.out / f"paper_cartpole{suffix}.md").write_text(table + "\n")
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figures = (("steps", "steps survived", "paper_steps.png"), ("rewards", "cumulative reward", "paper_rewards.png"))
+    figures = (
+        ("steps", "steps survived", f"paper_steps{suffix}.png"),
+        ("rewards", "cumulative reward", f"paper_rewards{suffix}.png"),
+    )
     for key, ylabel, name in figures:
         fig, ax = plt.subplots(figsize=(9, 4.8))
         for r in results:
@@ -146,12 +156,12 @@ def main() -> None:
         ax.set_ylabel(ylabel)
         if key == "rewards":
             ax.set_yscale("symlog", linthresh=1e3)
-        ax.set_title(f"Paper cart-pole, 2268 rules: (a) two s1 states, (b) three s1 states; {ylabel} per episode")
+        ax.set_title(f"Paper cart-pole, 2268 rules, {args.initial_state} start: (a) two s1, (b) three s1 states; {ylabel}")
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
         fig.savefig(args.out / name, dpi=110)
         plt.close(fig)
-    print(f"wrote {args.out}/paper_cartpole.csv, paper_cartpole.md, paper_steps.png, paper_rewards.png")
+    print(f"wrote {args.out}/paper_cartpole{suffix}.csv, .md, paper_steps{suffix}.png, paper_rewards{suffix}.png")
 
 
 if __name__ == "__main__":

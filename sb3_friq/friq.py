@@ -234,11 +234,14 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
+        n = len(observation)
+        explore = np.random.rand(n) < epsilon if epsilon > 0 else np.zeros(n, dtype=bool)
+        if explore.all():
+            # No greedy choice needed (e.g. epsilon = 1): skip the inference.
+            return np.random.randint(self.policy.n_actions, size=n)
         greedy = self._greedy_q(observation).argmax(dim=1).cpu().numpy()
-        if epsilon > 0:
-            explore = np.random.rand(len(greedy)) < epsilon
-            if explore.any():
-                greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=len(greedy)), greedy)
+        if explore.any():
+            greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=n), greedy)
         return greedy
 
     def predict(

@@ -63,3 +63,28 @@ class ScriptedEnv(gym.Env):
         self.t += 1
         terminated = self.terminal_at is not None and self.t >= self.terminal_at
         return self.observations[self.t % len(self.observations)].copy(), reward, terminated, False, {}
+
+
+class RandomRewardEnv(gym.Env):
+    """
+    Observations on the cores 0, 1, 2 of a 2-D grid half of the time, anywhere in [-0.5, 2.5]^2 otherwise;
+    rewards uniform in [-reward_scale, reward_scale]; never terminates (wrap it in a TimeLimit).
+    """
+
+    def __init__(self, reward_scale: float = 1e12) -> None:
+        self.reward_scale = reward_scale
+        self.observation_space = spaces.Box(-0.5, 2.5, shape=(2,), dtype=np.float64)
+        self.action_space = spaces.Discrete(2)
+
+    def _observation(self) -> np.ndarray:
+        if self.np_random.random() < 0.5:
+            return self.np_random.integers(0, 3, size=2).astype(np.float64)
+        return self.np_random.uniform(-0.5, 2.5, size=2)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        reward = float(self.np_random.uniform(-self.reward_scale, self.reward_scale))
+        return self._observation(), reward, False, False, {}
