@@ -322,6 +322,8 @@ class FRIQ(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int) -> None:
         self.policy.set_training_mode(True)
         alpha = self.lr_schedule(self._current_progress_remaining)
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"the learning-rate schedule gave alpha = {alpha}, outside [0, 1]: no rule was updated")
         self.logger.record("train/learning_rate", alpha)
         rule_q = self.policy.rule_q
 

@@ -35,6 +35,10 @@ def check_model_file(path: str | pathlib.Path, policy_module: str = "sb3_friq") 
     """
     resolved = resolve_model_path(path)
     if not zipfile.is_zipfile(resolved):
+        with open(resolved, "rb") as file:
+            starts_like_zip = file.read(4) == b"PK\x03\x04"
+        if starts_like_zip:
+            raise ValueError(f"{str(resolved)!r} is truncated or damaged: it starts as a zip archive but has no valid end")
         raise ValueError(f"{str(resolved)!r} is not a model file: it is not a zip archive (SB3 models are zip files)")
     try:
         with zipfile.ZipFile(resolved) as archive:

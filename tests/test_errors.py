@@ -151,8 +151,15 @@ def test_load_truncated(saved, tmp_path):
     _, path = saved
     truncated = tmp_path / "truncated.zip"
     truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    with pytest.raises(ValueError, match=r"not a zip archive|truncated or damaged|damaged"):
+    with pytest.raises(ValueError, match="truncated or damaged"):
         FRIQ.load(truncated)
+    # Cut near the end instead: the zip directory survives but the data does not add up.
+    cut = tmp_path / "cut.zip"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 3] ^= 0xFF  # one damaged byte inside a member
+    cut.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="damaged|unreadable"):
+        FRIQ.load(cut)
 
 
 def test_load_zip_that_is_not_a_model(tmp_path):
@@ -189,3 +196,11 @@ def test_failed_save_keeps_the_earlier_file(saved, monkeypatch):
     assert sorted(p.name for p in path.parent.iterdir()) == ["model.zip"]  # no temporary left behind
     monkeypatch.undo()
     assert FRIQ.load(path).policy.n_rules == model.policy.n_rules
+
+
+def test_learning_rate_schedule_out_of_range_updates_nothing():
+    model = FRIQ("FiveRuleBase", GridWorld(3), learning_rate=lambda progress: 1.5, policy_kwargs=dict(state_cores=3))
+    q_before = model.policy.rule_q.clone()
+    with pytest.raises(ValueError, match=r"alpha = 1.5, outside \[0, 1\]"):
+        model.learn(5)
+    assert th.equal(model.policy.rule_q, q_before)
