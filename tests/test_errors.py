@@ -158,7 +158,7 @@ def test_load_truncated(saved, tmp_path):
     data = bytearray(path.read_bytes())
     data[len(data) // 3] ^= 0xFF  # one damaged byte inside a member
     cut.write_bytes(bytes(data))
-    with pytest.raises(ValueError, match="damaged|unreadable"):
+    with pytest.raises(ValueError, match=r"damaged|unreadable"):
         FRIQ.load(cut)
 
 
