@@ -30,6 +30,9 @@ from sb3_friq.policies import (
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
+#: Transitions whose FIVE weights the online update computes in one batch.
+_ONLINE_CHUNK = 512
+
 
 def _check_fraction(name: str, value: float, low_open: bool = False) -> None:
     if not isinstance(value, int | float) or not math.isfinite(value) or value < 0 or value > 1 or (low_open and value == 0):
@@ -330,27 +333,39 @@ class FRIQ(OffPolicyAlgorithm):
         if not self.replay:
             # The paper's online FRIQ-learning: update (11) on every new transition, one after the other,
             # so that each update sees the consequents left by the previous one (tabular Q-learning on hits).
+            if self._positions_written == self._positions_trained:
+                return  # nothing new since the last update
             obs, actions, next_obs, rewards, terminated = self._new_transitions()
             action_indices = self._buffer_actions_to_indices(actions)
             n = len(rewards)
+            bootstrap = self.gamma * (1.0 - terminated)
+            td_abs = th.empty(n, dtype=th.float64)
+            hit_count, size = 0, 0
+            self._greedy_cache = None
             with th.no_grad():
-                # The weights of (s, A_u) and (s', A_u) do not depend on q: one batched FIVE pass for all (9), (10).
-                weights, hits = self.policy.all_action_weights(th.cat([obs, next_obs]))
-                rows = th.arange(n)
-                update_weights = weights[rows, action_indices]  # dQ~(s, a)/dq_k (10), [n, R]
-                next_weights = weights[n:]  # [n, U, R]
-                bootstrap = self.gamma * (1.0 - terminated)
-                td_abs = th.empty(n, dtype=th.float64)
-                for i in range(n):
-                    target = rewards[i] + bootstrap[i] * (next_weights[i] @ rule_q).max()  # r + gamma max_u Q~(s', A_u)
-                    td_error = target - update_weights[i] @ rule_q  # ... - Q~(s, a)
-                    rule_q.add_(update_weights[i], alpha=float(alpha * td_error))  # (11)
-                    td_abs[i] = td_error.abs()
-                # Q~(s', .) after the updates, for the next greedy choice (saves recomputing (9) there).
-                last = slice(n - self.n_envs, n) if n >= self.n_envs else slice(0, 0)
-                self._greedy_cache = (next_obs[last].numpy(), (next_weights[last] @ rule_q), self._q_version())
+                # Chunks bound the memory of the batched weights when many transitions are pending (warm-up).
+                for start in range(0, n, _ONLINE_CHUNK):
+                    chunk = slice(start, min(start + _ONLINE_CHUNK, n))
+                    size = chunk.stop - chunk.start
+                    # The weights of (s, A_u) and (s', A_u) do not depend on q: one batched FIVE pass (9), (10).
+                    weights, hits = self.policy.all_action_weights(th.cat([obs[chunk], next_obs[chunk]]))
+                    rows = th.arange(size)
+                    update_weights = weights[rows, action_indices[chunk]]  # dQ~(s, a)/dq_k (10), [size, R]
+                    next_weights = weights[size:]  # [size, U, R]
+                    hit_count += int(hits[rows, action_indices[chunk]].sum())
+                    for j in range(size):
+                        i = chunk.start + j
+                        target = rewards[i] + bootstrap[i] * (next_weights[j] @ rule_q).max()  # r + gamma max_u Q~(s', A_u)
+                        td_error = target - update_weights[j] @ rule_q  # ... - Q~(s, a)
+                        rule_q.add_(update_weights[j], alpha=float(alpha * td_error))  # (11)
+                        td_abs[i] = td_error.abs()
+                # Q~(s', .) after the updates for the newest step's envs: the next greedy choice reads it instead of
+                # recomputing (9). Only when that step lies within the last chunk (always, unless n_envs > chunk).
+                if size >= self.n_envs:
+                    last = slice(size - self.n_envs, size)
+                    self._greedy_cache = (next_obs[chunk][last].numpy(), next_weights[last] @ rule_q, self._q_version())
             self._td_abs_sum += float(td_abs.sum())
-            self._hit_count += int(hits[rows, action_indices].sum())
+            self._hit_count += hit_count
             self._stat_count += n
             self._n_updates += n
             return

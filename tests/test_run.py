@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -106,3 +107,13 @@ def test_cartpole_preset_builds_the_documented_rule_base():
     assert preset("CartPole-v1")["policy_kwargs"]["q_init"] == 20.0  # a fresh copy each time
     with pytest.raises(ValueError, match="no FRIQ preset"):
         preset("Pong-v5")
+
+
+def test_warm_up_backlog_is_learnt_in_order_and_train_without_news_is_a_no_op():
+    model = FRIQ("FiveRuleBase", "CartPole-v1", learning_starts=1500, policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(1600)
+    # The 1500 warm-up transitions are learnt too (in chunks), once each.
+    assert model._n_updates == 1600
+    q = model.policy.rule_q.clone()
+    model.train(gradient_steps=1, batch_size=32)
+    assert model._n_updates == 1600 and th.equal(model.policy.rule_q, q)
