@@ -84,6 +84,45 @@ def run(policy: str, variant: str, epsilon: float, seed: int, episodes: int, ini
     )
 
 
+def plot(results: list[dict[str, Any]], out: Path, suffix: str, initial_state: str) -> None:
+    """Two figures (steps, cumulative reward per episode), one panel per variant, a line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures = (("steps", "steps survived", "paper_steps"), ("rewards", "cumulative reward", "paper_rewards"))
+    for key, ylabel, name in figures:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+        for ax, variant in zip(axes, "ab"):
+            for r in (r for r in results if r["variant"] == variant):
+                style = "-" if r["epsilon"] == 0 else ":"
+                label = f"{r['policy']}, " + ("exploration off" if r["epsilon"] == 0 else f"epsilon, seed {r['seed']}")
+                ax.plot(np.arange(1, len(r[key]) + 1), r[key], style, lw=1.0, label=label)
+            ax.set_ylabel(ylabel)
+            if key == "rewards":
+                ax.set_yscale("symlog", linthresh=1e3)
+            ax.set_title(f"({variant}) {'two' if variant == 'a' else 'three'} s1 states")
+            ax.legend(fontsize=7, loc="upper left")
+        axes[-1].set_xlabel("episode")
+        fig.suptitle(f"Paper cart-pole, 2268 rules, {initial_state} initial state: {ylabel} per episode")
+        fig.tight_layout()
+        fig.savefig(out / f"{name}{suffix}.png", dpi=100)
+        plt.close(fig)
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    """The runs of an earlier experiment, from its CSV (for --plot-only)."""
+    runs: dict[tuple, dict[str, Any]] = {}
+    with open(path, newline="") as file:
+        for row in csv.DictReader(file):
+            key = (row["policy"], row["variant"], float(row["epsilon"]), int(row["seed"]))
+            run_ = runs.setdefault(key, dict(policy=key[0], variant=key[1], epsilon=key[2], seed=key[3], steps=[], rewards=[]))
+            run_["steps"].append(int(row["steps"]))
+            run_["rewards"].append(float(row["reward"]))
+    return list(runs.values())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=600)
@@ -95,9 +134,14 @@ def main() -> None:
         help="Martin's (0, 0, 0, 0.01), where (a) and (b) differ from the first step, or the framework's (1, 0, 0, 0)",
     )
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    parser.add_argument("--plot-only", action="store_true", help="redraw the figures from the CSV of an earlier run")
     args = parser.parse_args()
     th.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
+    suffix = "" if args.initial_state == "martin" else f"_{args.initial_state}"
+    if args.plot_only:
+        plot(read_csv(args.out / f"paper_cartpole{suffix}.csv"), args.out, suffix, args.initial_state)
+        return
 
     plan = [(policy, variant, 0.0, 0) for policy in ("FiveRuleBase", "TakagiSugenoRuleBase") for variant in "ab"]
     plan += [("FiveRuleBase", variant, PAPER_EPSILON, seed) for seed in args.seeds for variant in "ab"]
@@ -113,7 +157,6 @@ def main() -> None:
             flush=True,
         )
 
-    suffix = "" if args.initial_state == "martin" else f"_{args.initial_state}"
     with open(args.out / f"paper_cartpole{suffix}.csv", "w", newline="") as file:
         writer = csv.writer(file)
         writer.writerow(["policy", "variant", "epsilon", "seed", "episode", "steps", "reward"])
@@ -137,30 +180,7 @@ def main() -> None:
     print("\n" + table)
     (args.out / f"paper_cartpole{suffix}.md").write_text(table + "\n")
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figures = (
-        ("steps", "steps survived", f"paper_steps{suffix}.png"),
-        ("rewards", "cumulative reward", f"paper_rewards{suffix}.png"),
-    )
-    for key, ylabel, name in figures:
-        fig, ax = plt.subplots(figsize=(9, 4.8))
-        for r in results:
-            style = "-" if r["variant"] == "a" else "--"
-            label = f"{r['policy']} ({r['variant']}) " + ("eps off" if r["epsilon"] == 0 else f"eps seed {r['seed']}")
-            ax.plot(np.arange(1, len(r[key]) + 1), r[key], style, lw=1.2, label=label)
-        ax.set_xlabel("episode")
-        ax.set_ylabel(ylabel)
-        if key == "rewards":
-            ax.set_yscale("symlog", linthresh=1e3)
-        ax.set_title(f"Paper cart-pole, 2268 rules, {args.initial_state} start: (a) two s1, (b) three s1 states; {ylabel}")
-        ax.legend(fontsize=7, ncol=2)
-        fig.tight_layout()
-        fig.savefig(args.out / name, dpi=110)
-        plt.close(fig)
+    plot(results, args.out, suffix, args.initial_state)
     print(f"wrote {args.out}/paper_cartpole{suffix}.csv, .md, paper_steps{suffix}.png, paper_rewards{suffix}.png")
 
 
