@@ -22,9 +22,10 @@ from dataclasses import dataclass, field
 import torch as th
 
 #: Two points are an *exact hit* (spec section 4) when their scaled distance, in vague-environment
-#: units, is at most this. With Ruspini scaling one unit is the spacing of neighbouring cores, so
-#: 1e-9 is far below any meaningful difference yet far above float64 rounding of coordinates
-#: computed from float32 observations that sit on a core.
+#: units, is at most this. With Ruspini scaling one unit is the spacing of neighbouring cores, so 1e-9 is far
+#: below any meaningful difference and far above float64 rounding. It is below float32 resolution, though: a
+#: float32 observation hits a core only if the core is exactly representable in float32 (0, 1, 0.5, 0.25 ...),
+#: which is why the paper's cart-pole has float64 observations. Near misses still get a weight of ~1.
 HIT_TOLERANCE = 1e-9
 
 

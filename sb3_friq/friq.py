@@ -56,7 +56,8 @@ class FRIQ(OffPolicyAlgorithm):
     :param gamma: discount factor in [0, 1]
     :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
     :param gradient_steps: with ``replay=True``, minibatch updates per ``train()`` call (-1: one per
-        collected transition); with ``replay=False`` every new transition is used once whatever this is
+        collected transition); with ``replay=False`` each ``train()`` call uses every new transition once, for
+        any value except 0, which (as in SB3) disables training
     :param replay: ``False`` (the paper): the update (11) on each new transition, in the order they
         happened (envs in index order within a step). ``True``: minibatches sampled from the replay buffer
     :param exploration_fraction: fraction of training over which epsilon decays linearly
@@ -147,12 +148,13 @@ class FRIQ(OffPolicyAlgorithm):
         self.core_quantiles = tuple(core_quantiles)
         # "epsilon" of the epsilon-greedy choice among action cores
         self.exploration_rate = 0.0
-        # Online mode: replay-buffer positions written and already used for updates. Equal at every save
-        # (nothing pending), so they stay consistent with a fresh buffer after load().
+        # Online mode: replay-buffer positions written and already used for updates. Transitions still pending
+        # at a save (warm-up, train_freq > 1) are only in the buffer, so they are learnt after load() only if
+        # the replay buffer is loaded too.
         self._positions_written = 0
         self._positions_trained = 0
         self._n_updates = 0
-        self._greedy_cache: tuple[np.ndarray, th.Tensor, tuple[int, int]] | None = None
+        self._greedy_cache: tuple[np.ndarray, th.Tensor, tuple[int, int, int]] | None = None
         self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
         if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
@@ -174,12 +176,18 @@ class FRIQ(OffPolicyAlgorithm):
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
         if self.policy_kwargs.get("rules") is not None or counts is None:
             return False
-        return not bool(bounded_dimensions(self.observation_space).all())
+        return self._normalized_observations() or not bool(bounded_dimensions(self.observation_space).all())
+
+    def _normalized_observations(self) -> bool:
+        """Whether FIVE sees VecNormalize-d observations: then cores live in normalised units, not the space's."""
+        return self._vec_normalize_env is not None and bool(getattr(self._vec_normalize_env, "norm_obs", False))
 
     def _cores_from_data(self) -> list[list[float]]:
         """
         Place the cores of unbounded dimensions on quantiles of a short random rollout (bounded dimensions
         get evenly spread cores over their bounds), then re-seed the env so that learning starts as if fresh.
+        Under VecNormalize every dimension takes quantiles of the (normalised) rollout. The rollout's episodes
+        go through the env's wrappers (Monitor files, VecNormalize statistics) like any other.
         """
         assert self.env is not None and isinstance(self.observation_space, spaces.Box)
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
@@ -203,7 +211,7 @@ class FRIQ(OffPolicyAlgorithm):
         if self.seed is not None:
             env.seed(self.seed)
         low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
-        bounded = bounded_dimensions(self.observation_space)
+        bounded = bounded_dimensions(self.observation_space) & (not self._normalized_observations())
         cores = []
         for n in range(data.shape[1]):
             if bounded[n]:
@@ -223,9 +231,9 @@ class FRIQ(OffPolicyAlgorithm):
         return cores
 
     # ------------------------------------------------------------------ acting
-    def _q_version(self) -> tuple[int, int]:
-        """Identifies the current consequents: changes with every in-place update, replacement or load."""
-        return id(self.policy.rule_q), self.policy.rule_q._version
+    def _q_version(self) -> tuple[int, int, int]:
+        """Identifies the current rule base: changes with every in-place update of q, replacement, refresh or load."""
+        return id(self.policy.rule_q), self.policy.rule_q._version, self.policy.revision
 
     def _greedy_q(self, observation: np.ndarray) -> th.Tensor:
         """``Q~(s, A_u)``, from the learning loop's cache when it holds exactly these observations and consequents."""
@@ -298,7 +306,9 @@ class FRIQ(OffPolicyAlgorithm):
         """The transitions written since the last online update, oldest first, envs in index order."""
         buffer = self.replay_buffer
         assert buffer is not None
-        count = min(self._positions_written - self._positions_trained, buffer.buffer_size)
+        # Never more than the buffer holds: transitions pending at a save are not in a buffer created by load().
+        valid = buffer.buffer_size if buffer.full else buffer.pos
+        count = min(self._positions_written - self._positions_trained, valid)
         self._positions_trained = self._positions_written
         positions = (buffer.pos - count + np.arange(count)) % buffer.buffer_size
         obs = buffer._normalize_obs(buffer.observations[positions], self._vec_normalize_env)
@@ -456,9 +466,10 @@ class FRIQ(OffPolicyAlgorithm):
         Raises ``FileNotFoundError`` or ``ValueError`` naming the problem; SB3's own check of the env's spaces
         follows.
 
-        Resuming is exact: the random stream of exploration (and replay sampling) continues where it was at
-        ``save()``; with the same env and ``force_reset=False``, training N steps, saving, loading and training M
-        more (``reset_num_timesteps=False``) gives the same rule base as N + M steps in one go.
+        Resuming is exact: NumPy's global generator (exploration and replay sampling) is put back where it
+        was at ``save()``; SB3's load would re-seed it from the saved seed anyway. With the same env and
+        ``force_reset=False``, training N steps, saving, loading and training M more
+        (``reset_num_timesteps=False``) gives the same rule base as N + M steps in one go.
 
         :param path: the model file
         :param env: environment to attach (its spaces must match the saved ones)

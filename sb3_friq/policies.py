@@ -344,6 +344,7 @@ class FiveRuleBase(BasePolicy):
 
     def _refresh(self) -> None:
         """Recompute everything derived from the rules (after a change of rules, device or a load)."""
+        self.revision = getattr(self, "revision", 0) + 1  # lets callers tell that cached conclusions are stale
         self.rule_coordinates = five.vague_coordinates(self.rule_points, self.scalings)
         self.action_coordinates = self.scalings[-1].coordinates(self.action_values.to(self.rule_points.device))
         self.action_values = self.action_values.to(self.rule_points.device)

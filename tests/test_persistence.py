@@ -83,3 +83,28 @@ def test_checkpoint_callback_checkpoints_load_with_their_rule_base(tmp_path):
     assert loaded.num_timesteps == 200
     assert th.equal(loaded.policy.rule_q, recorder.q)
     assert not th.equal(loaded.policy.rule_q, model.policy.rule_q)
+
+
+def test_transitions_pending_at_save_are_not_replaced_by_empty_slots(tmp_path):
+    # Saved during warm-up: 50 transitions were pending, and the replay buffer is not part of the model file.
+    env = make_env(1)
+    model = FRIQ("FiveRuleBase", env, learning_starts=100, policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(50)
+    model.save(tmp_path / "warm")
+    loaded = FRIQ.load(tmp_path / "warm", env=env, force_reset=False)
+    loaded.learn(60, reset_num_timesteps=False)
+    # Only the 60 transitions collected after the load exist, so only they are learnt (not 50 zero-filled slots).
+    assert loaded._n_updates == 60
+    assert th.isfinite(loaded.policy.rule_q).all()
+
+
+def test_vecnormalize_cores_are_in_normalised_units():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env = VecNormalize(make_vec_env("MountainCar-v0", n_envs=1, seed=0), norm_reward=False)
+    model = FRIQ("FiveRuleBase", env, policy_kwargs=dict(state_cores=5), seed=0)
+    velocity_cores = model.policy_kwargs["state_cores"][1]
+    # The raw velocity bounds are +-0.07; normalised observations spread over about one unit or more.
+    assert max(abs(c) for c in velocity_cores) > 0.5
+    model.learn(100)
+    assert model._n_updates == 100

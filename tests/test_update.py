@@ -147,3 +147,15 @@ def test_cached_next_q_equals_fresh_inference():
     # Any change of the consequents invalidates the cache.
     model.policy.rule_q.add_(1.0)
     assert model._greedy_q(cached_obs).numpy() == pytest.approx(fresh.numpy() + 1.0)
+
+
+def test_cache_is_invalidated_by_a_refresh_of_the_rule_base():
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(50)
+    cached_obs, cached_q, _ = model._greedy_cache
+    # Editing rule points in place and refreshing changes Q~ without touching q: the cache must not be used.
+    model.policy.rule_points[:, 0] *= 2.0
+    model.policy._refresh()
+    fresh = model.policy.q_values(th.as_tensor(cached_obs))
+    assert not th.equal(fresh, cached_q)
+    assert th.equal(model._greedy_q(cached_obs), fresh)
