@@ -204,3 +204,8 @@ def test_learning_rate_schedule_out_of_range_updates_nothing():
     with pytest.raises(ValueError, match=r"alpha = 1.5, outside \[0, 1\]"):
         model.learn(5)
     assert th.equal(model.policy.rule_q, q_before)
+
+
+def test_doubtful_lambda_warns():
+    with pytest.warns(UserWarning, match="well below the number of antecedents"):
+        FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, lam=1.0)
