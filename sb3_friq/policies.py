@@ -351,7 +351,10 @@ class FiveRuleBase(BasePolicy):
         # Squared distance along the action antecedent, [U, R]: the action half of the factored (8).
         action_diff = self.action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
         self._action_squared_distance = action_diff * action_diff
-        self._max_rule_coordinate = float(self.rule_coordinates.abs().max()) if self.n_rules else 0.0
+        # Largest magnitude among the rules' and the action cores' coordinates, for the overflow test in _weights.
+        self._max_rule_coordinate = max(
+            float(self.rule_coordinates.abs().max()) if self.n_rules else 0.0, float(self.action_coordinates.abs().max())
+        )
 
     def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> FiveRuleBase:
         result = super()._apply(fn, *args, **kwargs)
@@ -418,16 +421,14 @@ class FiveRuleBase(BasePolicy):
             action values, one per state (``per_row=True``), result ``[B, R]``
         :return: weights and a boolean exact-hit flag per pair
         """
-        if action_values is None:
-            action_coordinates = self.action_coordinates
-        else:
-            action_coordinates = self.scalings[-1].coordinates(action_values)
         state_coordinates = five.vague_coordinates(state, self.scalings[:-1])
         largest = float(state_coordinates.abs().max()) if state_coordinates.numel() else 0.0
-        if (
-            largest + self._max_rule_coordinate > _LARGE_COORDINATE
-            or float(action_coordinates.abs().max()) > _LARGE_COORDINATE
-        ):
+        if action_values is None:
+            action_coordinates = self.action_coordinates  # the cores: already counted in _max_rule_coordinate
+        else:
+            action_coordinates = self.scalings[-1].coordinates(action_values)
+            largest = max(largest, float(action_coordinates.abs().max()))
+        if largest + self._max_rule_coordinate > _LARGE_COORDINATE:
             return self._weights_rescaled(state_coordinates, action_coordinates, per_row)
         # (8) factored: squared state distance [B, R] plus squared action distance ([U, R] is precomputed).
         state_part = self._state_squared_distance(state_coordinates)
@@ -637,6 +638,10 @@ class TakagiSugenoRuleBase(FiveRuleBase):
             ],
             dim=1,
         )
+        # At the action cores the action memberships are 1 for their own core, 0 elsewhere: [U, R].
+        self._action_core_weight = (self._rule_core_index[:, -1] == th.arange(self.n_actions, device=device).unsqueeze(1)).to(
+            th.float64
+        )
 
     def set_rules(self, points: th.Tensor, q: th.Tensor) -> None:
         raise ValueError("TakagiSugenoRuleBase keeps the full grid: rules cannot be inserted or removed")
@@ -648,11 +653,7 @@ class TakagiSugenoRuleBase(FiveRuleBase):
             memberships = ruspini_memberships(state[:, n], self._core_tensors[n])
             state_weight = state_weight * memberships[:, self._rule_core_index[:, n]]
         if action_values is None:
-            # At the action cores the action memberships are 1 for their own core, 0 elsewhere.
-            action_weight = (self._rule_core_index[:, -1] == th.arange(self.n_actions, device=state.device).unsqueeze(1)).to(
-                th.float64
-            )
-            weights = state_weight.unsqueeze(1) * action_weight
+            weights = state_weight.unsqueeze(1) * self._action_core_weight
         else:
             memberships = ruspini_memberships(action_values, self._core_tensors[-1])
             weights = state_weight * memberships[:, self._rule_core_index[:, -1]]
