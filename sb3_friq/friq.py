@@ -154,7 +154,6 @@ class FRIQ(OffPolicyAlgorithm):
         self._positions_written = 0
         self._positions_trained = 0
         self._n_updates = 0
-        self._greedy_cache: tuple[np.ndarray, th.Tensor, tuple[int, int, int]] | None = None
         self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
         if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
@@ -231,17 +230,17 @@ class FRIQ(OffPolicyAlgorithm):
         return cores
 
     # ------------------------------------------------------------------ acting
-    def _q_version(self) -> tuple[int, int, int]:
-        """Identifies the current rule base: changes with every in-place update of q, replacement, refresh or load."""
-        return id(self.policy.rule_q), self.policy.rule_q._version, self.policy.revision
-
-    def _greedy_q(self, observation: np.ndarray) -> th.Tensor:
-        """``Q~(s, A_u)``, from the learning loop's cache when it holds exactly these observations and consequents."""
-        cache = self._greedy_cache
-        if cache is not None and cache[2] == self._q_version() and np.array_equal(cache[0], observation):
-            return cache[1]
-        with th.no_grad():
-            return self.policy.q_values(th.as_tensor(observation))
+    def _greedy_q(self, observation: np.ndarray) -> np.ndarray:
+        """
+        ``Q~(s, A_u)`` ``[n, U]`` from the policy's memoised weights: the ``s'`` of the last update was just
+        planned by ``train()``, so the next greedy choice reuses its weights (``O(U)`` on an exact grid hit).
+        """
+        policy = self.policy
+        q = policy.rule_q.numpy() if policy.plans_use_numpy else policy.rule_q
+        values = [plan.q_values(q) for plan in policy.action_weight_plans(observation)]
+        if policy.plans_use_numpy:
+            return np.stack(values)
+        return th.stack(values).cpu().numpy()
 
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
@@ -250,7 +249,7 @@ class FRIQ(OffPolicyAlgorithm):
         if explore.all():
             # No greedy choice needed (e.g. epsilon = 1): skip the inference.
             return np.random.randint(self.policy.n_actions, size=n)
-        greedy = self._greedy_q(observation).argmax(dim=1).cpu().numpy()
+        greedy = self._greedy_q(observation).argmax(axis=1)
         if explore.any():
             greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=n), greedy)
         return greedy
@@ -302,8 +301,11 @@ class FRIQ(OffPolicyAlgorithm):
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
 
     # ------------------------------------------------------------------ learning
-    def _new_transitions(self) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """The transitions written since the last online update, oldest first, envs in index order."""
+    def _new_transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """
+        The transitions written since the last online update, oldest first, envs in index order: observations,
+        action-core indices, next observations, rewards and termination flags, as NumPy arrays.
+        """
         buffer = self.replay_buffer
         assert buffer is not None
         # Never more than the buffer holds: transitions pending at a save are not in a buffer created by load().
@@ -318,19 +320,19 @@ class FRIQ(OffPolicyAlgorithm):
         rewards = buffer._normalize_reward(buffer.rewards[positions], self._vec_normalize_env)
         flat = buffer.n_envs * count
         return (
-            th.as_tensor(obs.reshape(flat, -1)),
-            th.as_tensor(buffer.actions[positions].reshape(flat, -1)),
-            th.as_tensor(next_obs.reshape(flat, -1)),
-            th.as_tensor(rewards.reshape(flat), dtype=th.float64),
-            th.as_tensor(terminated.reshape(flat), dtype=th.float64),
+            obs.reshape(flat, -1),
+            self._buffer_actions_to_indices(buffer.actions[positions].reshape(flat, -1)),
+            next_obs.reshape(flat, -1),
+            rewards.reshape(flat).astype(np.float64),
+            terminated.reshape(flat).astype(np.float64),
         )
 
-    def _buffer_actions_to_indices(self, actions: th.Tensor) -> th.Tensor:
+    def _buffer_actions_to_indices(self, actions: np.ndarray | th.Tensor) -> np.ndarray:
         """Replay-buffer actions back to action-core indices (Box actions are stored scaled to [-1, 1])."""
-        actions_np = actions.cpu().numpy()
+        actions_np = actions.cpu().numpy() if isinstance(actions, th.Tensor) else np.asarray(actions)
         if isinstance(self.action_space, spaces.Box):
             actions_np = self.policy.unscale_action(actions_np)
-        return self.policy.action_index(actions_np)
+        return self.policy.action_index_array(actions_np)
 
     def train(self, gradient_steps: int, batch_size: int) -> None:
         self.policy.set_training_mode(True)
@@ -345,36 +347,30 @@ class FRIQ(OffPolicyAlgorithm):
             # so that each update sees the consequents left by the previous one (tabular Q-learning on hits).
             if self._positions_written == self._positions_trained:
                 return  # nothing new since the last update
-            obs, actions, next_obs, rewards, terminated = self._new_transitions()
-            action_indices = self._buffer_actions_to_indices(actions)
+            obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
             n = len(rewards)
-            bootstrap = self.gamma * (1.0 - terminated)
-            td_abs = th.empty(n, dtype=th.float64)
-            hit_count, size = 0, 0
-            self._greedy_cache = None
+            policy = self.policy
+            # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then
+            # each update only reads and writes q, in NumPy on the CPU (the same memory as rule_q).
+            q = rule_q.numpy() if policy.plans_use_numpy else rule_q
+            actions = action_indices.tolist()
+            reward_list = rewards.tolist()
+            bootstrap = (self.gamma * (1.0 - terminated)).tolist()
+            td_abs_sum, hit_count = 0.0, 0
             with th.no_grad():
                 # Chunks bound the memory of the batched weights when many transitions are pending (warm-up).
                 for start in range(0, n, _ONLINE_CHUNK):
-                    chunk = slice(start, min(start + _ONLINE_CHUNK, n))
-                    size = chunk.stop - chunk.start
-                    # The weights of (s, A_u) and (s', A_u) do not depend on q: one batched FIVE pass (9), (10).
-                    weights, hits = self.policy.all_action_weights(th.cat([obs[chunk], next_obs[chunk]]))
-                    rows = th.arange(size)
-                    update_weights = weights[rows, action_indices[chunk]]  # dQ~(s, a)/dq_k (10), [size, R]
-                    next_weights = weights[size:]  # [size, U, R]
-                    hit_count += int(hits[rows, action_indices[chunk]].sum())
+                    stop = min(start + _ONLINE_CHUNK, n)
+                    size = stop - start
+                    plans = policy.action_weight_plans(np.concatenate([obs[start:stop], next_obs[start:stop]]))
                     for j in range(size):
-                        i = chunk.start + j
-                        target = rewards[i] + bootstrap[i] * (next_weights[j] @ rule_q).max()  # r + gamma max_u Q~(s', A_u)
-                        td_error = target - update_weights[j] @ rule_q  # ... - Q~(s, a)
-                        rule_q.add_(update_weights[j], alpha=float(alpha * td_error))  # (11)
-                        td_abs[i] = td_error.abs()
-                # Q~(s', .) after the updates for the newest step's envs: the next greedy choice reads it instead of
-                # recomputing (9). Only when that step lies within the last chunk (always, unless n_envs > chunk).
-                if size >= self.n_envs:
-                    last = slice(size - self.n_envs, size)
-                    self._greedy_cache = (next_obs[chunk][last].numpy(), next_weights[last] @ rule_q, self._q_version())
-            self._td_abs_sum += float(td_abs.sum())
+                        i, plan, action = start + j, plans[j], actions[start + j]
+                        next_q = float(plans[size + j].q_values(q).max())
+                        td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)  # r + gamma max - Q~(s,a)
+                        plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
+                        td_abs_sum += abs(td_error)
+                        hit_count += bool(plan.hits[action])
+            self._td_abs_sum += td_abs_sum
             self._hit_count += hit_count
             self._stat_count += n
             self._n_updates += n
@@ -489,7 +485,7 @@ class FRIQ(OffPolicyAlgorithm):
         return model
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "exploration_schedule", "_greedy_cache"]
+        return [*super()._excluded_save_params(), "exploration_schedule"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy"], []

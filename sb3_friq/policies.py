@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,6 +16,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
 from sb3_friq import five
 from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScaling, Scaling
+from sb3_friq.grid import GridIndex
 
 #: Cores per state dimension when only bounds are known.
 DEFAULT_CORES_PER_DIMENSION = 5
@@ -25,6 +26,10 @@ DEFAULT_BOX_ACTION_CORES = 11
 UNBOUNDED = 1e30
 #: Beyond this magnitude of vague coordinates squared distances could overflow float64: use the rescaled path.
 _LARGE_COORDINATE = 1e150
+#: Memory for memoised per-observation weights (quantised observations repeat, so their weights are reused).
+PLAN_CACHE_BYTES = 64 * 2**20
+#: Largest number of dense weights ``[U, R]`` computed in one batch (bounds memory with 10^6 rules).
+_DENSE_BATCH_ELEMENTS = 2**21
 
 ScalingSpec = str | float | dict[str, Sequence[float]] | tuple[Sequence[float], Sequence[float]]
 
@@ -159,6 +164,58 @@ def _build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Sc
     return PiecewiseLinearScaling(xs, tuple(float(s) for s in ss))
 
 
+@dataclass(frozen=True)
+class WeightPlan:
+    """
+    The normalised weights (9)/(10) of one observation ``s`` for every action core, in the cheapest exact form;
+    they do not depend on the consequents, so one plan serves every update and greedy choice at ``s`` until the
+    rules change. Arrays are NumPy on the CPU (one array call per use) and torch elsewhere; ``q`` must match.
+
+    - ``start >= 0``: an exact hit on a full grid; ``Q~(s, A_u) = q[start + u]``, cost ``O(U)``;
+    - ``rules`` given: only those rules weigh (a neighbourhood window), ``weights`` is ``[U, K]``;
+    - otherwise ``weights`` is the dense ``[U, R]``.
+    """
+
+    start: int
+    weights: Any = None
+    rules: Any = None
+    hits: Any = None
+
+    def q_values(self, q: Any) -> Any:
+        """``Q~(s, A_u)`` for every action core (9), ``[U]``."""
+        if self.start >= 0:
+            return q[self.start : self.start + len(self.hits)]
+        if self.rules is None:
+            return self.weights @ q
+        return (self.weights * q[self.rules]).sum(-1)
+
+    def q_value(self, q: Any, action: int) -> float:
+        """``Q~(s, A_a)`` (9)."""
+        if self.start >= 0:
+            return float(q[self.start + action])
+        if self.rules is None:
+            return float(self.weights[action] @ q)
+        return float(self.weights[action] @ q[self.rules])
+
+    def add(self, q: Any, action: int, step: float) -> None:
+        """``q_k += step * w_k(s, A_a)`` in place: update (11) with ``step = alpha * td_error``."""
+        if self.start >= 0:
+            q[self.start + action] += step  # the hit rule's weight is exactly 1, the others' 0
+        elif self.rules is None:
+            if isinstance(q, th.Tensor):
+                q.add_(self.weights[action], alpha=step)
+            else:
+                q += step * self.weights[action]
+        else:
+            q[self.rules] += step * self.weights[action]  # window rules are distinct
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the plan's arrays."""
+        arrays = (a for a in (self.weights, self.rules, self.hits) if a is not None)
+        return 64 + sum(int(a.nbytes) if hasattr(a, "nbytes") else a.numel() * a.element_size() for a in arrays)
+
+
 class FiveRuleBase(BasePolicy):
     """
     Policy whose action-value function is a FIVE fuzzy rule base (spec sections 2-4).
@@ -186,6 +243,11 @@ class FiveRuleBase(BasePolicy):
         units instead of the full grid (``q`` optional, default ``q_init``)
     :param labels: optional linguistic labels, one list per dimension with one label per core
     :param hit_tolerance: exact-hit tolerance in vague-environment units (spec section 4)
+    :param neighbourhood: ``None`` (default): exact FIVE over every rule. An int ``h >= 1``, full grids only: the
+        conclusions of :meth:`q_values` and the online update use only the rules within ``h`` cores of the
+        observation's nearest core in every dimension (with all action cores), an approximation for very large
+        rule bases whose error is bounded in :meth:`sb3_friq.grid.GridIndex.window`; ``rule_weights``,
+        ``update_weights``, ``explain`` and ``replay=True`` stay exact
     """
 
     rule_points: th.Tensor
@@ -207,6 +269,7 @@ class FiveRuleBase(BasePolicy):
         rules: dict[str, Any] | None = None,
         labels: Sequence[Sequence[str]] | None = None,
         hit_tolerance: float = five.HIT_TOLERANCE,
+        neighbourhood: int | None = None,
         **kwargs: Any,
     ) -> None:
         check_observation_space(observation_space)
@@ -219,8 +282,13 @@ class FiveRuleBase(BasePolicy):
             raise ValueError(f"q_init must be a finite number, got {q_init!r}")
         if not (isinstance(hit_tolerance, int | float) and math.isfinite(hit_tolerance) and hit_tolerance >= 0):
             raise ValueError(f"hit_tolerance must be a finite number >= 0, got {hit_tolerance!r}")
+        if neighbourhood is not None and (
+            isinstance(neighbourhood, bool) or not isinstance(neighbourhood, int | np.integer) or neighbourhood < 1
+        ):
+            raise ValueError(f"neighbourhood must be None or an integer >= 1 (cores on each side), got {neighbourhood!r}")
         self.q_init = float(q_init)
         self.hit_tolerance = float(hit_tolerance)
+        self.neighbourhood = None if neighbourhood is None else int(neighbourhood)
         self.lam = float(self.n_antecedents if lam is None else lam)
         if not (math.isfinite(self.lam) and self.lam > 0):
             raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
@@ -240,7 +308,7 @@ class FiveRuleBase(BasePolicy):
         self.labels = self._check_labels(labels)
 
         if rule_points is None:
-            rule_points = th.tensor(list(itertools.product(*self.cores)), dtype=th.float64)
+            rule_points = self._full_grid()
             rule_q = th.full((len(rule_points),), self.q_init, dtype=th.float64)
         self.register_buffer("rule_points", rule_points)
         self.register_buffer("rule_q", rule_q)
@@ -250,6 +318,11 @@ class FiveRuleBase(BasePolicy):
         self.register_buffer("action_coordinates", th.empty(0, dtype=th.float64), persistent=False)
         self.register_buffer("_action_squared_distance", th.empty(0, 0, dtype=th.float64), persistent=False)
         self._refresh()
+        if self.neighbourhood is not None and self._grid is None:
+            raise ValueError(
+                "neighbourhood needs the full grid of rules (in itertools.product order, cores well apart in the vague "
+                "environment); this rule base is not one"
+            )
 
     # ------------------------------------------------------------------ construction and validation
     def _make_action_cores(self, action_cores: Sequence[float] | None) -> tuple[float, ...]:
@@ -354,6 +427,31 @@ class FiveRuleBase(BasePolicy):
         # Largest magnitude among the rules' and the action cores' coordinates, for the overflow test in _weights.
         self._max_rule_coordinate = max(
             float(self.rule_coordinates.abs().max()) if self.n_rules else 0.0, float(self.action_coordinates.abs().max())
+        )
+        self._grid = self._grid_index()
+        self._plan_cache: dict[bytes, WeightPlan] = {}
+        self._plan_cache_bytes = 0
+
+    def _full_grid(self) -> th.Tensor:
+        """Every combination of the cores, ``[R, m]``, in ``itertools.product`` order (the action fastest)."""
+        return th.cartesian_prod(*(th.tensor(cores, dtype=th.float64) for cores in self.cores)).reshape(-1, self.n_antecedents)
+
+    def _grid_index(self) -> GridIndex | None:
+        """The full-grid index when the rules are the full grid in product order (fast exact hits), else ``None``."""
+        device = self.rule_points.device
+        if self.n_rules != math.prod(len(cores) for cores in self.cores) or self._max_rule_coordinate > _LARGE_COORDINATE:
+            return None
+        if not th.equal(self.rule_points, self._full_grid().to(device)):
+            return None
+        state_core_coordinates = [
+            scaling.coordinates(th.tensor(cores, dtype=th.float64, device=device))
+            for scaling, cores in zip(self.scalings[:-1], self.state_cores)
+        ]
+        if not GridIndex.usable(state_core_coordinates, self.hit_tolerance):
+            return None
+        # Rules 0..U-1 sit on the first grid point with every action core: their columns are the [U, U] action table.
+        return GridIndex(
+            state_core_coordinates, self._action_squared_distance[:, : self.n_actions], self.hit_tolerance, self.neighbourhood
         )
 
     def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> FiveRuleBase:
@@ -460,13 +558,107 @@ class FiveRuleBase(BasePolicy):
 
     def q_values(self, obs: PyTorchObs) -> th.Tensor:
         """
-        ``Q~(s, A_u)`` for every action core (9).
+        ``Q~(s, A_u)`` for every action core (9). On a full grid, observations that hit a grid point cost
+        ``O(U)`` (their conclusion is the hit rule's consequent) and, with ``neighbourhood``, the others use only
+        the window's rules; every other case is exact FIVE over all rules.
 
         :param obs: ``[B, N]`` observations (or one ``[N]``)
         :return: ``[B, U]`` float64
         """
-        weights, _ = self.all_action_weights(obs)
-        return five.interpolate(weights, self.rule_q)
+        state = self._state_tensor(obs)
+        q = self.rule_q
+        out = th.empty(state.shape[0], self.n_actions, dtype=th.float64, device=q.device)
+        dense_rows = th.arange(state.shape[0], device=q.device)
+        grid = self._grid
+        if grid is not None and state.shape[0] > 0:
+            coordinates = five.vague_coordinates(state, self.scalings[:-1])
+            if float(coordinates.abs().max()) <= _LARGE_COORDINATE:
+                starts, nearest = grid.hit_starts(coordinates)
+                hit = starts >= 0
+                out[hit] = q[starts[hit].unsqueeze(1) + th.arange(self.n_actions, device=q.device)]
+                dense_rows = dense_rows[~hit]
+                if grid.neighbourhood is not None and len(dense_rows):
+                    rules, squared_distance = grid.window(coordinates[dense_rows], nearest[dense_rows])
+                    weights, _ = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
+                    out[dense_rows] = (weights * q[rules].unsqueeze(1)).sum(-1)
+                    dense_rows = dense_rows[:0]
+        for chunk in th.split(dense_rows, self._dense_batch_rows):
+            weights, _ = self._weights(state[chunk], None, per_row=False)
+            out[chunk] = five.interpolate(weights, q)
+        return out
+
+    @property
+    def _dense_batch_rows(self) -> int:
+        """Observations per batch of dense ``[B, U, R]`` weights."""
+        return max(1, _DENSE_BATCH_ELEMENTS // max(1, self.n_actions * self.n_rules))
+
+    def use_torch_plans(self, enabled: bool = True) -> None:
+        """
+        Keep :class:`WeightPlan` arrays as torch tensors even on the CPU (they always are on other devices).
+        The online update then runs the same tensor code as on a GPU; tests use it to check both paths agree.
+
+        :param enabled: torch tensors (True) or NumPy arrays on the CPU (False, the default)
+        """
+        self._torch_plans = bool(enabled)
+        self._plan_cache, self._plan_cache_bytes = {}, 0
+
+    @property
+    def plans_use_numpy(self) -> bool:
+        """Whether :meth:`action_weight_plans` hands out NumPy arrays (CPU), to be used with ``rule_q.numpy()``."""
+        return self.rule_q.device.type == "cpu" and not getattr(self, "_torch_plans", False)
+
+    def action_weight_plans(self, states: np.ndarray) -> list[WeightPlan]:
+        """
+        The weights of every action core for each observation, memoised per observation value: the weights do
+        not depend on the consequents, and quantised observations (or ``s'`` of one step and ``s`` of the next)
+        repeat. The memo holds up to ``PLAN_CACHE_BYTES`` and is cleared whenever the rules change.
+
+        :param states: ``[B, N]`` observations
+        :return: one plan per observation
+        """
+        states = np.ascontiguousarray(states, dtype=np.float64).reshape(-1, self.n_state_dims)
+        cache = self._plan_cache
+        keys = [row.tobytes() for row in states]
+        missing: dict[bytes, int] = {}
+        for i, key in enumerate(keys):
+            if key not in cache and key not in missing:
+                missing[key] = i
+        if not missing:
+            return [cache[key] for key in keys]
+        new_plans = dict(zip(missing, self._make_plans(states[list(missing.values())])))
+        for key, plan in new_plans.items():
+            cache[key] = plan
+            self._plan_cache_bytes += plan.nbytes
+        while self._plan_cache_bytes > PLAN_CACHE_BYTES and len(cache) > 1:
+            self._plan_cache_bytes -= cache.pop(next(iter(cache))).nbytes  # oldest first
+        return [new_plans[key] if key in new_plans else cache[key] for key in keys]
+
+    def _make_plans(self, states: np.ndarray) -> list[WeightPlan]:
+        with th.no_grad():
+            state = self._state_tensor(th.as_tensor(states))
+            convert = (lambda t: t.cpu().numpy()) if self.plans_use_numpy else (lambda t: t)
+            plans: list[WeightPlan | None] = [None] * len(states)
+            dense_rows = th.arange(len(states), device=state.device)
+            grid = self._grid
+            if grid is not None:
+                coordinates = five.vague_coordinates(state, self.scalings[:-1])
+                if float(coordinates.abs().max()) <= _LARGE_COORDINATE:
+                    starts, nearest = grid.hit_starts(coordinates)
+                    all_hit = convert(th.ones(self.n_actions, dtype=th.bool, device=state.device))
+                    for i in th.nonzero(starts >= 0).flatten().tolist():
+                        plans[i] = WeightPlan(start=int(starts[i]), hits=all_hit)
+                    dense_rows = th.nonzero(starts < 0).flatten()
+                    if grid.neighbourhood is not None and len(dense_rows):
+                        rules, squared_distance = grid.window(coordinates[dense_rows], nearest[dense_rows])
+                        weights, hits = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
+                        for j, i in enumerate(dense_rows.tolist()):
+                            plans[i] = WeightPlan(-1, convert(weights[j]), convert(rules[j]), convert(hits[j]))
+                        dense_rows = dense_rows[:0]
+            for chunk in th.split(dense_rows, self._dense_batch_rows):
+                weights, hits = self._weights(state[chunk], None, per_row=False)
+                for j, i in enumerate(chunk.tolist()):
+                    plans[i] = WeightPlan(-1, convert(weights[j]), None, convert(hits[j]))
+        return plans  # type: ignore[return-value]
 
     def all_action_weights(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -517,10 +709,21 @@ class FiveRuleBase(BasePolicy):
         :param actions: ``[B]`` or ``[B, 1]`` environment actions
         :return: ``[B]`` long tensor
         """
-        actions = th.as_tensor(np.asarray(actions), device=self.rule_q.device).reshape(-1)
+        actions_np = actions.cpu().numpy() if isinstance(actions, th.Tensor) else np.asarray(actions)
+        return th.as_tensor(self.action_index_array(actions_np), device=self.rule_q.device)
+
+    def action_index_array(self, actions: np.ndarray) -> np.ndarray:
+        """
+        :meth:`action_index` in NumPy (the learning loop's form).
+
+        :param actions: ``[B]`` or ``[B, 1]`` environment actions
+        :return: ``[B]`` int64 indices
+        """
+        actions = np.asarray(actions).reshape(-1)
         if isinstance(self.action_space, spaces.Discrete):
-            return actions.long() - int(self.action_space.start)
-        return (actions.to(th.float64).unsqueeze(1) - self.action_values).abs().argmin(dim=1)
+            return actions.astype(np.int64) - int(self.action_space.start)
+        # The first nearest core on ties, as argmin.
+        return np.abs(actions.astype(np.float64)[:, None] - np.asarray(self.action_cores)).argmin(axis=1)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         # Greedy over the action cores; argmax returns the first maximum on ties (spec section 5).
@@ -593,6 +796,7 @@ class FiveRuleBase(BasePolicy):
             q_init=self.q_init,
             labels=self.labels,
             hit_tolerance=self.hit_tolerance,
+            neighbourhood=self.neighbourhood,
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data
@@ -642,6 +846,9 @@ class TakagiSugenoRuleBase(FiveRuleBase):
         self._action_core_weight = (self._rule_core_index[:, -1] == th.arange(self.n_actions, device=device).unsqueeze(1)).to(
             th.float64
         )
+
+    def _grid_index(self) -> GridIndex | None:
+        return None  # the FIVE exact-hit shortcut does not apply to membership products: always the plain path
 
     def set_rules(self, points: th.Tensor, q: th.Tensor) -> None:
         raise ValueError("TakagiSugenoRuleBase keeps the full grid: rules cannot be inserted or removed")

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -135,27 +134,3 @@ def test_exact_hits_reproduce_tabular_q_learning(continuous_action):
     np.testing.assert_allclose(model.policy.rule_q.numpy(), q_table.reshape(-1), rtol=0, atol=1e-12)
     assert model._hit_count == model._stat_count  # every update was an exact hit
     assert len(set(tabular_actions)) > 1 and not math.isclose(float(np.abs(q_table).sum()), 0.0)
-
-
-def test_cached_next_q_equals_fresh_inference():
-    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
-    model.learn(200)
-    cached_obs, cached_q, version = model._greedy_cache
-    assert version == model._q_version()
-    fresh = model.policy.q_values(th.as_tensor(cached_obs))
-    np.testing.assert_allclose(cached_q.numpy(), fresh.numpy(), rtol=1e-13, atol=1e-12)
-    # Any change of the consequents invalidates the cache.
-    model.policy.rule_q.add_(1.0)
-    assert model._greedy_q(cached_obs).numpy() == pytest.approx(fresh.numpy() + 1.0)
-
-
-def test_cache_is_invalidated_by_a_refresh_of_the_rule_base():
-    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
-    model.learn(50)
-    cached_obs, cached_q, _ = model._greedy_cache
-    # Editing rule points in place and refreshing changes Q~ without touching q: the cache must not be used.
-    model.policy.rule_points[:, 0] *= 2.0
-    model.policy._refresh()
-    fresh = model.policy.q_values(th.as_tensor(cached_obs))
-    assert not th.equal(fresh, cached_q)
-    assert th.equal(model._greedy_q(cached_obs), fresh)

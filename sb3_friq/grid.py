@@ -1,0 +1,139 @@
+"""
+Full-grid rule bases: exact hits in O(actions) and neighbourhood windows, in pure torch (no SB3 import).
+
+A *full grid* rule base has one rule at every combination of the cores, in ``itertools.product`` order (first
+state dimension slowest, the action fastest), so rule ``j * U + u`` sits on state grid point ``j`` and action core
+``u``. Two facts of FIVE (spec sections 3-4) then save almost all of the work of (8)-(9):
+
+* an observation whose vague coordinates are within the hit tolerance of a grid point hits exactly one rule per
+  action core, and the conclusion of (9) is that rule's consequent: ``Q~(s, A_u) = q[j * U + u]``, found from the
+  nearest core of each dimension in ``O(N log K + U)`` instead of ``O(U * R)``;
+* rules far away in the vague environment get Shepard weights that vanish like ``delta^-lambda``: the
+  *neighbourhood* option keeps only the rules whose state grid point lies within ``h`` cores of the observation's
+  nearest core in every dimension (a fixed window of ``prod_n min(2h + 1, K_n)`` grid points, shifted inwards at
+  the edges), with every action core. This is an approximation, bounded as :meth:`GridIndex.window` states.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import torch as th
+
+
+class GridIndex:
+    """
+    Index of a full-grid rule base in the vague environment.
+
+    :param state_core_coordinates: per state dimension, the vague coordinates of its cores (strictly increasing)
+    :param action_squared_distance: ``[U, U]`` squared scaled distances between the action cores along the action
+        antecedent (row: the action asked about, column: the rule's action core)
+    :param hit_tolerance: exact-hit tolerance on the scaled distance, vague-environment units
+    :param neighbourhood: ``h``, cores on each side of the nearest core per dimension; ``None``: no window
+    """
+
+    def __init__(
+        self,
+        state_core_coordinates: Sequence[th.Tensor],
+        action_squared_distance: th.Tensor,
+        hit_tolerance: float,
+        neighbourhood: int | None = None,
+    ) -> None:
+        self.core_coordinates = [c.contiguous() for c in state_core_coordinates]
+        self.counts = [len(c) for c in self.core_coordinates]
+        self.n_actions = int(action_squared_distance.shape[0])
+        self.action_squared_distance = action_squared_distance
+        self.hit_tolerance = hit_tolerance
+        device = action_squared_distance.device
+        # State grid point j = sum_n index_n * stride_n (the last state dimension fastest).
+        strides = [math.prod(self.counts[n + 1 :]) for n in range(len(self.counts))]
+        self.strides = th.tensor(strides, dtype=th.long, device=device)
+        self.neighbourhood = neighbourhood
+        if neighbourhood is not None:
+            self.window_sizes = [min(2 * neighbourhood + 1, k) for k in self.counts]
+            # Every offset combination within the window, [W, N], in product order.
+            self.window_offsets = th.tensor(
+                list(itertools.product(*(range(w) for w in self.window_sizes))), dtype=th.long, device=device
+            ).reshape(-1, len(self.counts))
+
+    @staticmethod
+    def usable(state_core_coordinates: Sequence[th.Tensor], hit_tolerance: float) -> bool:
+        """
+        Whether nearest-core lookups reproduce FIVE's exact hits: the cores' coordinates must increase by more
+        than twice the tolerance in every dimension, so that no point is within tolerance of two grid points.
+        """
+        return all(bool((c[1:] - c[:-1] > 2 * hit_tolerance).all()) for c in state_core_coordinates)
+
+    @property
+    def window_size(self) -> int:
+        """Rules per window: grid points in the window times the action cores."""
+        assert self.neighbourhood is not None
+        return math.prod(self.window_sizes) * self.n_actions
+
+    def nearest(self, state_coordinates: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        The nearest core of every dimension and the squared scaled distance to that grid point (8).
+
+        :param state_coordinates: ``[B, N]`` vague coordinates of observations
+        :return: ``[B, N]`` core indices and ``[B]`` squared distances
+        """
+        indices = []
+        squared = th.zeros(state_coordinates.shape[0], dtype=state_coordinates.dtype, device=state_coordinates.device)
+        for n, cores in enumerate(self.core_coordinates):
+            x = state_coordinates[:, n].contiguous()
+            right = th.searchsorted(cores, x).clamp(1, len(cores) - 1)
+            left = right - 1
+            index = th.where(x - cores[left] <= cores[right] - x, left, right)
+            diff = x - cores[index]
+            squared = squared + diff * diff
+            indices.append(index)
+        return th.stack(indices, dim=1), squared
+
+    def hit_starts(self, state_coordinates: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Exact hits (spec section 4): for each observation, the index of the rule at ``(its grid point, A_1)``,
+        so that its rules for the action cores are ``start .. start + U - 1``; ``-1`` when it hits no rule.
+
+        :param state_coordinates: ``[B, N]`` vague coordinates
+        :return: ``[B]`` starts and ``[B, N]`` nearest core indices
+        """
+        indices, squared = self.nearest(state_coordinates)
+        starts = (indices * self.strides).sum(dim=1) * self.n_actions
+        hit = squared <= self.hit_tolerance * self.hit_tolerance
+        return th.where(hit, starts, th.full_like(starts, -1)), indices
+
+    def window(self, state_coordinates: th.Tensor, nearest_indices: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        The rules of the neighbourhood window and their squared scaled distances to ``(s, A_u)``.
+
+        Error bound: every rule left out lies, in some dimension, beyond the first core outside the window, so
+        at a scaled distance of at least ``rho`` from the observation (``rho >= h + 1/2`` with Ruspini scaling,
+        where neighbouring cores are 1 apart). With ``d`` the distance to the nearest rule, each left-out rule's
+        unnormalised Shepard weight is at most ``(d / rho)^lambda`` times the nearest rule's, so the left-out
+        share of the weight is ``W_out <= (R - K) (d / rho)^lambda`` and ``|Q~_window - Q~| <= W_out (max q - min q)``.
+        The bound is loose for large ``R``; smooth consequents make the error far smaller, and
+        ``benchmarks/speed.py`` measures it.
+
+        :param state_coordinates: ``[B, N]`` vague coordinates
+        :param nearest_indices: ``[B, N]`` from :meth:`nearest`
+        :return: ``[B, K]`` rule indices and ``[B, U, K]`` squared distances, ``K`` = :attr:`window_size`
+        """
+        assert self.neighbourhood is not None
+        batch = state_coordinates.shape[0]
+        squared = th.zeros(batch, self.window_offsets.shape[0], dtype=state_coordinates.dtype, device=state_coordinates.device)
+        grid_points = th.zeros(batch, self.window_offsets.shape[0], dtype=th.long, device=state_coordinates.device)
+        for n, cores in enumerate(self.core_coordinates):
+            # Window start, shifted inwards at the edges so that the window always has its full size.
+            first = (nearest_indices[:, n] - self.neighbourhood).clamp(0, self.counts[n] - self.window_sizes[n])
+            index = first.unsqueeze(1) + self.window_offsets[:, n]  # [B, W]
+            diff = state_coordinates[:, n].unsqueeze(1) - cores[index]
+            squared = squared + diff * diff
+            grid_points = grid_points + index * self.strides[n]
+        rules = (grid_points.unsqueeze(2) * self.n_actions + th.arange(self.n_actions, device=grid_points.device)).reshape(
+            batch, -1
+        )
+        # (8) factored: state part per grid point plus the action part per (asked action, rule's action core).
+        distances = squared.unsqueeze(1).unsqueeze(3) + self.action_squared_distance.unsqueeze(1)  # [B, U, W, U]
+        return rules, distances.reshape(batch, self.n_actions, -1)
