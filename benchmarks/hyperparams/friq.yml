@@ -1,0 +1,94 @@
+# FRIQ hyperparameters in rl_zoo3 format, for
+#   python -m sb3_friq.zoo train --algo friq --env <id>        (this file is the default --conf-file)
+# and for benchmarks/run.py. Keys go to sb3_friq.FRIQ; policy_kwargs strings are evaluated by rl_zoo3 (they may
+# use LinearSchedule, paper_policy_kwargs and np, see sb3_friq/zoo.py); "lin_0.5" is alpha decaying linearly
+# from 0.5 to 0. "scaling" has one entry per state dimension, then the action: a factor of 100 on the action
+# antecedent keeps neighbouring action cores from interpolating into each other. q_init is the initial
+# consequent: 1 / (1 - gamma) for +1-per-step rewards and 0 for -1-per-step rewards are both optimistic, which
+# drives systematic exploration (so epsilon is 0 where that is enough).
+
+# Any environment not listed: package defaults (5 cores per state dimension, placed on data for unbounded ones).
+default:
+  n_timesteps: !!float 1e5
+  policy: 'FiveRuleBase'
+
+# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): 2450 rules.
+CartPole-v1:
+  n_timesteps: !!float 5e4
+  policy: 'FiveRuleBase'
+  learning_rate: lin_0.5
+  gamma: 0.95
+  policy_kwargs: "dict(
+    state_cores=[[-2.4, -0.8, 0.0, 0.8, 2.4], [-2.0, -0.5, 0.0, 0.5, 2.0],
+                 [-0.21, -0.1, -0.04, 0.0, 0.04, 0.1, 0.21], [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0]],
+    scaling=['ruspini', 'ruspini', 'ruspini', 'ruspini', 100.0],
+    q_init=20.0)"
+
+# 9 x 9 cores over the position and velocity bounds, 3 actions: 243 rules.
+MountainCar-v0:
+  n_timesteps: !!float 1.2e5
+  policy: 'FiveRuleBase'
+  learning_rate: lin_0.5
+  gamma: 0.99
+  exploration_initial_eps: 0.0
+  exploration_final_eps: 0.0
+  policy_kwargs: "dict(
+    state_cores=[np.linspace(-1.2, 0.6, 9).tolist(), np.linspace(-0.07, 0.07, 9).tolist()],
+    scaling=['ruspini', 'ruspini', 100.0],
+    q_init=0.0)"
+
+# cos/sin of both angles at -1, 0, 1; the angular velocities on 5 cores each (inside their bounds); 3 actions:
+# 6075 rules.
+Acrobot-v1:
+  n_timesteps: !!float 1e5
+  policy: 'FiveRuleBase'
+  learning_rate: lin_0.5
+  gamma: 0.99
+  exploration_initial_eps: 0.0
+  exploration_final_eps: 0.0
+  policy_kwargs: "dict(
+    state_cores=[[-1.0, 0.0, 1.0]] * 4 + [[-6.0, -2.0, 0.0, 2.0, 6.0], [-12.0, -4.0, 0.0, 4.0, 12.0]],
+    scaling=['ruspini'] * 6 + [100.0],
+    q_init=0.0)"
+
+# 1-D Box torque on 5 action cores; cos and sin on 5 cores, the angular velocity on 7: 875 rules.
+Pendulum-v1:
+  n_timesteps: !!float 5e4
+  policy: 'FiveRuleBase'
+  learning_rate: lin_0.5
+  gamma: 0.98
+  exploration_initial_eps: 0.0
+  exploration_final_eps: 0.0
+  policy_kwargs: "dict(
+    state_cores=[[-1.0, -0.5, 0.0, 0.5, 1.0], [-1.0, -0.5, 0.0, 0.5, 1.0], [-8.0, -4.0, -1.5, 0.0, 1.5, 4.0, 8.0]],
+    action_cores=[-2.0, -1.0, 0.0, 1.0, 2.0],
+    scaling=['ruspini'] * 3 + [100.0],
+    q_init=0.0)"
+
+# 1-D Box force on 3 action cores, 9 x 9 state cores: 243 rules; q_init = 100 (the goal reward) is optimistic.
+MountainCarContinuous-v0:
+  n_timesteps: !!float 5e4
+  policy: 'FiveRuleBase'
+  learning_rate: lin_0.5
+  gamma: 0.99
+  exploration_initial_eps: 0.0
+  exploration_final_eps: 0.0
+  policy_kwargs: "dict(
+    state_cores=[np.linspace(-1.2, 0.6, 9).tolist(), np.linspace(-0.07, 0.07, 9).tolist()],
+    action_cores=[-1.0, 0.0, 1.0],
+    scaling=['ruspini', 'ruspini', 100.0],
+    q_init=100.0)"
+
+# The paper's agent (sb3_friq.paper.paper_agent_kwargs): its cart-pole with Martin's start and three s1 states,
+# the 2268-rule base, alpha 0.3, gamma 1, no exploration. About 600 episodes.
+sb3_friq/CartPolePaper-v0:
+  n_timesteps: !!float 1.5e5
+  policy: 'FiveRuleBase'
+  env_kwargs:
+    initial_state: martin
+    quantize: three_s1
+  learning_rate: 0.3
+  gamma: 1.0
+  exploration_initial_eps: 0.0
+  exploration_final_eps: 0.0
+  policy_kwargs: "paper_policy_kwargs()"

@@ -1,0 +1,275 @@
+"""
+FRIQ against the strongest SB3 baseline per environment, same protocol, in one run (issue 5).
+
+FRIQ takes its settings from benchmarks/hyperparams/friq.yml (the file `python -m sb3_friq.zoo train` uses);
+the baselines take the RL Zoo's tuned settings, read at run time from the yml files installed with rl_zoo3:
+DQN for the discrete-action tasks, SAC for Pendulum-v1 and MountainCarContinuous-v0. Both algorithms get the
+env's step budget (the issue's target budget), an evaluation every budget / 10 steps over 20 deterministic
+episodes (EvalCallback, on a separately seeded env); the "final" figure is the evaluation at the end of training.
+Wall time counts learn() only (time spent evaluating is subtracted). Runs interleave (env, seed, FRIQ then the
+baseline) so that both algorithms meet the same machine load.
+
+Writes, under --out: run.md (the tables), <env>.json per environment (every run, appended per run so that a
+stopped benchmark keeps what it finished) and <env>.png (learning curves: mean over seeds, min-max band).
+
+    python benchmarks/run.py                          # 5 envs x 5 seeds x 2 algorithms (see RESULTS.md for the duration)
+    python benchmarks/run.py --quick                  # 1 seed, budgets / 10, 5 evaluation episodes: a few minutes
+    python benchmarks/run.py --envs CartPole-v1 Acrobot-v1 --seeds 3
+    python benchmarks/run.py --report-only            # rebuild run.md and the figures from the json files
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3 import DQN, SAC
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+
+import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
+from sb3_friq import FRIQ
+from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
+
+#: Per environment: the issue's reward threshold, the step budget both algorithms get, the baseline.
+ENVS: dict[str, dict[str, Any]] = {
+    "CartPole-v1": dict(threshold=475.0, budget=50_000, baseline="dqn"),
+    "MountainCar-v0": dict(threshold=-110.0, budget=120_000, baseline="dqn"),
+    "Acrobot-v1": dict(threshold=-85.0, budget=100_000, baseline="dqn"),
+    "Pendulum-v1": dict(threshold=-200.0, budget=50_000, baseline="sac"),
+    # No budget in the issue: the RL Zoo's SAC budget for this env.
+    "MountainCarContinuous-v0": dict(threshold=90.0, budget=50_000, baseline="sac"),
+}
+BASELINES = {"dqn": DQN, "sac": SAC}
+
+
+class TimedEvalCallback(EvalCallback):
+    """EvalCallback that adds up the time it spends evaluating, so that it can be left out of learn() time."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.eval_seconds = 0.0
+
+    def _on_step(self) -> bool:
+        start = time.perf_counter()
+        result = super()._on_step()
+        self.eval_seconds += time.perf_counter() - start
+        return result
+
+
+def zoo_file(algo: str) -> Path:
+    """The RL Zoo's hyperparameter file for ``algo``, as installed with rl_zoo3."""
+    import rl_zoo3
+
+    return Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
+
+
+def make_model(algo: str, env_id: str, seed: int, conf_file: Path) -> Any:
+    """FRIQ from friq.yml, or the baseline from the RL Zoo's file (its step budget is not used)."""
+    path = conf_file if algo == "friq" else zoo_file(algo)
+    entry = read_hyperparams(path, env_id)
+    env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"])
+    cls = FRIQ if algo == "friq" else BASELINES[algo]
+    return cls(entry["policy"], env, seed=seed, **entry["kwargs"]), entry
+
+
+def run(algo: str, env_id: str, seed: int, budget: int, evals: int, episodes: int, conf_file: Path) -> dict[str, Any]:
+    model, entry = make_model(algo, env_id, seed, conf_file)
+    eval_env = make_vec_env(env_id, n_envs=1, seed=10_000 + seed, env_kwargs=entry["env_kwargs"])
+    eval_freq = max(1, budget // evals // entry["n_envs"])
+    callback = TimedEvalCallback(eval_env, n_eval_episodes=episodes, eval_freq=eval_freq, deterministic=True, verbose=0)
+    start = time.perf_counter()
+    model.learn(budget, callback=callback)
+    wall = time.perf_counter() - start - callback.eval_seconds
+    curve = np.asarray(callback.evaluations_results, dtype=np.float64)
+    return dict(
+        algo=algo,
+        env=env_id,
+        seed=seed,
+        budget=budget,
+        timesteps=[int(t) for t in callback.evaluations_timesteps],
+        curve=[float(r) for r in curve.mean(axis=1)],
+        final_mean=float(curve[-1].mean()),
+        final_std=float(curve[-1].std()),
+        wall=wall,
+        steps_per_s=model.num_timesteps / wall,
+        rules=int(model.policy.n_rules) if algo == "friq" else None,
+    )
+
+
+def machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as info:
+            cpu = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} with 1 thread, Python {platform.python_version()}"
+
+
+def first_reach(row: dict[str, Any], threshold: float) -> int | None:
+    return next((t for t, r in zip(row["timesteps"], row["curve"]) if r >= threshold), None)
+
+
+def summary(rows: list[dict[str, Any]], threshold: float) -> dict[str, Any]:
+    finals = np.array([r["final_mean"] for r in rows])
+    reaches = [t for t in (first_reach(r, threshold) for r in rows) if t is not None]
+    return dict(
+        n=len(rows),
+        budget=rows[0]["budget"],
+        final_mean=float(finals.mean()),
+        final_std=float(finals.std()),
+        final_ok=int((finals >= threshold).sum()),
+        reached=len(reaches),
+        median_reach=float(np.median(reaches)) if reaches else None,
+        wall=float(np.median([r["wall"] for r in rows])),
+        speed=float(np.median([r["steps_per_s"] for r in rows])),
+        rules=rows[0]["rules"],
+    )
+
+
+def report(results: dict[str, list[dict[str, Any]]], header: list[str]) -> str:
+    lines = [
+        *header,
+        "",
+        "| env | algorithm | timesteps | seeds | final eval mean +- std over seeds | seeds with final >= threshold |"
+        " seeds reaching it at an evaluation | median first step at threshold | wall s (median) | steps/s (median) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    ratios = [
+        "",
+        "FRIQ / baseline (medians over seeds; step ratio only where both reach the threshold on some seed):",
+        "",
+        "| env | baseline | final mean FRIQ - baseline | wall time ratio | steps/s ratio | first-step-at-threshold ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for env_id, rows in results.items():
+        threshold = ENVS[env_id]["threshold"]
+        stats = {}
+        for algo in ("friq", ENVS[env_id]["baseline"]):
+            algo_rows = [r for r in rows if r["algo"] == algo]
+            if not algo_rows:
+                continue
+            s = stats[algo] = summary(algo_rows, threshold)
+            name = f"FRIQ ({s['rules']} rules)" if algo == "friq" else f"{algo.upper()} (RL Zoo)"
+            reach = f"{s['median_reach']:.0f}" if s["median_reach"] is not None else "-"
+            lines.append(
+                f"| {env_id} (>= {threshold:g}) | {name} | {s['budget']} | {s['n']} "
+                f"| {s['final_mean']:.1f} +- {s['final_std']:.1f} | {s['final_ok']}/{s['n']} | {s['reached']}/{s['n']} "
+                f"| {reach} | {s['wall']:.1f} | {s['speed']:.0f} |"
+            )
+        if len(stats) == 2:
+            f, b = stats["friq"], stats[ENVS[env_id]["baseline"]]
+            reach = f"{f['median_reach'] / b['median_reach']:.2f}" if f["median_reach"] and b["median_reach"] else "-"
+            ratios.append(
+                f"| {env_id} | {ENVS[env_id]['baseline'].upper()} | {f['final_mean'] - b['final_mean']:+.1f} "
+                f"| {f['wall'] / b['wall']:.2f} | {f['speed'] / b['speed']:.2f} | {reach} |"
+            )
+    lines += ratios
+    lines += ["", "Final evaluation per seed (mean of the evaluation episodes):", ""]
+    for env_id, rows in results.items():
+        for algo in ("friq", ENVS[env_id]["baseline"]):
+            finals = [f"{r['final_mean']:.1f}" for r in rows if r["algo"] == algo]
+            if finals:
+                lines.append(f"- {env_id}, {algo.upper()}: " + ", ".join(finals))
+    return "\n".join(lines)
+
+
+def plot(env_id: str, rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for algo, color in (("friq", "tab:blue"), (ENVS[env_id]["baseline"], "tab:orange")):
+        algo_rows = [r for r in rows if r["algo"] == algo]
+        if not algo_rows:
+            continue
+        curves = np.array([r["curve"] for r in algo_rows])
+        steps = algo_rows[0]["timesteps"]
+        ax.plot(steps, curves.mean(axis=0), color=color, label=f"{algo.upper()} (mean of {len(algo_rows)} seeds)")
+        ax.fill_between(steps, curves.min(axis=0), curves.max(axis=0), color=color, alpha=0.2)
+    ax.axhline(ENVS[env_id]["threshold"], color="grey", ls="--", lw=1)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation reward (deterministic)")
+    ax.set_title(f"{env_id}: FRIQ vs {ENVS[env_id]['baseline'].upper()} (RL Zoo settings), min-max band")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=list(ENVS))
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds")
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--algos", nargs="+", default=["friq", "baseline"], choices=["friq", "baseline"])
+    parser.add_argument("--evals", type=int, default=10, help="evaluations per run (the last one at the budget)")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per evaluation")
+    parser.add_argument("--budget-scale", type=float, default=1.0, help="multiply every env's step budget")
+    parser.add_argument("--quick", action="store_true", help="1 seed, budgets / 10, 2 evaluations of 5 episodes")
+    parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE, help="FRIQ hyperparameters")
+    parser.add_argument("--out", type=Path, default=None, help="default benchmarks/results/run (quick: .../run_quick)")
+    parser.add_argument("--report-only", action="store_true", help="rebuild run.md and the figures from the json files")
+    args = parser.parse_args()
+    if args.quick:
+        args.seeds, args.budget_scale, args.evals, args.episodes = 1, 0.1, 2, 5
+    out = args.out or Path("benchmarks/results") / ("run_quick" if args.quick else "run")
+    out.mkdir(parents=True, exist_ok=True)
+    th.set_num_threads(1)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+
+    started = time.perf_counter()
+    if not args.report_only:
+        for env_id in args.envs:
+            budget = int(ENVS[env_id]["budget"] * args.budget_scale)
+            path = out / f"{env_id.replace('/', '-')}.json"
+            rows: list[dict[str, Any]] = []
+            for seed in seeds:
+                for algo in args.algos:
+                    name = "friq" if algo == "friq" else ENVS[env_id]["baseline"]
+                    row = run(name, env_id, seed, budget, args.evals, args.episodes, args.conf_file)
+                    rows.append(row)
+                    path.write_text(json.dumps(dict(command=" ".join(sys.argv), date=date.today().isoformat(), rows=rows)))
+                    print(
+                        f"{env_id} {name:4s} seed {seed}: final {row['final_mean']:7.1f} +- {row['final_std']:5.1f}, "
+                        f"{row['wall']:6.1f} s, {row['steps_per_s']:6.0f} steps/s, curve {[round(r) for r in row['curve']]}",
+                        flush=True,
+                    )
+
+    results: dict[str, list[dict[str, Any]]] = {}
+    commands = set()
+    for env_id in ENVS:
+        path = out / f"{env_id.replace('/', '-')}.json"
+        if path.exists() and (args.report_only or env_id in args.envs):
+            data = json.loads(path.read_text())
+            results[env_id] = data["rows"]
+            commands.add(f"`python {data['command']}` ({data['date']})")
+            plot(env_id, data["rows"], out / f"{env_id.replace('/', '-')}.png")
+    header = [
+        f"Commands: {'; '.join(sorted(commands))}; machine: {machine()}.",
+        f"Protocol: budget per env for both algorithms, {args.evals} evaluations per run (EvalCallback, deterministic); "
+        "final = the evaluation at the end of training. FRIQ settings: benchmarks/hyperparams/friq.yml; baselines: "
+        "rl_zoo3's installed dqn.yml / sac.yml.",
+    ]
+    if not args.report_only:
+        header.append(f"This invocation: {time.perf_counter() - started:.0f} s in all.")
+    table = report(results, header)
+    (out / "run.md").write_text(table + "\n")
+    print("\n" + table)
+    print(f"wrote {out / 'run.md'}")
+
+
+if __name__ == "__main__":
+    main()

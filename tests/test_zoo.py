@@ -1,0 +1,212 @@
+"""RL Zoo integration: rl_zoo3's own train/enjoy with FRIQ registered, the hyperparameter file, the sampler."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import optuna
+import pytest
+
+from sb3_friq import FRIQ
+from sb3_friq.presets import preset
+from sb3_friq.zoo import DEFAULT_CONF_FILE, FRIQSampler, main, read_hyperparams, register, with_defaults
+
+ENV_IDS = [
+    "CartPole-v1",
+    "MountainCar-v0",
+    "Acrobot-v1",
+    "Pendulum-v1",
+    "MountainCarContinuous-v0",
+    "sb3_friq/CartPolePaper-v0",
+]
+
+
+def train_args(folder: Path, *extra: str) -> list[str]:
+    return [
+        "train",
+        "--algo",
+        "friq",
+        "--env",
+        "CartPole-v1",
+        "-n",
+        "300",
+        "--seed",
+        "0",
+        "-f",
+        str(folder),
+        "--eval-freq",
+        "100",
+        "--eval-episodes",
+        "2",
+        "--verbose",
+        "0",
+        *extra,
+    ]
+
+
+def test_train_writes_evaluations_and_a_model_that_enjoy_loads(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    main(train_args(tmp_path, "-tb", str(tmp_path / "tb")))
+    run_dir = tmp_path / "friq" / "CartPole-v1_1"
+    evaluations = np.load(run_dir / "evaluations.npz")
+    assert list(evaluations["timesteps"]) == [100, 200, 300]
+    assert evaluations["results"].shape == (3, 2)
+    model = FRIQ.load(run_dir / "CartPole-v1.zip")
+    # The settings came from benchmarks/hyperparams/friq.yml (the wrapper's default --conf-file).
+    assert model.num_timesteps == 300
+    assert model.gamma == 0.95 and model.policy.n_rules == 2450 and model.policy.q_init == 20.0
+    assert (run_dir / "CartPole-v1" / "config.yml").exists()
+    assert any((tmp_path / "tb" / "CartPole-v1").glob("FRIQ_1/events.out.tfevents.*"))
+    capsys.readouterr()
+
+    main(["enjoy", "--algo", "friq", "--env", "CartPole-v1", "-f", str(tmp_path), "--no-render", "-n", "600"])
+    output = capsys.readouterr().out
+    assert f"Loading {run_dir / 'CartPole-v1.zip'}" in output
+    assert "Episode Reward" in output
+
+
+@pytest.mark.slow
+def test_optimize_adds_trials_to_one_sqlite_study(tmp_path: Path) -> None:
+    command = [
+        "train",
+        "--algo",
+        "friq",
+        "--env",
+        "MountainCar-v0",
+        "-n",
+        "400",
+        "-optimize",
+        "--n-trials",
+        "1",
+        "--n-evaluations",
+        "1",
+        "--eval-episodes",
+        "1",
+        "--no-optim-plots",
+        "-f",
+        str(tmp_path),
+        "--verbose",
+        "0",
+    ]
+    main([*command, "--seed", "0"])
+    main([*command, "--seed", "1"])  # a second worker: same storage and study by default
+    study = optuna.load_study(study_name="friq_MountainCar-v0", storage=f"sqlite:///{tmp_path / 'friq_optuna.db'}")
+    assert len(study.trials) == 2
+    assert all(trial.state == optuna.trial.TrialState.COMPLETE for trial in study.trials)
+    assert all(-200.0 <= trial.value <= 0.0 for trial in study.trials)
+
+
+def test_defaults_are_put_first_so_the_user_wins() -> None:
+    args = with_defaults("train", ["--algo", "friq", "--env", "Acrobot-v1", "-optimize", "-f", "somewhere"])
+    assert args[: args.index("--algo")] == [
+        "--device",
+        "cpu",
+        "--num-threads",
+        "1",
+        "--conf-file",
+        str(DEFAULT_CONF_FILE),
+        "--storage",
+        f"sqlite:///{Path('somewhere') / 'friq_optuna.db'}",
+        "--study-name",
+        "friq_Acrobot-v1",
+    ]
+    given = [
+        "--algo",
+        "friq",
+        "--conf-file",
+        "x.yml",
+        "--device",
+        "cuda",
+        "-optimize",
+        "--storage",
+        "s.log",
+        "--study-name",
+        "z",
+    ]
+    assert with_defaults("train", given) == ["--device", "cpu", "--num-threads", "1", *given]
+    assert with_defaults("train", ["--algo", "dqn"]) == ["--algo", "dqn"]
+    assert with_defaults("enjoy", ["--algo", "friq"])[-4:] == ["-f", "logs", "--algo", "friq"]
+    with pytest.raises(ValueError, match="train"):
+        with_defaults("plot", [])
+    with pytest.raises(SystemExit):
+        main([])
+
+
+def test_missing_conf_file_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="not found"):
+        main(["train", "--algo", "friq", "--conf-file", str(tmp_path / "none.yml"), "-f", str(tmp_path)])
+
+
+def test_register_fills_every_rl_zoo3_table() -> None:
+    import rl_zoo3
+    import rl_zoo3.enjoy
+    import rl_zoo3.exp_manager
+    import rl_zoo3.hyperparams_opt
+    import rl_zoo3.train
+
+    register()
+    for module in (rl_zoo3, rl_zoo3.train, rl_zoo3.exp_manager, rl_zoo3.enjoy):
+        assert module.ALGOS["friq"] is FRIQ
+    assert callable(rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER["friq"])
+    assert callable(rl_zoo3.hyperparams_opt.HYPERPARAMS_CONVERTER["friq"])
+
+
+def test_yml_cartpole_entry_mirrors_the_preset() -> None:
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "CartPole-v1")
+    expected = preset("CartPole-v1")
+    kwargs = entry["kwargs"]
+    assert entry["n_timesteps"] == 50_000 and entry["policy"] == "FiveRuleBase"
+    assert kwargs["policy_kwargs"] == expected["policy_kwargs"]
+    assert kwargs["gamma"] == expected["gamma"]
+    assert set(kwargs) == set(expected)
+    for progress in (1.0, 0.7, 0.25, 0.0):
+        assert kwargs["learning_rate"](progress) == pytest.approx(expected["learning_rate"](progress))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_every_yml_entry_builds_a_model(env_id: str) -> None:
+    entry = read_hyperparams(DEFAULT_CONF_FILE, env_id)
+    env = gym.make(env_id, **entry["env_kwargs"])
+    model = FRIQ(entry["policy"], env, seed=0, **entry["kwargs"])
+    assert model.policy.n_rules > 0
+    if isinstance(env.action_space, gym.spaces.Box):
+        low, high = env.action_space.low[0], env.action_space.high[0]
+        assert all(low <= a <= high for a in model.policy.action_cores)
+
+
+def test_yml_default_entry_for_unlisted_envs() -> None:
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "LunarLander-v3")
+    assert entry["policy"] == "FiveRuleBase" and entry["kwargs"] == {}
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "Pendulum-v1", None])
+def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
+    sampler = FRIQSampler(env_id)
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
+    env = gym.make(env_id or "CartPole-v1")
+    seen_replay = set()
+    for _ in range(12):
+        trial = study.ask()
+        kwargs = sampler(trial, 0, 1, {})
+        # The converter turns a study's stored params back into the same arguments (rl_zoo3 --trial-id).
+        assert repr(sampler.convert(trial.params)) == repr(kwargs)
+        model = FRIQ("FiveRuleBase", env, seed=0, **kwargs)
+        assert 0 < model.gamma < 1
+        assert model.policy.n_rules <= sampler.max_rules
+        if env_id is not None:
+            assert model.policy.lam == pytest.approx(trial.params["lam_factor"] * (env.observation_space.shape[0] + 1))
+        if isinstance(env.action_space, gym.spaces.Box):
+            assert len(model.policy.action_cores) == trial.params["action_cores"]
+        seen_replay.add(model.replay)
+        study.tell(trial, 0.0)
+    assert seen_replay == {False, True}
+
+
+def test_sampler_caps_the_grid() -> None:
+    assert FRIQSampler("CartPole-v1").max_cores() == 9  # 9^4 * 2 = 13122 rules
+    assert FRIQSampler("Acrobot-v1").max_cores() == 5  # 5^6 * 3 = 46875 rules
+    assert FRIQSampler("Acrobot-v1", max_rules=46_874).max_cores() == 4
+    assert FRIQSampler("Pendulum-v1").max_cores() == 9  # 9^3 * 21 action cores
+    with pytest.raises(ValueError, match="max_rules"):
+        FRIQSampler(max_rules=1)
