@@ -236,20 +236,27 @@ class FRIQ(OffPolicyAlgorithm):
         planned by ``train()``, so the next greedy choice reuses its weights (``O(U)`` on an exact grid hit).
         """
         policy = self.policy
-        q = policy.rule_q.numpy() if policy.plans_use_numpy else policy.rule_q
+        q = policy.q_array
         values = [plan.q_values(q) for plan in policy.action_weight_plans(observation)]
         if policy.plans_use_numpy:
             return np.stack(values)
         return th.stack(values).cpu().numpy()
 
+    def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
+        """Greedy action-core indices, the first maximum on ties (spec section 5), as in :meth:`_greedy_q`."""
+        q = self.policy.q_array
+        return np.array([int(plan.q_values(q).argmax()) for plan in self.policy.action_weight_plans(observation)])
+
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
+        if epsilon <= 0:
+            return self._greedy_indices(observation)
         n = len(observation)
-        explore = np.random.rand(n) < epsilon if epsilon > 0 else np.zeros(n, dtype=bool)
+        explore = np.random.rand(n) < epsilon
         if explore.all():
             # No greedy choice needed (e.g. epsilon = 1): skip the inference.
             return np.random.randint(self.policy.n_actions, size=n)
-        greedy = self._greedy_q(observation).argmax(axis=1)
+        greedy = self._greedy_indices(observation)
         if explore.any():
             greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=n), greedy)
         return greedy
@@ -312,12 +319,17 @@ class FRIQ(OffPolicyAlgorithm):
         valid = buffer.buffer_size if buffer.full else buffer.pos
         count = min(self._positions_written - self._positions_trained, valid)
         self._positions_trained = self._positions_written
-        positions = (buffer.pos - count + np.arange(count)) % buffer.buffer_size
-        obs = buffer._normalize_obs(buffer.observations[positions], self._vec_normalize_env)
-        next_obs = buffer._normalize_obs(buffer.next_observations[positions], self._vec_normalize_env)
+        first = buffer.pos - count
+        # A slice (a view, no copy) unless the new transitions wrap around the end of the buffer.
+        positions = slice(first, buffer.pos) if first >= 0 else (first + np.arange(count)) % buffer.buffer_size
+        obs, next_obs = buffer.observations[positions], buffer.next_observations[positions]
+        rewards = buffer.rewards[positions]
+        if self._vec_normalize_env is not None:
+            obs = buffer._normalize_obs(obs, self._vec_normalize_env)
+            next_obs = buffer._normalize_obs(next_obs, self._vec_normalize_env)
+            rewards = buffer._normalize_reward(rewards, self._vec_normalize_env)
         # Truncation by a time limit is not termination: bootstrap through it (spec section 5).
         terminated = buffer.dones[positions] * (1 - buffer.timeouts[positions])
-        rewards = buffer._normalize_reward(buffer.rewards[positions], self._vec_normalize_env)
         flat = buffer.n_envs * count
         return (
             obs.reshape(flat, -1),
@@ -330,9 +342,7 @@ class FRIQ(OffPolicyAlgorithm):
     def _buffer_actions_to_indices(self, actions: np.ndarray | th.Tensor) -> np.ndarray:
         """Replay-buffer actions back to action-core indices (Box actions are stored scaled to [-1, 1])."""
         actions_np = actions.cpu().numpy() if isinstance(actions, th.Tensor) else np.asarray(actions)
-        if isinstance(self.action_space, spaces.Box):
-            actions_np = self.policy.unscale_action(actions_np)
-        return self.policy.action_index_array(actions_np)
+        return self.policy.action_index_array(actions_np, scaled=isinstance(self.action_space, spaces.Box))
 
     def train(self, gradient_steps: int, batch_size: int) -> None:
         self.policy.set_training_mode(True)
@@ -352,7 +362,7 @@ class FRIQ(OffPolicyAlgorithm):
             policy = self.policy
             # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then
             # each update only reads and writes q, in NumPy on the CPU (the same memory as rule_q).
-            q = rule_q.numpy() if policy.plans_use_numpy else rule_q
+            q = policy.q_array
             actions = action_indices.tolist()
             reward_list = rewards.tolist()
             bootstrap = (self.gamma * (1.0 - terminated)).tolist()

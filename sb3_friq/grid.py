@@ -104,6 +104,24 @@ class GridIndex:
         hit = squared <= self.hit_tolerance * self.hit_tolerance
         return th.where(hit, starts, th.full_like(starts, -1)), indices
 
+    def squared_distances(self, state_coordinates: th.Tensor) -> th.Tensor:
+        """
+        Squared scaled distances (8) of ``(s, A_u)`` to every rule, ``[B, U, R]``, built from one small table per
+        dimension (``K_n`` squared differences) summed by broadcasting: ``O(R)`` additions instead of forming the
+        ``[R, m]`` differences of the plain path.
+
+        :param state_coordinates: ``[B, N]`` vague coordinates
+        """
+        batch = state_coordinates.shape[0]
+        squared = None
+        for n, cores in enumerate(self.core_coordinates):
+            diff = state_coordinates[:, n].unsqueeze(1) - cores  # [B, K_n]
+            part = diff * diff
+            squared = part if squared is None else (squared.unsqueeze(2) + part.unsqueeze(1)).reshape(batch, -1)
+        assert squared is not None
+        distances = squared.unsqueeze(1).unsqueeze(3) + self.action_squared_distance.unsqueeze(1)  # [B, U, J, U]
+        return distances.reshape(batch, self.n_actions, -1)
+
     def window(self, state_coordinates: th.Tensor, nearest_indices: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         The rules of the neighbourhood window and their squared scaled distances to ``(s, A_u)``.

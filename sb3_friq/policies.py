@@ -300,6 +300,12 @@ class FiveRuleBase(BasePolicy):
             )
 
         self.action_cores = self._make_action_cores(action_cores)
+        self._action_core_array = np.asarray(self.action_cores, dtype=np.float64)
+        if isinstance(action_space, spaces.Box):
+            # The cores as the replay buffer stores Box actions (SB3 rescales them to [-1, 1]), in the buffer's
+            # precision, so that a stored core maps back to itself.
+            stored = self.scale_action(self._action_core_array.astype(action_space.dtype).reshape(-1, 1))
+            self._scaled_action_cores = np.asarray(stored, dtype=np.float64).reshape(-1)
         rule_points, rule_q = self._check_rules(rules) if rules is not None else (None, None)
         self.state_cores = self._make_state_cores(state_cores, rule_points)
         self.cores = (*self.state_cores, self.action_cores)
@@ -431,6 +437,9 @@ class FiveRuleBase(BasePolicy):
         self._grid = self._grid_index()
         self._plan_cache: dict[bytes, WeightPlan] = {}
         self._plan_cache_bytes = 0
+        # Plain attributes, not properties over module buffers: the learning loop reads them on every step.
+        self.plans_use_numpy = self.rule_q.device.type == "cpu" and not getattr(self, "_torch_plans", False)
+        self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
 
     def _full_grid(self) -> th.Tensor:
         """Every combination of the cores, ``[R, m]``, in ``itertools.product`` order (the action fastest)."""
@@ -582,7 +591,7 @@ class FiveRuleBase(BasePolicy):
                     weights, _ = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
                     out[dense_rows] = (weights * q[rules].unsqueeze(1)).sum(-1)
                     dense_rows = dense_rows[:0]
-        for chunk in th.split(dense_rows, self._dense_batch_rows):
+        for chunk in th.split(dense_rows, self._dense_batch_rows) if len(dense_rows) else ():
             weights, _ = self._weights(state[chunk], None, per_row=False)
             out[chunk] = five.interpolate(weights, q)
         return out
@@ -600,12 +609,12 @@ class FiveRuleBase(BasePolicy):
         :param enabled: torch tensors (True) or NumPy arrays on the CPU (False, the default)
         """
         self._torch_plans = bool(enabled)
-        self._plan_cache, self._plan_cache_bytes = {}, 0
+        self._refresh()
 
     @property
-    def plans_use_numpy(self) -> bool:
-        """Whether :meth:`action_weight_plans` hands out NumPy arrays (CPU), to be used with ``rule_q.numpy()``."""
-        return self.rule_q.device.type == "cpu" and not getattr(self, "_torch_plans", False)
+    def q_array(self) -> np.ndarray | th.Tensor:
+        """``rule_q`` as the plans' array type: a NumPy view of the same memory on the CPU, else the tensor."""
+        return self._q_array
 
     def action_weight_plans(self, states: np.ndarray) -> list[WeightPlan]:
         """
@@ -653,8 +662,17 @@ class FiveRuleBase(BasePolicy):
                         weights, hits = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
                         for j, i in enumerate(dense_rows.tolist()):
                             plans[i] = WeightPlan(-1, convert(weights[j]), convert(rules[j]), convert(hits[j]))
-                        dense_rows = dense_rows[:0]
-            for chunk in th.split(dense_rows, self._dense_batch_rows):
+                    elif len(dense_rows):
+                        # No hit anywhere on these rows (the nearest grid point is beyond the tolerance): plain Shepard
+                        # weights (9) over distances built per dimension.
+                        no_hit = convert(th.zeros(self.n_actions, dtype=th.bool, device=state.device))
+                        for chunk in th.split(dense_rows, self._dense_batch_rows):
+                            squared_distance = grid.squared_distances(coordinates[chunk])
+                            weights = th.softmax(squared_distance.log_().mul_(-0.5 * self.lam), dim=-1)  # in place
+                            for j, i in enumerate(chunk.tolist()):
+                                plans[i] = WeightPlan(-1, convert(weights[j]), None, no_hit)
+                    dense_rows = dense_rows[:0]
+            for chunk in th.split(dense_rows, self._dense_batch_rows) if len(dense_rows) else ():
                 weights, hits = self._weights(state[chunk], None, per_row=False)
                 for j, i in enumerate(chunk.tolist()):
                     plans[i] = WeightPlan(-1, convert(weights[j]), None, convert(hits[j]))
@@ -712,18 +730,20 @@ class FiveRuleBase(BasePolicy):
         actions_np = actions.cpu().numpy() if isinstance(actions, th.Tensor) else np.asarray(actions)
         return th.as_tensor(self.action_index_array(actions_np), device=self.rule_q.device)
 
-    def action_index_array(self, actions: np.ndarray) -> np.ndarray:
+    def action_index_array(self, actions: np.ndarray, scaled: bool = False) -> np.ndarray:
         """
         :meth:`action_index` in NumPy (the learning loop's form).
 
         :param actions: ``[B]`` or ``[B, 1]`` environment actions
+        :param scaled: Box actions as the replay buffer stores them, rescaled to [-1, 1]
         :return: ``[B]`` int64 indices
         """
         actions = np.asarray(actions).reshape(-1)
         if isinstance(self.action_space, spaces.Discrete):
             return actions.astype(np.int64) - int(self.action_space.start)
+        cores = self._scaled_action_cores if scaled else self._action_core_array
         # The first nearest core on ties, as argmin.
-        return np.abs(actions.astype(np.float64)[:, None] - np.asarray(self.action_cores)).argmin(axis=1)
+        return np.abs(actions.astype(np.float64)[:, None] - cores).argmin(axis=1)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         # Greedy over the action cores; argmax returns the first maximum on ties (spec section 5).
