@@ -133,7 +133,7 @@ def vague_coordinates(points: th.Tensor, scalings: Sequence[Scaling]) -> th.Tens
     return th.stack([scaling.coordinates(points[..., n]) for n, scaling in enumerate(scalings)], dim=-1)
 
 
-def squared_scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.Tensor) -> th.Tensor:
+def squared_scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.Tensor, dont_care: bool = False) -> th.Tensor:
     """
     Squared scaled distances (8) of ``B`` points to ``R`` rules, both in vague coordinates.
 
@@ -141,10 +141,14 @@ def squared_scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.T
     rule gives exactly 0 and exact hits are not lost to cancellation.
 
     :param point_coordinates: ``[B, m]``
-    :param rule_coordinates: ``[R, m]``
+    :param rule_coordinates: ``[R, m]``; NaN marks a "don't care" antecedent (spec section 6, antecedent
+        redundancy) when ``dont_care`` is set
+    :param dont_care: a rule's NaN coordinate adds 0 to its distance (the rule matches any value there)
     :return: ``[B, R]``
     """
     diff = point_coordinates.unsqueeze(-2) - rule_coordinates
+    if dont_care:
+        diff = diff.nan_to_num(nan=0.0)
     return (diff * diff).sum(-1)
 
 
@@ -171,7 +175,7 @@ def rescaled_squared_distance(point_coordinates: th.Tensor, rule_coordinates: th
     :param rule_coordinates: ``[R, m]``
     :return: ``([B, R]`` squared distances of ``diff / scale``, ``[B, 1]`` scale per point)
     """
-    diff = point_coordinates.unsqueeze(-2) - rule_coordinates
+    diff = (point_coordinates.unsqueeze(-2) - rule_coordinates).nan_to_num(nan=0.0)  # NaN: "don't care", distance 0
     scale = diff.abs().amax(dim=(-2, -1), keepdim=True).clamp_min(th.finfo(diff.dtype).tiny)
     diff = diff / scale
     return (diff * diff).sum(-1), scale.squeeze(-1)

@@ -164,6 +164,15 @@ def _build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Sc
     return PiecewiseLinearScaling(xs, tuple(float(s) for s in ss))
 
 
+def _defined(values: np.ndarray) -> np.ndarray:
+    return values[~np.isnan(values)]
+
+
+def rule_keys(points: np.ndarray) -> np.ndarray:
+    """Rule points with "don't care" (NaN) replaced by inf, so that equal points compare equal (NaN != NaN)."""
+    return np.where(np.isnan(points), np.inf, points)
+
+
 @dataclass(frozen=True)
 class WeightPlan:
     """
@@ -356,7 +365,7 @@ class FiveRuleBase(BasePolicy):
         if state_cores is None and rule_points is not None:
             # A sparse rule base defines its partitions by the values its rules use.
             return tuple(
-                check_cores(np.unique(rule_points[:, n].numpy()), f"observation dimension {n} (from the rules)")
+                check_cores(_defined(np.unique(rule_points[:, n].numpy())), f"observation dimension {n} (from the rules)")
                 for n in range(self.n_state_dims)
             )
         counts = core_counts(state_cores, self.n_state_dims)
@@ -403,11 +412,21 @@ class FiveRuleBase(BasePolicy):
         q = np.asarray(rules.get("q", np.full(len(points), self.q_init)), dtype=np.float64)
         if q.shape != (len(points),):
             raise ValueError(f"rules['q'] must have one consequent per rule ({len(points)}), got shape {q.shape}")
-        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(q))):
-            raise ValueError("rules must have finite points and consequents (found NaN or inf)")
-        unique, counts = np.unique(points, axis=0, return_counts=True)
+        # NaN in a state antecedent means "don't care" (matches any value); the action must always be given.
+        state_part = points[:, :-1]
+        if not (
+            np.all(np.isfinite(points[:, -1]))
+            and np.all(np.isfinite(state_part) | np.isnan(state_part))
+            and np.all(np.isfinite(q))
+        ):
+            raise ValueError(
+                "rules must have finite consequents, finite actions and finite state antecedents (NaN only for a "
+                "'don't care' state antecedent)"
+            )
+        unique, counts = np.unique(rule_keys(points), axis=0, return_counts=True)
         if np.any(counts > 1):
             duplicate = unique[counts > 1][0]
+            duplicate = np.where(np.isinf(duplicate), np.nan, duplicate)
             raise ValueError(f"rules must not repeat a point; duplicated: {duplicate.tolist()}")
         return th.tensor(points), th.tensor(q)
 
@@ -431,8 +450,10 @@ class FiveRuleBase(BasePolicy):
         action_diff = self.action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
         self._action_squared_distance = action_diff * action_diff
         # Largest magnitude among the rules' and the action cores' coordinates, for the overflow test in _weights.
+        self._dont_care = bool(self.rule_coordinates.isnan().any())
         self._max_rule_coordinate = max(
-            float(self.rule_coordinates.abs().max()) if self.n_rules else 0.0, float(self.action_coordinates.abs().max())
+            float(self.rule_coordinates.nan_to_num(nan=0.0).abs().max()) if self.n_rules else 0.0,
+            float(self.action_coordinates.abs().max()),
         )
         self._grid = self._grid_index()
         self._plan_cache: dict[bytes, WeightPlan] = {}
@@ -490,6 +511,41 @@ class FiveRuleBase(BasePolicy):
         self.rule_q = checked_q.to(device)
         self._refresh()
 
+    def insert_rules(self, points: np.ndarray | th.Tensor, q: np.ndarray | th.Tensor | float) -> None:
+        """
+        Add rules (incremental construction); every other rule keeps its consequent.
+
+        :param points: ``[K, m]`` (or one ``[m]``) antecedent values, NaN for a "don't care" state antecedent
+        :param q: ``[K]`` consequents (or one number for all)
+        :raises ValueError: when a rule already sits at one of the points
+        """
+        new_points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        new_q = np.broadcast_to(np.asarray(q, dtype=np.float64), (len(new_points),))
+        existing = {tuple(row) for row in rule_keys(self.rule_points.cpu().numpy())}
+        for row in new_points:
+            if tuple(rule_keys(row)) in existing:
+                raise ValueError(f"a rule already sits at {row.tolist()}: update its consequent instead of inserting")
+        self.set_rules(
+            th.cat([self.rule_points.cpu(), th.as_tensor(new_points)]), th.cat([self.rule_q.cpu(), th.as_tensor(new_q)])
+        )
+
+    def remove_rules(self, indices: Sequence[int] | np.ndarray | th.Tensor) -> None:
+        """
+        Remove rules (reduction); the others keep their consequents and their order.
+
+        :param indices: 0-based rule indices
+        :raises ValueError: for an index out of range or when no rule would be left
+        """
+        index = np.unique(np.asarray(indices, dtype=np.int64).reshape(-1))
+        if len(index) and (index.min() < 0 or index.max() >= self.n_rules):
+            raise ValueError(f"rule indices must be in [0, {self.n_rules}), got {index.tolist()}")
+        keep = np.ones(self.n_rules, dtype=bool)
+        keep[index] = False
+        if not keep.any():
+            raise ValueError("cannot remove every rule: a rule base needs at least one rule")
+        keep_tensor = th.as_tensor(keep, device=self.rule_q.device)
+        self.set_rules(self.rule_points[keep_tensor], self.rule_q[keep_tensor])
+
     # ------------------------------------------------------------------ properties
     @property
     def device(self) -> th.device:
@@ -518,7 +574,7 @@ class FiveRuleBase(BasePolicy):
 
     def _state_squared_distance(self, state_coordinates: th.Tensor) -> th.Tensor:
         """Squared distance along the state antecedents, ``[B, R]``: the state half of the factored (8)."""
-        return five.squared_scaled_distance(state_coordinates, self.rule_coordinates[:, :-1])
+        return five.squared_scaled_distance(state_coordinates, self.rule_coordinates[:, :-1], self._dont_care)
 
     def _weights(self, state: th.Tensor, action_values: th.Tensor | None, per_row: bool) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -761,6 +817,9 @@ class FiveRuleBase(BasePolicy):
             return None
         names = []
         for value, cores, dim_labels in zip(point, self.cores, self.labels):
+            if math.isnan(value):
+                names.append("any")  # "don't care"
+                continue
             nearest = int(np.argmin(np.abs(np.asarray(cores) - value)))
             names.append(dim_labels[nearest] if math.isclose(cores[nearest], value, abs_tol=1e-12) else f"{value:g}")
         return names
