@@ -119,11 +119,14 @@ class FRIQSampler:
             trial.suggest_int("action_cores", 3, 21)
         return self.convert(trial.params)
 
-    def convert(self, params: dict[str, Any]) -> dict[str, Any]:
+    def convert(self, params: dict[str, Any], schedule_as_string: bool = False) -> dict[str, Any]:
         """
         Turn sampled parameters (``trial.params``, e.g. of a study's best trial) into FRIQ keyword arguments.
 
         :param params: the sampled values, by the names :meth:`__call__` gives them
+        :param schedule_as_string: a decaying alpha as rl_zoo3's ``"lin_<alpha>"`` (what rl_zoo3's converter
+            table needs: ``--trial-id`` puts the converted values through its hyperparameter preprocessing)
+            instead of a ``LinearSchedule``
         :return: keyword arguments for :class:`~sb3_friq.FRIQ`
         """
         from stable_baselines3.common.utils import LinearSchedule
@@ -142,16 +145,27 @@ class FRIQSampler:
             low, high = float(self.action_space.low[0]), float(self.action_space.high[0])
             policy_kwargs["action_cores"] = [float(v) for v in np.linspace(low, high, int(params["action_cores"]))]
         kwargs: dict[str, Any] = dict(
-            learning_rate=LinearSchedule(alpha, 0.0, 1.0) if params["alpha_schedule"] == "linear" else alpha,
+            learning_rate=alpha,
             gamma=gamma,
             exploration_fraction=float(params["exploration_fraction"]),
             exploration_final_eps=float(params["exploration_final_eps"]),
             replay=bool(params["replay"]),
             policy_kwargs=policy_kwargs,
         )
+        if params["alpha_schedule"] == "linear":
+            kwargs["learning_rate"] = f"lin_{alpha!r}" if schedule_as_string else LinearSchedule(alpha, 0.0, 1.0)
         if params["replay"]:
             kwargs["batch_size"] = int(params["batch_size"])
         return kwargs
+
+    def convert_for_rl_zoo3(self, params: dict[str, Any]) -> dict[str, Any]:
+        """
+        ``HYPERPARAMS_CONVERTER["friq"]``: :meth:`convert` with a decaying alpha as ``"lin_<alpha>"``.
+
+        :param params: the sampled values
+        :return: hyperparameters in rl_zoo3's file format (``policy_kwargs`` as a dict)
+        """
+        return self.convert(params, schedule_as_string=True)
 
 
 def policy_kwargs_namespace() -> dict[str, Any]:
@@ -248,7 +262,7 @@ def register(env_id: str | None = None, env_kwargs: dict[str, Any] | None = None
     sampler = FRIQSampler(env_id, env_kwargs)
     for module in (rl_zoo3.hyperparams_opt, rl_zoo3.exp_manager):
         module.HYPERPARAMS_SAMPLER["friq"] = sampler
-        module.HYPERPARAMS_CONVERTER["friq"] = sampler.convert
+        module.HYPERPARAMS_CONVERTER["friq"] = sampler.convert_for_rl_zoo3
     # rl_zoo3 evaluates policy_kwargs strings in the experiment manager's namespace.
     rl_zoo3.exp_manager.LinearSchedule = LinearSchedule
     rl_zoo3.exp_manager.paper_policy_kwargs = paper_policy_kwargs
@@ -321,7 +335,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         namespace = argparse.Namespace()
         StoreDict(option_strings=["--env-kwargs"], dest="env_kwargs")(argparse.ArgumentParser(), namespace, seen.env_kwargs)
         env_kwargs = namespace.env_kwargs
-    tuned_env = seen.env if seen.optimize and seen.env in gym.envs.registry else None
+    # The sampler and converter read the tuned env's spaces (for -optimize and --trial-id).
+    tuned_env = seen.env if command == "train" and seen.env in gym.envs.registry else None
     if command == "enjoy":
         import rl_zoo3.enjoy
     register(tuned_env, env_kwargs)

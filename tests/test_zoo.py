@@ -96,6 +96,24 @@ def test_optimize_adds_trials_to_one_sqlite_study(tmp_path: Path) -> None:
     assert all(trial.state == optuna.trial.TrialState.COMPLETE for trial in study.trials)
     assert all(-200.0 <= trial.value <= 0.0 for trial in study.trials)
 
+    # --trial-id trains with a stored trial's settings (rl_zoo3 ignores --trial-id 0, so take trial 1).
+    storage = f"sqlite:///{tmp_path / 'friq_optuna.db'}"
+    main(
+        [
+            *train_args(tmp_path, "--storage", storage, "--study-name", "friq_MountainCar-v0", "--trial-id", "1"),
+            "--env",
+            "MountainCar-v0",
+        ]
+    )
+    # (each -optimize run made a log folder too: this run is the third)
+    model = FRIQ.load(tmp_path / "friq" / "MountainCar-v0_3" / "MountainCar-v0.zip")
+    params = study.trials[1].params
+    assert model.gamma == pytest.approx(1 - params["one_minus_gamma"])
+    assert model.exploration_final_eps == pytest.approx(params["exploration_final_eps"])
+    assert model.policy.n_rules == params["cores"] ** 2 * 3
+    alpha = model.lr_schedule(0.5)
+    assert alpha == pytest.approx(params["alpha"] * (0.5 if params["alpha_schedule"] == "linear" else 1.0))
+
 
 def test_defaults_are_put_first_so_the_user_wins() -> None:
     args = with_defaults("train", ["--algo", "friq", "--env", "Acrobot-v1", "-optimize", "-f", "somewhere"])
