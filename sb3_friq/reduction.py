@@ -1,0 +1,1061 @@
+"""
+Reduction of FIVE rule bases (``FRIQ_SPEC.md`` section 6, "Reduction").
+
+A learned rule base usually holds many rules that the greedy policy does not need. The strategies here propose
+changes to the rule base (remove rules, merge similar rules, replace an antecedent by "don't care", cluster the
+rules); every proposal is applied with :meth:`~sb3_friq.policies.FiveRuleBase.set_rules`, checked by a
+*validator* (for example :class:`GreedyValidator`: greedy episodes that must still succeed within a reward
+tolerance) and kept only if the validator accepts it; otherwise the previous rules are restored exactly.
+
+.. code-block:: python
+
+    from sb3_friq.reduction import GreedyValidator, reduce_rule_base, MIN_Q, HALF_GROUP_REMOVAL
+
+    validator = GreedyValidator(lambda: gym.make("sb3_friq/CartPolePaper-v0", quantize="two_s1"))
+    report = reduce_rule_base(model, validator, strategies=(HALF_GROUP_REMOVAL, MIN_Q))
+    print(report)   # rules before and after, and per strategy what was tried and kept
+
+A validator is any callable ``validate(policy) -> bool`` that receives the
+:class:`~sb3_friq.policies.FiveRuleBase` with the candidate rules in place.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+from sb3_friq import five
+from sb3_friq.policies import FiveRuleBase, TakagiSugenoRuleBase, rule_keys
+
+#: A validator: ``True`` when the policy, with the candidate rules in place, still does its job.
+Validator = Callable[[FiveRuleBase], bool]
+
+#: Success criteria of :class:`GreedyValidator`.
+SUCCESS_CRITERIA = ("auto", "is_success", "reward", "both")
+
+
+# ---------------------------------------------------------------------------------------------------- validation
+@dataclass
+class Evaluation:
+    """
+    Outcome of the greedy episodes of one validation.
+
+    :param rewards: total reward of every episode
+    :param lengths: steps of every episode
+    :param successes: ``info["is_success"]`` at the end of every episode (``None`` where the env did not say)
+    """
+
+    rewards: list[float]
+    lengths: list[int]
+    successes: list[bool | None]
+
+    @property
+    def mean_reward(self) -> float:
+        """Mean total reward over the episodes."""
+        return float(np.mean(self.rewards)) if self.rewards else math.nan
+
+    @property
+    def all_succeeded(self) -> bool:
+        """Every episode ended with ``info["is_success"]`` True."""
+        return bool(self.successes) and all(success is True for success in self.successes)
+
+
+class GreedyValidator:
+    """
+    Runs greedy episodes (``predict(obs, deterministic=True)``) and says whether the agent still succeeds.
+
+    Episode ``i`` of every validation starts with ``env.reset(seed=seed + i)``, so that a validation of the same
+    rules always gives the same result (for deterministic environments and the deterministic greedy policy).
+    Within one validation the rules do not change, so the greedy action of each observation value is computed
+    once and reused (quantised observations repeat).
+
+    The *reference* is the evaluation of the unreduced rule base: :func:`reduce_rule_base` calls
+    :meth:`calibrate` before its first change (a validator called without calibration calibrates on its first
+    policy). Success criteria (``success``):
+
+    - ``"is_success"``: every episode must end with ``info["is_success"]`` True (e.g. 1000 steps survived on
+      ``sb3_friq/CartPolePaper-v0``); an episode cut at ``max_steps`` without that key fails;
+    - ``"reward"``: the mean episode reward must be at least ``reference - allowed``, where ``allowed`` is
+      ``reward_tolerance`` (absolute, in reward units) or, with ``relative_tolerance=True``,
+      ``reward_tolerance * |reference|``. A higher reward than the reference always passes;
+    - ``"both"``: both of the above;
+    - ``"auto"`` (default): ``"is_success"`` when every reference episode reported ``is_success``, else ``"reward"``.
+
+    :param env: a Gymnasium env, or a callable that makes one (called once, on first use). It must present
+        observations as the policy was trained on them (the same wrappers, e.g. normalisation)
+    :param episodes: greedy episodes per validation
+    :param seed: seed of the first episode's reset; episode ``i`` uses ``seed + i``
+    :param success: ``"auto"``, ``"is_success"``, ``"reward"`` or ``"both"`` (see above)
+    :param reward_tolerance: how far (>= 0) the mean reward may fall below the reference
+    :param relative_tolerance: ``reward_tolerance`` is a fraction of ``|reference|`` instead of reward units
+    :param reference_reward: a fixed reference mean reward; ``None``: measured by :meth:`calibrate`
+    :param max_steps: episodes are cut after this many steps (a reduced policy may never reach a terminal state)
+    :param cache_actions: memoise the greedy action per observation value within one validation
+    """
+
+    def __init__(
+        self,
+        env: gym.Env | Callable[[], gym.Env],
+        episodes: int = 1,
+        seed: int = 0,
+        success: str = "auto",
+        reward_tolerance: float = 0.0,
+        relative_tolerance: bool = False,
+        reference_reward: float | None = None,
+        max_steps: int = 100_000,
+        cache_actions: bool = True,
+    ) -> None:
+        if not (isinstance(episodes, int) and episodes >= 1):
+            raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+        if success not in SUCCESS_CRITERIA:
+            raise ValueError(f"success must be one of {SUCCESS_CRITERIA}, got {success!r}")
+        if not (math.isfinite(reward_tolerance) and reward_tolerance >= 0):
+            raise ValueError(f"reward_tolerance must be finite and >= 0, got {reward_tolerance!r}")
+        if reference_reward is not None and not math.isfinite(reference_reward):
+            raise ValueError(f"reference_reward must be finite or None, got {reference_reward!r}")
+        if not (isinstance(max_steps, int) and max_steps >= 1):
+            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        if not (isinstance(env, gym.Env) or callable(env)):
+            raise ValueError(f"env must be a gymnasium.Env or a callable that returns one, got {env!r}")
+        self._env_or_factory = env
+        self._env: gym.Env | None = env if isinstance(env, gym.Env) else None
+        self.episodes = episodes
+        self.seed = int(seed)
+        self.success = success
+        self.reward_tolerance = float(reward_tolerance)
+        self.relative_tolerance = bool(relative_tolerance)
+        self._fixed_reference = reference_reward is not None
+        self.reference_reward: float | None = None if reference_reward is None else float(reference_reward)
+        self.reference: Evaluation | None = None
+        self.criterion: str | None = None if success == "auto" else success
+        self.max_steps = max_steps
+        self.cache_actions = bool(cache_actions)
+        self.last_evaluation: Evaluation | None = None
+        self.calls = 0
+
+    @property
+    def env(self) -> gym.Env:
+        """The environment of the episodes (made on first use when a factory was given)."""
+        if self._env is None:
+            env = self._env_or_factory()  # type: ignore[operator]
+            if not isinstance(env, gym.Env):
+                raise ValueError(f"the env factory must return a gymnasium.Env, got {env!r}")
+            self._env = env
+        return self._env
+
+    def evaluate(self, policy: Any) -> Evaluation:
+        """
+        Run the greedy episodes.
+
+        :param policy: anything with ``predict(obs, deterministic=True)``: a :class:`FiveRuleBase` or a FRIQ model
+        :return: the episodes' rewards, lengths and ``is_success`` flags
+        """
+        env = self.env
+        cache: dict[bytes, Any] = {}
+        rewards, lengths, successes = [], [], []
+        for episode in range(self.episodes):
+            obs, _ = env.reset(seed=self.seed + episode)
+            total, steps, success = 0.0, 0, None
+            while True:
+                obs_array = np.asarray(obs)
+                key = obs_array.tobytes()
+                action = cache.get(key) if self.cache_actions else None
+                if action is None:
+                    action, _ = policy.predict(obs_array, deterministic=True)
+                    if self.cache_actions:
+                        cache[key] = action
+                obs, reward, terminated, truncated, info = env.step(action)
+                total += float(reward)
+                steps += 1
+                if terminated or truncated or steps >= self.max_steps:
+                    flag = info.get("is_success")
+                    success = None if flag is None else bool(flag)
+                    break
+            rewards.append(total)
+            lengths.append(steps)
+            successes.append(success)
+        return Evaluation(rewards, lengths, successes)
+
+    def calibrate(self, policy: Any) -> Evaluation:
+        """
+        Measure the reference on the unreduced rule base (the reference reward stays as given if it was fixed in
+        the constructor) and settle the ``"auto"`` criterion.
+
+        :param policy: the policy before any change
+        :return: its evaluation
+        """
+        evaluation = self.evaluate(policy)
+        self.reference = evaluation
+        if not self._fixed_reference:
+            self.reference_reward = evaluation.mean_reward
+        if self.success == "auto":
+            reported = bool(evaluation.successes) and all(s is not None for s in evaluation.successes)
+            self.criterion = "is_success" if reported else "reward"
+        return evaluation
+
+    @property
+    def allowed_drop(self) -> float:
+        """How far the mean reward may fall below the reference (reward units)."""
+        if self.relative_tolerance:
+            return self.reward_tolerance * abs(self.reference_reward or 0.0)
+        return self.reward_tolerance
+
+    def passes(self, evaluation: Evaluation) -> bool:
+        """
+        Whether an evaluation meets the criterion.
+
+        :param evaluation: from :meth:`evaluate`
+        """
+        criterion = self.criterion or "reward"
+        ok = True
+        if criterion in ("is_success", "both"):
+            ok = ok and evaluation.all_succeeded
+        if criterion in ("reward", "both"):
+            assert self.reference_reward is not None, "calibrate first"
+            ok = ok and evaluation.mean_reward >= self.reference_reward - self.allowed_drop
+        return bool(ok)
+
+    def __call__(self, policy: Any) -> bool:
+        """
+        Validate a policy (calibrating on it first if no reference exists yet).
+
+        :param policy: anything with ``predict(obs, deterministic=True)``
+        :return: whether it still succeeds
+        """
+        if self.criterion is None or (self.reference_reward is None and self.criterion != "is_success"):
+            self.calibrate(policy)
+        self.calls += 1
+        self.last_evaluation = self.evaluate(policy)
+        return self.passes(self.last_evaluation)
+
+    def __repr__(self) -> str:
+        return (
+            f"GreedyValidator(episodes={self.episodes}, seed={self.seed}, success={self.success!r}, "
+            f"reward_tolerance={self.reward_tolerance}{' (relative)' if self.relative_tolerance else ''}, "
+            f"reference_reward={self.reference_reward})"
+        )
+
+
+# ---------------------------------------------------------------------------------------------------- report
+@dataclass
+class Candidate:
+    """
+    One candidate change that was tried.
+
+    :param strategy: the strategy that proposed it
+    :param description: what the change was
+    :param rules_before: rules before the change
+    :param rules_after: rules the candidate rule base has
+    :param accepted: whether it was kept
+    :param note: why it was rejected (``"validation failed"``, ``"repeats a point"``), empty when accepted
+    """
+
+    strategy: str
+    description: str
+    rules_before: int
+    rules_after: int
+    accepted: bool
+    note: str = ""
+
+
+@dataclass
+class StrategyResult:
+    """
+    What one strategy did.
+
+    :param name: the strategy's label
+    :param rules_before: rules when it started
+    :param rules_after: rules when it finished
+    :param tried: candidates tried
+    :param accepted: candidates kept
+    :param seconds: wall time
+    :param stopped: ``"max_candidates"`` when it ran out of candidates to try, else empty
+    """
+
+    name: str
+    rules_before: int
+    rules_after: int = 0
+    tried: int = 0
+    accepted: int = 0
+    seconds: float = 0.0
+    stopped: str = ""
+
+
+@dataclass
+class ReductionReport:
+    """
+    Outcome of :func:`reduce_rule_base`; ``str(report)`` is :meth:`table`.
+
+    :param rules_before: rules of the unreduced rule base
+    :param rules_after: rules at the end
+    :param strategies: one result per strategy, in the order they ran
+    :param candidates: every candidate tried, in order
+    :param validations: calls of the validator (the initial check included)
+    :param seconds: wall time
+    """
+
+    rules_before: int
+    rules_after: int
+    strategies: list[StrategyResult] = field(default_factory=list)
+    candidates: list[Candidate] = field(default_factory=list)
+    validations: int = 0
+    seconds: float = 0.0
+
+    @property
+    def tried(self) -> int:
+        """Candidates tried by all strategies."""
+        return len(self.candidates)
+
+    @property
+    def accepted(self) -> int:
+        """Candidates kept by all strategies."""
+        return sum(candidate.accepted for candidate in self.candidates)
+
+    def table(self) -> str:
+        """A Markdown table: one row per strategy, with a summary line above it."""
+        lines = [
+            f"Rule-base reduction: {self.rules_before} -> {self.rules_after} rules "
+            f"({self.tried} candidates tried, {self.accepted} accepted, {self.validations} validations, {self.seconds:.2f} s)",
+            "",
+            "| strategy | rules before | tried | accepted | rules after | seconds |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for result in self.strategies:
+            stopped = f" (stopped: {result.stopped})" if result.stopped else ""
+            lines.append(
+                f"| {result.name}{stopped} | {result.rules_before} | {result.tried} | {result.accepted} | "
+                f"{result.rules_after} | {result.seconds:.2f} |"
+            )
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.table()
+
+
+# ---------------------------------------------------------------------------------------------------- session
+class _BudgetExhausted(Exception):
+    """A strategy used up its ``max_candidates``."""
+
+
+def _keys(points: np.ndarray) -> list[tuple[float, ...]]:
+    """Hashable rule identities: the points, with "don't care" as inf (rules never repeat a point)."""
+    return [tuple(row) for row in rule_keys(points).tolist()]
+
+
+def _format_point(point: np.ndarray) -> str:
+    return "(" + ", ".join("*" if math.isnan(v) else f"{v:.4g}" for v in point.tolist()) + ")"
+
+
+class _Session:
+    """
+    The current accepted rules and the bookkeeping of one :func:`reduce_rule_base` call. The policy holds the
+    accepted rules except while a candidate is being validated.
+    """
+
+    def __init__(self, policy: FiveRuleBase, validator: Validator, verbose: int) -> None:
+        self.policy = policy
+        self.validator = validator
+        self.verbose = verbose
+        self.points = policy.rule_points.detach().cpu().numpy().copy()
+        self.q = policy.rule_q.detach().cpu().numpy().copy()
+        self.candidates: list[Candidate] = []
+        self.validations = 0
+        self.strategy = ""
+        self.budget: int | None = None
+        self.tried = 0
+
+    @property
+    def n_rules(self) -> int:
+        return len(self.q)
+
+    def validate(self) -> bool:
+        self.validations += 1
+        return bool(self.validator(self.policy))
+
+    def _apply(self, points: np.ndarray, q: np.ndarray) -> None:
+        self.policy.set_rules(th.as_tensor(points, dtype=th.float64), th.as_tensor(q, dtype=th.float64))
+
+    def restore(self) -> None:
+        """Put the accepted rules back into the policy (exactly: float64 copies)."""
+        self._apply(self.points, self.q)
+
+    def try_candidate(self, points: np.ndarray, q: np.ndarray, description: str) -> bool:
+        """
+        Apply a candidate rule base, validate it, keep it if it passes and restore the accepted rules otherwise.
+
+        :raises _BudgetExhausted: when the strategy has tried ``max_candidates`` already
+        :return: whether it was kept
+        """
+        if self.budget is not None and self.tried >= self.budget:
+            raise _BudgetExhausted
+        self.tried += 1
+        points = np.array(points, dtype=np.float64)
+        q = np.array(q, dtype=np.float64)
+        before = self.n_rules
+        note = ""
+        if len(q) == 0:
+            accepted, note = False, "no rule left"
+        elif len(set(_keys(points))) != len(points):
+            accepted, note = False, "repeats a point"
+        else:
+            self._apply(points, q)
+            accepted = self.validate()
+            if accepted:
+                self.points, self.q = points, q
+            else:
+                self.restore()
+                note = "validation failed"
+        self.candidates.append(Candidate(self.strategy, description, before, len(q), accepted, note))
+        if self.verbose >= 2:
+            outcome = "accepted" if accepted else f"rejected ({note})"
+            print(f"[{self.strategy}] {description}: {before} -> {len(q)} rules, {outcome}")
+        return accepted
+
+
+@dataclass(frozen=True)
+class _Merge:
+    """Replace the rules at ``members`` (point keys) by one rule."""
+
+    members: tuple[tuple[float, ...], ...]
+    point: np.ndarray
+    q: float
+
+
+def _apply_merges(points: np.ndarray, q: np.ndarray, merges: Sequence[_Merge]) -> tuple[np.ndarray, np.ndarray] | None:
+    """
+    The rule base with every merge applied; each new rule takes the place of its first member, the other rules
+    keep their order. ``None`` when a member is no longer in the rule base.
+    """
+    index = {key: i for i, key in enumerate(_keys(points))}
+    remove = np.zeros(len(points), dtype=bool)
+    insert_at: dict[int, _Merge] = {}
+    for merge in merges:
+        members = [index.get(key) for key in merge.members]
+        if any(i is None for i in members):
+            return None
+        remove[members] = True
+        insert_at[min(members)] = merge  # type: ignore[type-var]
+    new_points, new_q = [], []
+    for i in range(len(points)):
+        if i in insert_at:
+            new_points.append(insert_at[i].point)
+            new_q.append(insert_at[i].q)
+        if not remove[i]:
+            new_points.append(points[i])
+            new_q.append(q[i])
+    return np.array(new_points, dtype=np.float64).reshape(-1, points.shape[1]), np.array(new_q, dtype=np.float64)
+
+
+def _try_merges(session: _Session, merges: list[_Merge], label: str) -> None:
+    """
+    Try all merges at once; when that fails, split them in halves and try each half (first half first), down to
+    single merges. Merges of disjoint rules are independent, so any subset can be applied to the current rules.
+    """
+    stack = [merges] if merges else []
+    while stack:
+        batch = stack.pop()
+        candidate = _apply_merges(session.points, session.q, batch)
+        if candidate is None:
+            continue
+        if session.try_candidate(*candidate, f"{label}: {len(batch)} merge(s)"):
+            continue
+        if len(batch) > 1:
+            half = len(batch) // 2
+            stack.append(batch[half:])
+            stack.append(batch[:half])
+
+
+def _smallest_passing(
+    session: _Session, make: Callable[[int], tuple[np.ndarray, np.ndarray]], sizes: Iterable[int], label: str
+) -> int | None:
+    """
+    Try the candidates ``make(size)`` for decreasing sizes, all of them (each passing one replaces the previous),
+    and return the smallest size that passed.
+    """
+    best = None
+    for size in sizes:
+        points, q = make(size)
+        if session.try_candidate(points, q, f"{label} {size}"):
+            best = size
+    return best
+
+
+# ---------------------------------------------------------------------------------------------------- strategies
+class ReductionStrategy:
+    """
+    A reduction strategy: proposes candidate rule bases through ``session.try_candidate``, which validates each
+    and keeps it or restores the previous rules.
+    """
+
+    @property
+    def label(self) -> str:
+        """The name shown in reports."""
+        raise NotImplementedError
+
+    def run(self, session: _Session) -> None:
+        """Propose candidates; the session keeps those that pass."""
+        raise NotImplementedError
+
+
+def _remove_in_order(session: _Session, largest_first: bool) -> None:
+    """Try removing every rule once, one at a time, in order of |q| (ties: lower rule number first)."""
+    magnitude = np.abs(session.q)
+    order = np.argsort(-magnitude if largest_first else magnitude, kind="stable")
+    keys = _keys(session.points)
+    for k in order:
+        if session.n_rules <= 1:
+            break
+        index = {key: i for i, key in enumerate(_keys(session.points))}
+        i = index[keys[k]]
+        keep = np.arange(session.n_rules) != i
+        description = f"remove rule {_format_point(session.points[i])} q={session.q[i]:.6g}"
+        session.try_candidate(session.points[keep], session.q[keep], description)
+
+
+@dataclass(frozen=True)
+class MinQ(ReductionStrategy):
+    """
+    MIN_Q: try removing each rule once, one at a time, smallest ``|q|`` first (ties: lower rule number first);
+    a removal that fails validation is undone and the next rule is tried. The order is fixed at the start
+    (removing a rule does not change the others' consequents).
+    """
+
+    @property
+    def label(self) -> str:
+        return "min_q"
+
+    def run(self, session: _Session) -> None:
+        _remove_in_order(session, largest_first=False)
+
+
+@dataclass(frozen=True)
+class MaxQ(ReductionStrategy):
+    """MAX_Q: as :class:`MinQ`, largest ``|q|`` first."""
+
+    @property
+    def label(self) -> str:
+        return "max_q"
+
+    def run(self, session: _Session) -> None:
+        _remove_in_order(session, largest_first=True)
+
+
+@dataclass(frozen=True)
+class HalfGroupRemoval(ReductionStrategy):
+    """
+    HALF_GROUP_REMOVAL: remove the ``g`` smallest-``|q|`` rules at once, starting with ``g`` = half of the rules.
+    After a success ``g`` becomes ``min(g, rules left // 2)``; after a failure ``g`` is halved; it stops when
+    ``g`` reaches 0. At most about ``log2(R)`` failures, so it is cheap; :class:`MinQ` afterwards picks up single
+    rules it could not remove.
+    """
+
+    @property
+    def label(self) -> str:
+        return "half_group_removal"
+
+    def run(self, session: _Session) -> None:
+        group = session.n_rules // 2
+        while group >= 1 and session.n_rules > 1:
+            order = np.argsort(np.abs(session.q), kind="stable")
+            keep = np.ones(session.n_rules, dtype=bool)
+            keep[order[:group]] = False
+            description = f"remove the {group} smallest-|q| rules (|q| <= {abs(session.q[order[group - 1]]):.6g})"
+            if session.try_candidate(session.points[keep], session.q[keep], description):
+                group = min(group, session.n_rules // 2)
+            else:
+                group //= 2
+
+
+@dataclass(frozen=True)
+class AntecedentRedundancy(ReductionStrategy):
+    """
+    ANTECEDENT_REDUNDANCY: for each state dimension ``n`` in turn, rules equal in every other antecedent (the
+    action included; "don't care" equals "don't care") whose consequents agree within ``q_tolerance``
+    (``max q - min q <= q_tolerance``) are replaced by one rule with NaN ("don't care": distance 0) in dimension
+    ``n`` and ``q`` = their mean, in the place of the group's first rule. All groups of a dimension are tried at
+    once; on failure, halves of them, down to single groups. Later dimensions see the don't-care rules of
+    earlier ones, so a rule can end with several don't-care antecedents.
+
+    :param q_tolerance: largest spread of the consequents in a group (absolute, >= 0)
+    :param dims: the state dimensions to try, in order (default: all)
+    """
+
+    q_tolerance: float = 0.0
+    dims: tuple[int, ...] | None = None
+
+    @property
+    def label(self) -> str:
+        return f"antecedent_redundancy(q_tolerance={self.q_tolerance:g})"
+
+    def run(self, session: _Session) -> None:
+        if not (math.isfinite(self.q_tolerance) and self.q_tolerance >= 0):
+            raise ValueError(f"q_tolerance must be finite and >= 0, got {self.q_tolerance!r}")
+        n_state = session.policy.n_state_dims
+        dims = range(n_state) if self.dims is None else self.dims
+        for n in dims:
+            if not 0 <= n < n_state:
+                raise ValueError(f"dims must be state dimensions in [0, {n_state}), got {n}")
+            points, q = session.points, session.q
+            others = np.delete(rule_keys(points), n, axis=1)
+            _, inverse = np.unique(others, axis=0, return_inverse=True)
+            inverse = inverse.reshape(-1)
+            keys = _keys(points)
+            merges = []
+            for group in range(int(inverse.max()) + 1 if len(inverse) else 0):
+                members = np.nonzero(inverse == group)[0]
+                if len(members) < 2 or float(np.ptp(q[members])) > self.q_tolerance:
+                    continue
+                point = points[members[0]].copy()
+                point[n] = np.nan
+                merges.append((int(members[0]), _Merge(tuple(keys[i] for i in members), point, float(np.mean(q[members])))))
+            merges.sort(key=lambda item: item[0])
+            _try_merges(session, [merge for _, merge in merges], f"don't care in dimension {n}")
+
+
+#: How :class:`SimilarRules` merges a group.
+KEEP_OPTIONS = ("first", "min_q", "max_q", "mean")
+
+
+@dataclass(frozen=True)
+class SimilarRules(ReductionStrategy):
+    """
+    Elimination of duplicated and similar rules: rules within ``distance`` of each other in the vague
+    environment (over the antecedents they define; only rules with the same "don't care" dimensions, and with
+    ``same_action`` only rules of the same action, are compared) are merged into one. Groups are formed in rule
+    order: the first unassigned rule takes every unassigned rule within ``distance`` of it. ``keep``:
+
+    - ``"first"``: the group's first rule (point and q) stays;
+    - ``"min_q"`` / ``"max_q"``: the rule with the smallest / largest q stays;
+    - ``"mean"`` ("merge mean"): one rule at the mean point (original units; the action snapped to the nearest
+      action core when ``same_action`` is off) with the mean q.
+
+    All merges are tried at once; on failure, halves of them, down to single merges.
+
+    :param distance: largest vague-environment distance to the group's first rule (>= 0)
+    :param keep: one of ``KEEP_OPTIONS``
+    :param same_action: merge only rules of the same action
+    :param q_tolerance: if set, merge only groups whose consequents agree within it (``max q - min q``)
+    """
+
+    distance: float = 0.5
+    keep: str = "mean"
+    same_action: bool = True
+    q_tolerance: float | None = None
+
+    @property
+    def label(self) -> str:
+        return f"similar_rules(distance={self.distance:g}, keep={self.keep})"
+
+    def run(self, session: _Session) -> None:
+        if self.keep not in KEEP_OPTIONS:
+            raise ValueError(f"keep must be one of {KEEP_OPTIONS}, got {self.keep!r}")
+        if not (math.isfinite(self.distance) and self.distance >= 0):
+            raise ValueError(f"distance must be finite and >= 0, got {self.distance!r}")
+        policy, points, q = session.policy, session.points, session.q
+        with th.no_grad():
+            coordinates = five.vague_coordinates(th.as_tensor(points), policy.scalings).numpy()
+        pattern = np.isnan(points)
+        keys = _keys(points)
+        action_cores = np.asarray(policy.action_cores, dtype=np.float64)
+        assigned = np.zeros(len(points), dtype=bool)
+        merges = []
+        for i in range(len(points)):
+            if assigned[i]:
+                continue
+            assigned[i] = True
+            open_rules = ~assigned & (pattern == pattern[i]).all(axis=1)
+            if self.same_action:
+                open_rules &= points[:, -1] == points[i, -1]
+            if not open_rules.any():
+                continue
+            diff = np.nan_to_num(coordinates - coordinates[i], nan=0.0)
+            close = open_rules & ((diff * diff).sum(axis=1) <= self.distance * self.distance)
+            members = np.concatenate([[i], np.nonzero(close)[0]])
+            if len(members) < 2:
+                continue
+            if self.q_tolerance is not None and float(np.ptp(q[members])) > self.q_tolerance:
+                continue
+            assigned[members] = True
+            if self.keep == "mean":
+                point = points[members].mean(axis=0)
+                point[-1] = action_cores[np.abs(action_cores - point[-1]).argmin()]
+                value = float(q[members].mean())
+            else:
+                chosen = {"first": i, "min_q": members[q[members].argmin()], "max_q": members[q[members].argmax()]}[self.keep]
+                point, value = points[chosen].copy(), float(q[chosen])
+            merges.append(_Merge(tuple(keys[j] for j in members), point, value))
+        _try_merges(session, merges, f"merge similar rules ({self.keep})")
+
+
+def _kmeans(data: np.ndarray, k: int, rng: np.random.Generator, max_iter: int) -> np.ndarray:
+    """
+    Lloyd's k-means with k-means++ seeding.
+
+    :param data: ``[C, d]`` points
+    :param k: clusters, ``1 <= k <= C``
+    :return: ``[C]`` cluster labels in ``0..k-1``, every cluster non-empty
+    """
+    n = len(data)
+    centres = np.empty((k, data.shape[1]))
+    first = int(rng.integers(n))
+    centres[0] = data[first]
+    nearest = ((data - centres[0]) ** 2).sum(axis=1)
+    chosen = {first}
+    for c in range(1, k):
+        total = float(nearest.sum())
+        if total > 0:
+            pick = int(rng.choice(n, p=nearest / total))
+        else:  # every point sits on a centre already: any point not chosen yet
+            pick = int(rng.choice([i for i in range(n) if i not in chosen]))
+        chosen.add(pick)
+        centres[c] = data[pick]
+        nearest = np.minimum(nearest, ((data - centres[c]) ** 2).sum(axis=1))
+    labels = np.full(n, -1)
+    squared_norms = (data * data).sum(axis=1)
+    for _ in range(max_iter):
+        distances = squared_norms[:, None] - 2.0 * data @ centres.T + (centres * centres).sum(axis=1)[None, :]
+        new_labels = distances.argmin(axis=1)
+        # An empty cluster takes the point farthest from its centre.
+        counts = np.bincount(new_labels, minlength=k)
+        for c in np.nonzero(counts == 0)[0]:
+            own = distances[np.arange(n), new_labels]
+            donors = counts[new_labels] > 1
+            far = int(np.argmax(np.where(donors, own, -np.inf)))
+            counts[new_labels[far]] -= 1
+            new_labels[far] = c
+            counts[c] = 1
+            distances[far] = np.inf
+            distances[far, c] = 0.0
+        if np.array_equal(new_labels, labels):
+            break
+        labels = new_labels
+        for c in range(k):
+            centres[c] = data[labels == c].mean(axis=0)
+    return labels
+
+
+def _from_vague(policy: FiveRuleBase, n: int, targets: np.ndarray, low: float, high: float) -> np.ndarray:
+    """
+    Original-unit values whose vague coordinate in dimension ``n`` is ``targets`` (the scalings increase
+    monotonically; bisection between ``low`` and ``high``, whose coordinates bracket the targets).
+    """
+    scaling = policy.scalings[n]
+    if isinstance(scaling, five.ConstantScaling):
+        return targets / scaling.factor
+    lo = th.full((len(targets),), float(low), dtype=th.float64)
+    hi = th.full((len(targets),), float(high), dtype=th.float64)
+    target = th.as_tensor(targets, dtype=th.float64)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        below = scaling.coordinates(mid) < target
+        new_lo, new_hi = th.where(below, mid, lo), th.where(below, hi, mid)
+        if th.equal(new_lo, lo) and th.equal(new_hi, hi):
+            break
+        lo, hi = new_lo, new_hi
+    return (0.5 * (lo + hi)).numpy()
+
+
+@dataclass(frozen=True)
+class KMeans(ReductionStrategy):
+    """
+    KMEANS: Lloyd's k-means (k-means++ seeding, ``np.random.default_rng(seed)``) over the rule points in vague
+    coordinates (every antecedent, the action included). Rules with a "don't care" antecedent are not
+    clustered; they stay as they are. Each cluster becomes one rule at its centroid, mapped back to original
+    units (the action snapped to the nearest action core) with the mean q of its members; centroids that land
+    on the same point are merged (q: the members' mean). Candidates are built from the rules as they were when
+    the strategy started, for decreasing ``k``; each passing one replaces the previous, so the smallest passing
+    ``k`` stays.
+
+    ``ks=None`` (default): ``k`` = C/2, C/4, ... (C = rules clustered) while they pass, then bisection between
+    the last failing and the smallest passing ``k`` when ``refine`` (which assumes that a larger ``k`` passes
+    when a smaller one does; every kept candidate is validated regardless). Explicit ``ks`` are all tried,
+    largest first.
+
+    :param ks: cluster counts to try, or ``None`` for the search above
+    :param seed: seed of the k-means++ seeding (the same ``k`` always gives the same clusters)
+    :param max_iter: Lloyd iterations at most
+    :param refine: bisect after the halving search
+    """
+
+    ks: tuple[int, ...] | None = None
+    seed: int = 0
+    max_iter: int = 100
+    refine: bool = True
+
+    @property
+    def label(self) -> str:
+        return f"kmeans(seed={self.seed})"
+
+    def run(self, session: _Session) -> None:
+        policy = session.policy
+        base_points, base_q = session.points.copy(), session.q.copy()
+        free = ~np.isnan(base_points).any(axis=1)
+        fixed_points, fixed_q = base_points[~free], base_q[~free]
+        points, q = base_points[free], base_q[free]
+        count = len(points)
+        if count < 2:
+            return
+        with th.no_grad():
+            coordinates = five.vague_coordinates(th.as_tensor(points), policy.scalings).numpy()
+            action_coordinates = policy.scalings[-1].coordinates(th.tensor(policy.action_cores, dtype=th.float64)).numpy()
+        action_cores = np.asarray(policy.action_cores, dtype=np.float64)
+        low, high = points.min(axis=0), points.max(axis=0)
+        memo: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def candidate(k: int) -> tuple[np.ndarray, np.ndarray]:
+            if k in memo:
+                return memo[k]
+            labels = _kmeans(coordinates, k, np.random.default_rng(self.seed), self.max_iter)
+            sizes = np.bincount(labels, minlength=k).astype(np.float64)
+            centres = np.stack(
+                [np.bincount(labels, weights=coordinates[:, d], minlength=k) for d in range(coordinates.shape[1])], 1
+            )
+            centres /= sizes[:, None]
+            centroid = np.empty((k, points.shape[1]))
+            for d in range(points.shape[1] - 1):
+                centroid[:, d] = _from_vague(policy, d, centres[:, d], low[d], high[d])
+                # A cluster whose members share a value keeps it exactly.
+                lo = np.full(k, np.inf)
+                hi = np.full(k, -np.inf)
+                np.minimum.at(lo, labels, points[:, d])
+                np.maximum.at(hi, labels, points[:, d])
+                centroid[lo == hi, d] = lo[lo == hi]
+            centroid[:, -1] = action_cores[np.abs(action_coordinates[None, :] - centres[:, -1:]).argmin(axis=1)]
+            q_sum = np.bincount(labels, weights=q, minlength=k)
+            # Centroids on the same point: one rule, the mean q of all their members.
+            unique, inverse = np.unique(centroid, axis=0, return_inverse=True)
+            inverse = inverse.reshape(-1)
+            merged_q = np.bincount(inverse, weights=q_sum, minlength=len(unique)) / np.bincount(
+                inverse, weights=sizes, minlength=len(unique)
+            )
+            first = np.full(len(unique), k)
+            np.minimum.at(first, inverse, np.arange(k))
+            order = np.argsort(first)
+            result = (np.concatenate([fixed_points, unique[order]]), np.concatenate([fixed_q, merged_q[order]]))
+            memo[k] = result
+            return result
+
+        if self.ks is not None:
+            sizes = sorted({int(k) for k in self.ks if 1 <= int(k) < count}, reverse=True)
+            _smallest_passing(session, candidate, sizes, "k-means, k =")
+            return
+        best, failed = count, 0
+        k = count // 2
+        while k >= 1:
+            if session.try_candidate(*candidate(k), f"k-means, k = {k}"):
+                best, k = k, k // 2
+            else:
+                failed = k
+                break
+        if self.refine and failed:
+            while best - failed > 1:
+                middle = (best + failed) // 2
+                if session.try_candidate(*candidate(middle), f"k-means, k = {middle}"):
+                    best = middle
+                else:
+                    failed = middle
+
+
+@dataclass(frozen=True)
+class BuildUp(ReductionStrategy):
+    """
+    BUILD_UP: a new rule base from the rules with the largest and smallest q, then the next largest and next
+    smallest, and so on (rules keep their relative order). Sizes 2, 4, 8, ... are tried until one passes, then
+    bisection between the last failing and the passing size (assuming more rules pass when fewer do); the
+    smallest passing rule base smaller than the current one stays.
+
+    :param refine: bisect after the doubling search
+    """
+
+    refine: bool = True
+
+    @property
+    def label(self) -> str:
+        return "build_up"
+
+    def run(self, session: _Session) -> None:
+        count = session.n_rules
+        if count <= 2:
+            return
+        base_points, base_q = session.points.copy(), session.q.copy()
+        by_q = np.argsort(base_q, kind="stable")
+        priority: list[int] = []
+        seen: set[int] = set()
+        for high, low in zip(by_q[::-1].tolist(), by_q.tolist()):
+            for i in (high, low):
+                if i not in seen:
+                    seen.add(i)
+                    priority.append(i)
+
+        def candidate(size: int) -> tuple[np.ndarray, np.ndarray]:
+            chosen = np.sort(np.asarray(priority[:size]))
+            return base_points[chosen], base_q[chosen]
+
+        failed, passed = 0, None
+        size = 2
+        while size < count:
+            if session.try_candidate(*candidate(size), f"build up from {size} max/min-q rules"):
+                passed = size
+                break
+            failed, size = size, size * 2
+        if passed is None or not self.refine:
+            return
+        while passed - failed > 1:
+            middle = (passed + failed) // 2
+            if session.try_candidate(*candidate(middle), f"build up from {middle} max/min-q rules"):
+                passed = middle
+            else:
+                failed = middle
+
+
+MIN_Q = MinQ()
+MAX_Q = MaxQ()
+HALF_GROUP_REMOVAL = HalfGroupRemoval()
+ANTECEDENT_REDUNDANCY = AntecedentRedundancy()
+#: Rules that an observation cannot tell apart (within the exact-hit tolerance): merged, mean q.
+DUPLICATES = SimilarRules(distance=five.HIT_TOLERANCE, keep="mean")
+SIMILAR_RULES = SimilarRules()
+KMEANS = KMeans()
+BUILD_UP = BuildUp()
+
+#: Strategies by name, for ``strategies=("half_group_removal", "min_q")``.
+STRATEGIES: dict[str, ReductionStrategy] = {
+    "min_q": MIN_Q,
+    "max_q": MAX_Q,
+    "half_group_removal": HALF_GROUP_REMOVAL,
+    "antecedent_redundancy": ANTECEDENT_REDUNDANCY,
+    "duplicates": DUPLICATES,
+    "similar_rules": SIMILAR_RULES,
+    "kmeans": KMEANS,
+    "build_up": BUILD_UP,
+}
+#: What :func:`reduce_rule_base` runs by default: cheap merges first, then removals.
+DEFAULT_STRATEGIES: tuple[ReductionStrategy, ...] = (ANTECEDENT_REDUNDANCY, DUPLICATES, HALF_GROUP_REMOVAL, MIN_Q)
+
+
+def _resolve(strategy: ReductionStrategy | str) -> ReductionStrategy:
+    if isinstance(strategy, ReductionStrategy):
+        return strategy
+    if isinstance(strategy, str) and strategy.lower() in STRATEGIES:
+        return STRATEGIES[strategy.lower()]
+    raise ValueError(f"unknown reduction strategy {strategy!r}: use a ReductionStrategy or one of {sorted(STRATEGIES)}")
+
+
+def rule_base_of(policy: Any) -> FiveRuleBase:
+    """
+    The :class:`FiveRuleBase` of a policy or of a FRIQ model (``model.policy``).
+
+    :param policy: a ``FiveRuleBase`` or a model holding one
+    """
+    rule_base = getattr(policy, "policy", policy)
+    if not isinstance(rule_base, FiveRuleBase):
+        raise ValueError(f"reduction needs a FiveRuleBase policy or a FRIQ model holding one, got {type(policy).__name__}")
+    if isinstance(rule_base, TakagiSugenoRuleBase):
+        raise ValueError("TakagiSugenoRuleBase keeps the full grid of rules: it cannot be reduced")
+    return rule_base
+
+
+def reduce_rule_base(
+    policy: Any,
+    validator: Validator,
+    strategies: Sequence[ReductionStrategy | str] = DEFAULT_STRATEGIES,
+    max_candidates: int | None = None,
+    verbose: int = 0,
+) -> ReductionReport:
+    """
+    Reduce a rule base: run the strategies in order, each proposing candidate rule bases that are kept only when
+    ``validator`` accepts them. The policy always ends with rules that passed validation: the unreduced ones or
+    an accepted candidate; on an exception (in a strategy or the validator, or an interrupt) the last accepted
+    rules are put back before it propagates.
+
+    :param policy: a :class:`~sb3_friq.policies.FiveRuleBase` or a FRIQ model (its ``policy`` is reduced in place)
+    :param validator: ``validate(rule_base) -> bool``, e.g. a :class:`GreedyValidator`; if it has a
+        ``calibrate(rule_base)`` method, that is called first, on the unreduced rule base
+    :param strategies: :class:`ReductionStrategy` instances (``MIN_Q``, ``KMeans(seed=1)``, ...) or names from
+        ``STRATEGIES``
+    :param max_candidates: most candidates each strategy may try (``None``: no limit)
+    :param verbose: 1: a line per strategy; 2: a line per candidate too
+    :raises ValueError: when the unreduced rule base fails validation (there is nothing to keep it within)
+    :return: the report
+    """
+    rule_base = rule_base_of(policy)
+    resolved = [_resolve(strategy) for strategy in strategies]
+    if max_candidates is not None and not (isinstance(max_candidates, int) and max_candidates >= 0):
+        raise ValueError(f"max_candidates must be None or an integer >= 0, got {max_candidates!r}")
+    start = time.perf_counter()
+    session = _Session(rule_base, validator, verbose)
+    report = ReductionReport(rules_before=session.n_rules, rules_after=session.n_rules)
+    try:
+        calibrate = getattr(validator, "calibrate", None)
+        if callable(calibrate):
+            calibrate(rule_base)
+        if not session.validate():
+            raise ValueError(
+                "the unreduced rule base fails validation, so no reduction can keep it within it "
+                "(check the validator: episodes, seeds, success criterion)"
+            )
+        for strategy in resolved:
+            result = StrategyResult(strategy.label, rules_before=session.n_rules)
+            session.strategy, session.budget, session.tried = strategy.label, max_candidates, 0
+            first = len(session.candidates)
+            strategy_start = time.perf_counter()
+            try:
+                strategy.run(session)
+            except _BudgetExhausted:
+                result.stopped = "max_candidates"
+            result.seconds = time.perf_counter() - strategy_start
+            result.tried = len(session.candidates) - first
+            result.accepted = sum(c.accepted for c in session.candidates[first:])
+            result.rules_after = session.n_rules
+            report.strategies.append(result)
+            if verbose >= 1:
+                print(
+                    f"[reduction] {result.name}: {result.rules_before} -> {result.rules_after} rules, "
+                    f"{result.accepted}/{result.tried} candidates accepted ({result.seconds:.2f} s)"
+                )
+    except BaseException:
+        session.restore()
+        raise
+    report.rules_after = session.n_rules
+    report.candidates = session.candidates
+    report.validations = session.validations
+    report.seconds = time.perf_counter() - start
+    return report
+
+
+__all__ = [
+    "ANTECEDENT_REDUNDANCY",
+    "BUILD_UP",
+    "DEFAULT_STRATEGIES",
+    "DUPLICATES",
+    "HALF_GROUP_REMOVAL",
+    "KEEP_OPTIONS",
+    "KMEANS",
+    "MAX_Q",
+    "MIN_Q",
+    "SIMILAR_RULES",
+    "STRATEGIES",
+    "AntecedentRedundancy",
+    "BuildUp",
+    "Candidate",
+    "Evaluation",
+    "GreedyValidator",
+    "HalfGroupRemoval",
+    "KMeans",
+    "MaxQ",
+    "MinQ",
+    "ReductionReport",
+    "ReductionStrategy",
+    "SimilarRules",
+    "StrategyResult",
+    "Validator",
+    "reduce_rule_base",
+    "rule_base_of",
+]
