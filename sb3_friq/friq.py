@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 import math
 import pathlib
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -18,6 +18,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_friq.construction import RulePlaces
 from sb3_friq.persistence import atomic_save, check_model_file
 from sb3_friq.policies import (
     FiveRuleBase,
@@ -65,6 +66,14 @@ class FRIQ(OffPolicyAlgorithm):
     :param exploration_final_eps: final epsilon
     :param core_samples: random steps used to place the cores of unbounded observation dimensions
     :param core_quantiles: lowest and highest quantile of those samples that the outer cores sit on
+    :param qdiff_pos_boundary: incremental construction (``policy_kwargs=dict(construct=True)``, spec section 6):
+        ``Qdiff = alpha * td_error`` above this inserts a rule at the observed point (reference +1)
+    :param qdiff_neg_boundary: ... or below this (reference -200 for cart-pole, -4 mountain car)
+    :param min_division: construction: per antecedent dimension (states, then the action; or one number for all)
+        the smallest spacing of new places between neighbouring ones; ``None``: rules only go on the cores
+    :param update_threshold: construction: only rules whose normalised weight exceeds this are updated (0.05)
+    :param update_style: construction: ``"reference"`` sets ``q_k = Q~(s, a) + Qdiff * w_k`` (the tabular update
+        on an exact hit), ``"gradient"`` adds ``Qdiff * w_k`` as (11) does
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: TensorBoard log directory (None: no logging)
     :param policy_kwargs: arguments of the policy (``state_cores``, ``action_cores``, ``scaling``, ``lam``...)
@@ -98,6 +107,11 @@ class FRIQ(OffPolicyAlgorithm):
         exploration_final_eps: float = 0.01,
         core_samples: int = 2_000,
         core_quantiles: tuple[float, float] = (0.02, 0.98),
+        qdiff_pos_boundary: float = 1.0,
+        qdiff_neg_boundary: float = -200.0,
+        min_division: float | Sequence[float] | None = None,
+        update_threshold: float = 0.05,
+        update_style: str = "reference",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -116,6 +130,15 @@ class FRIQ(OffPolicyAlgorithm):
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
         if not isinstance(learning_starts, int) or learning_starts < 0:
             raise ValueError(f"learning_starts must be an integer >= 0, got {learning_starts!r}")
+        if update_style not in ("reference", "gradient"):
+            raise ValueError(f"update_style must be 'reference' or 'gradient', got {update_style!r}")
+        if not (isinstance(update_threshold, int | float) and 0 <= update_threshold < 1):
+            raise ValueError(f"update_threshold must be in [0, 1), got {update_threshold!r}")
+        boundaries_finite = math.isfinite(qdiff_pos_boundary) and math.isfinite(qdiff_neg_boundary)
+        if not boundaries_finite or qdiff_neg_boundary > qdiff_pos_boundary:
+            raise ValueError(
+                f"need finite qdiff_neg_boundary <= qdiff_pos_boundary, got {qdiff_neg_boundary!r} and {qdiff_pos_boundary!r}"
+            )
         if not (0 <= core_quantiles[0] < core_quantiles[1] <= 1):
             raise ValueError(f"core_quantiles must be (low, high) with 0 <= low < high <= 1, got {core_quantiles!r}")
         super().__init__(
@@ -146,6 +169,14 @@ class FRIQ(OffPolicyAlgorithm):
         self.exploration_final_eps = exploration_final_eps
         self.core_samples = core_samples
         self.core_quantiles = tuple(core_quantiles)
+        self.qdiff_pos_boundary = float(qdiff_pos_boundary)
+        self.qdiff_neg_boundary = float(qdiff_neg_boundary)
+        self.min_division = min_division
+        self.update_threshold = float(update_threshold)
+        self.update_style = update_style
+        # Construction: the possible places of new rules (saved with the model, refined while learning).
+        self.rule_places: RulePlaces | None = None
+        self._episodes_logged = 0
         # "epsilon" of the epsilon-greedy choice among action cores
         self.exploration_rate = 0.0
         # Online mode: replay-buffer positions written and already used for updates. Transitions still pending
@@ -166,6 +197,17 @@ class FRIQ(OffPolicyAlgorithm):
         if self.env is not None and self._needs_data_cores():
             self.policy_kwargs["state_cores"] = self._cores_from_data()
         super()._setup_model()
+        if self.policy.construct and self.rule_places is None:  # load() brings back the saved, refined places
+            if self.replay:
+                raise ValueError("incremental construction (construct=True) is an online method: use replay=False")
+            m = self.policy.n_antecedents
+            if self.min_division is None:
+                divisions = [math.inf] * m
+            elif isinstance(self.min_division, int | float):
+                divisions = [float(self.min_division)] * m
+            else:
+                divisions = [float(v) for v in self.min_division]
+            self.rule_places = RulePlaces(self.policy.cores, divisions)
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
@@ -367,9 +409,12 @@ class FRIQ(OffPolicyAlgorithm):
             reward_list = rewards.tolist()
             bootstrap = (self.gamma * (1.0 - terminated)).tolist()
             td_abs_sum, hit_count = 0.0, 0
+            if policy.construct:
+                td_abs_sum, hit_count = self._construction_updates(obs, actions, next_obs, reward_list, bootstrap, alpha)
+                n = len(reward_list)
             with th.no_grad():
                 # Chunks bound the memory of the batched weights when many transitions are pending (warm-up).
-                for start in range(0, n, _ONLINE_CHUNK):
+                for start in range(0, 0 if policy.construct else n, _ONLINE_CHUNK):
                     stop = min(start + _ONLINE_CHUNK, n)
                     size = stop - start
                     plans = policy.action_weight_plans(np.concatenate([obs[start:stop], next_obs[start:stop]]))
@@ -405,6 +450,55 @@ class FRIQ(OffPolicyAlgorithm):
             self._stat_count += len(td_error)
             self._n_updates += 1
 
+    def _construction_updates(
+        self,
+        obs: np.ndarray,
+        actions: list[int],
+        next_obs: np.ndarray,
+        rewards: list[float],
+        bootstrap: list[float],
+        alpha: float,
+    ) -> tuple[float, int]:
+        """
+        Incremental construction (spec section 6), transition by transition: insert a rule where
+        ``Qdiff = alpha * (target - Q~(s, a))`` leaves ``[qdiff_neg_boundary, qdiff_pos_boundary]`` and no rule
+        sits at the snapped point, with ``q = Q~(s, a) + Qdiff``; else update the rules weighing more than
+        ``update_threshold``.
+
+        :return: the sum of ``|td_error|`` and the number of exact hits
+        """
+        policy, places = self.policy, self.rule_places
+        assert places is not None
+        td_abs_sum, hit_count = 0.0, 0
+        for i, action in enumerate(actions):
+            # Re-planned per transition: an insertion changes every weight (the memo keeps repeated observations cheap).
+            plan, next_plan = policy.action_weight_plans(np.stack([obs[i], next_obs[i]]))
+            q = policy.q_array
+            q_sa = plan.q_value(q, action)
+            td_error = rewards[i] + bootstrap[i] * float(next_plan.q_values(q).max()) - q_sa
+            q_diff = alpha * td_error
+            td_abs_sum += abs(td_error)
+            hit_count += bool(plan.hits[action])
+            if q_diff > self.qdiff_pos_boundary or q_diff < self.qdiff_neg_boundary:
+                point = places.snap([*obs[i].tolist(), policy.action_cores[action]])
+                if not policy.has_rule(point):
+                    policy.insert_rules(point, q_sa + q_diff)
+                    continue
+            indices, weights = plan.action_weights(action)
+            if not isinstance(weights, np.ndarray):  # torch plans (GPU)
+                weights = weights.cpu().numpy()
+                indices = None if indices is None else indices.cpu().numpy()
+            selected = np.nonzero(weights > self.update_threshold)[0]
+            rules = selected if indices is None else indices[selected]
+            q_np = policy.rule_q.cpu().numpy() if not policy.plans_use_numpy else q
+            if self.update_style == "reference":
+                q_np[rules] = q_sa + q_diff * weights[selected]
+            else:
+                q_np[rules] += q_diff * weights[selected]
+            if not policy.plans_use_numpy:
+                policy.rule_q.copy_(th.as_tensor(q_np))
+        return td_abs_sum, hit_count
+
     # ------------------------------------------------------------------ logging
     def dump_logs(self) -> None:
         if self._n_updates > 0:
@@ -418,6 +512,13 @@ class FRIQ(OffPolicyAlgorithm):
                 self.logger.record("train/exact_hit_rate", self._hit_count / self._stat_count)
                 self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
             self.logger.record("train/q_histogram", q.detach().cpu(), exclude=("stdout", "log", "json", "csv"))
+        # Rule-base size and changes (construction inserts rules, reduction removes them).
+        episodes = max(1, self._episode_num - self._episodes_logged)
+        self.logger.record("rules/count", self.policy.n_rules)
+        self.logger.record("rules/inserted_per_episode", self.policy.rules_inserted / episodes)
+        self.logger.record("rules/removed_per_episode", self.policy.rules_removed / episodes)
+        self.policy.rules_inserted = self.policy.rules_removed = 0
+        self._episodes_logged = self._episode_num
         super().dump_logs()
 
     def learn(

@@ -218,6 +218,15 @@ class WeightPlan:
         else:
             q[self.rules] += step * self.weights[action]  # window rules are distinct
 
+    def action_weights(self, action: int) -> tuple[Any, Any]:
+        """
+        The rules that weigh on ``Q~(s, A_a)`` and their weights (10): ``(indices, weights)``, indices ``None``
+        for every rule in order.
+        """
+        if self.start >= 0:
+            return np.array([self.start + action]), np.ones(1)
+        return self.rules, self.weights[action]
+
     @property
     def nbytes(self) -> int:
         """Memory held by the plan's arrays."""
@@ -252,6 +261,9 @@ class FiveRuleBase(BasePolicy):
         units instead of the full grid (``q`` optional, default ``q_init``)
     :param labels: optional linguistic labels, one list per dimension with one label per core
     :param hit_tolerance: exact-hit tolerance in vague-environment units (spec section 4)
+    :param construct: start from the ``2^m`` corner rules (smallest and largest core of every dimension) and let
+        FRIQ insert rules during learning (incremental construction, spec section 6; see
+        :mod:`sb3_friq.construction`); the cores are then the places where rules may go
     :param neighbourhood: ``None`` (default): exact FIVE over every rule. An int ``h >= 1``, full grids only: the
         conclusions of :meth:`q_values` and the online update use only the rules within ``h`` cores of the
         observation's nearest core in every dimension (with all action cores), an approximation for very large
@@ -279,6 +291,7 @@ class FiveRuleBase(BasePolicy):
         labels: Sequence[Sequence[str]] | None = None,
         hit_tolerance: float = five.HIT_TOLERANCE,
         neighbourhood: int | None = None,
+        construct: bool = False,
         **kwargs: Any,
     ) -> None:
         check_observation_space(observation_space)
@@ -308,6 +321,11 @@ class FiveRuleBase(BasePolicy):
                 stacklevel=2,
             )
 
+        if construct and rules is not None:
+            raise ValueError("construct=True starts from the corner rules: do not pass rules as well")
+        self.construct = bool(construct)
+        self.rules_inserted = 0  # counters for TensorBoard (not saved)
+        self.rules_removed = 0
         self.action_cores = self._make_action_cores(action_cores)
         self._action_core_array = np.asarray(self.action_cores, dtype=np.float64)
         if isinstance(action_space, spaces.Box):
@@ -323,7 +341,10 @@ class FiveRuleBase(BasePolicy):
         self.labels = self._check_labels(labels)
 
         if rule_points is None:
-            rule_points = self._full_grid()
+            if self.construct:
+                rule_points = th.cartesian_prod(*(th.tensor([min(c), max(c)], dtype=th.float64) for c in self.cores))
+            else:
+                rule_points = self._full_grid()
             rule_q = th.full((len(rule_points),), self.q_init, dtype=th.float64)
         self.register_buffer("rule_points", rule_points)
         self.register_buffer("rule_q", rule_q)
@@ -456,6 +477,7 @@ class FiveRuleBase(BasePolicy):
             float(self.action_coordinates.abs().max()),
         )
         self._grid = self._grid_index()
+        self._rule_key_set: set[tuple[float, ...]] | None = None
         self._plan_cache: dict[bytes, WeightPlan] = {}
         self._plan_cache_bytes = 0
         # Plain attributes, not properties over module buffers: the learning loop reads them on every step.
@@ -521,13 +543,23 @@ class FiveRuleBase(BasePolicy):
         """
         new_points = np.atleast_2d(np.asarray(points, dtype=np.float64))
         new_q = np.broadcast_to(np.asarray(q, dtype=np.float64), (len(new_points),))
-        existing = {tuple(row) for row in rule_keys(self.rule_points.cpu().numpy())}
         for row in new_points:
-            if tuple(rule_keys(row)) in existing:
+            if self.has_rule(row):
                 raise ValueError(f"a rule already sits at {row.tolist()}: update its consequent instead of inserting")
         self.set_rules(
-            th.cat([self.rule_points.cpu(), th.as_tensor(new_points)]), th.cat([self.rule_q.cpu(), th.as_tensor(new_q)])
+            th.cat([self.rule_points.cpu(), th.tensor(new_points)]), th.cat([self.rule_q.cpu(), th.tensor(new_q)])
         )
+        self.rules_inserted += len(new_points)
+
+    def has_rule(self, point: Sequence[float] | np.ndarray) -> bool:
+        """
+        Whether a rule sits exactly at ``point``.
+
+        :param point: ``[m]`` antecedent values (NaN for "don't care")
+        """
+        if self._rule_key_set is None:
+            self._rule_key_set = {tuple(row) for row in rule_keys(self.rule_points.cpu().numpy()).tolist()}
+        return tuple(rule_keys(np.asarray(point, dtype=np.float64)).tolist()) in self._rule_key_set
 
     def remove_rules(self, indices: Sequence[int] | np.ndarray | th.Tensor) -> None:
         """
@@ -545,6 +577,7 @@ class FiveRuleBase(BasePolicy):
             raise ValueError("cannot remove every rule: a rule base needs at least one rule")
         keep_tensor = th.as_tensor(keep, device=self.rule_q.device)
         self.set_rules(self.rule_points[keep_tensor], self.rule_q[keep_tensor])
+        self.rules_removed += len(index)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -876,6 +909,7 @@ class FiveRuleBase(BasePolicy):
             labels=self.labels,
             hit_tolerance=self.hit_tolerance,
             neighbourhood=self.neighbourhood,
+            construct=self.construct,
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data

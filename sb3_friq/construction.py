@@ -1,0 +1,129 @@
+"""
+Incremental construction of a rule base during learning (spec section 6, after the authors' FRIRL framework).
+
+Learning starts from the ``2^m`` corner rules. After each transition FRIQ computes
+``Qdiff = alpha * (target - Q~(s, a))``; a large ``Qdiff`` inserts a rule at the observed point (snapped to the
+"possible places" of each dimension, see :class:`RulePlaces`) with ``q = Q~(s, a) + Qdiff``; otherwise the rules
+whose weight exceeds a threshold are updated. :class:`StopOnRuleBaseConvergence` stops learning once the rule base
+has settled. The update itself lives in :meth:`sb3_friq.FRIQ.train`.
+"""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_friq.policies import rule_keys
+
+
+def corner_points(cores: Sequence[Sequence[float]]) -> np.ndarray:
+    """
+    The ``2^m`` corner points: every combination of the smallest and largest core of each antecedent dimension,
+    in ``itertools.product`` order.
+
+    :param cores: per antecedent dimension (states, then the action), its cores
+    :return: ``[2^m, m]``
+    """
+    return np.array(list(itertools.product(*((min(c), max(c)) for c in cores))), dtype=np.float64)
+
+
+class RulePlaces:
+    """
+    Where construction may put rules: per antecedent dimension a sorted list of "possible places", starting as
+    that dimension's cores and refined as rules are inserted (spec section 6).
+
+    An observed value between two neighbouring places ``p_i < p_i+1`` in the middle half of their interval, when
+    half their spacing is at least the dimension's minimum division, makes the midpoint a new place and snaps to
+    it; any other value snaps to the nearer place (values outside the outermost places to the outermost place).
+
+    :param cores: per antecedent dimension, its cores (the initial places)
+    :param min_division: per dimension, the smallest spacing refinement may create (``inf``: never refine)
+    """
+
+    def __init__(self, cores: Sequence[Sequence[float]], min_division: Sequence[float]) -> None:
+        if len(min_division) != len(cores):
+            raise ValueError(f"min_division needs one value per antecedent ({len(cores)}), got {len(min_division)}")
+        for n, value in enumerate(min_division):
+            if not (isinstance(value, int | float) and value > 0 and not math.isnan(value)):
+                raise ValueError(f"min_division of dimension {n} must be a number > 0 (inf: no refinement), got {value!r}")
+        self.places = [sorted(float(v) for v in c) for c in cores]
+        self.min_division = [float(v) for v in min_division]
+
+    def snap(self, point: Sequence[float]) -> np.ndarray:
+        """
+        Snap a point to the places, refining them where the rule above allows.
+
+        :param point: ``[m]`` observed antecedent values (state, then action)
+        :return: ``[m]`` the snapped point
+        """
+        snapped = []
+        for n, value in enumerate(point):
+            places = self.places[n]
+            value = float(value)
+            if value <= places[0] or value >= places[-1]:
+                snapped.append(places[0] if value <= places[0] else places[-1])
+                continue
+            right = bisect.bisect_left(places, value)
+            low, high = places[right - 1], places[right]
+            middle, gap = 0.5 * (low + high), high - low
+            if abs(value - middle) <= 0.25 * gap and 0.5 * gap >= self.min_division[n]:
+                places.insert(right, middle)
+                snapped.append(middle)
+            else:
+                snapped.append(low if value - low <= high - value else high)
+        return np.array(snapped, dtype=np.float64)
+
+
+class StopOnRuleBaseConvergence(BaseCallback):
+    """
+    Stop ``learn()`` once the rule base has converged (the reference's test, spec section 6): two consecutive
+    episodes alike in rule count, steps and reward, that reward at least ``good_reward``, and no rule's consequent
+    moved by more than ``q_tolerance`` during the last episode. Meant for greedy learning (epsilon 0) with one env
+    wrapped in a ``Monitor`` (``make_vec_env`` and FRIQ's own wrapping do that).
+
+    :param good_reward: smallest episode reward that counts as good
+    :param q_tolerance: largest change of a rule's consequent over the episode (reference 250)
+    :param verbose: 1 prints when it stops
+    """
+
+    def __init__(self, good_reward: float, q_tolerance: float = 250.0, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.good_reward = float(good_reward)
+        self.q_tolerance = float(q_tolerance)
+        self.episodes: list[tuple[int, int, float]] = []
+        self.converged_at: int | None = None
+        self._snapshot: dict[tuple[float, ...], float] = {}
+
+    def _rules(self) -> dict[tuple[float, ...], float]:
+        policy = self.model.policy
+        points = rule_keys(policy.rule_points.cpu().numpy())
+        return dict(zip(map(tuple, points), policy.rule_q.cpu().numpy().tolist()))
+
+    def _on_training_start(self) -> None:
+        self._snapshot = self._rules()
+
+    def _on_step(self) -> bool:
+        infos: list[dict[str, Any]] = self.locals.get("infos", [])
+        episode = infos[0].get("episode") if infos else None
+        if episode is None:
+            return True
+        rules = self._rules()
+        moved = max((abs(q - self._snapshot[key]) for key, q in rules.items() if key in self._snapshot), default=0.0)
+        self._snapshot = rules
+        record = (len(rules), int(episode["l"]), float(episode["r"]))
+        previous = self.episodes[-1] if self.episodes else None
+        self.episodes.append(record)
+        # The update of this step's transition is still to come (train() follows the step); it does not change the
+        # episode just finished, so comparing here is the reference's end-of-episode test.
+        if previous == record and record[2] >= self.good_reward and moved <= self.q_tolerance:
+            self.converged_at = len(self.episodes)
+            if self.verbose >= 1:
+                print(f"StopOnRuleBaseConvergence: converged after {len(self.episodes)} episodes, {record[0]} rules")
+            return False
+        return True

@@ -1,0 +1,196 @@
+"""Rule bases that grow and shrink: insert / remove, don't care, export / import, construction, save / load."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.logger import configure
+
+from sb3_friq import FRIQ, FiveRuleBase
+from sb3_friq.construction import RulePlaces, StopOnRuleBaseConvergence, corner_points
+from sb3_friq.paper import paper_policy_kwargs
+from sb3_friq.rule_io import export_rules, import_rules, read_rules
+from tests.envs import GridWorld
+
+BOX2 = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+
+
+def sparse_policy(**kwargs):
+    points = [[-1.0, -1.0, 0.0], [1.0, -1.0, 1.0], [0.0, 0.5, 0.0], [1.0, 1.0, 1.0]]
+    return FiveRuleBase(BOX2, spaces.Discrete(2), rules={"points": points, "q": [1.0, -2.0, 3.5, 0.25]}, **kwargs)
+
+
+def test_inserting_at_an_existing_point_is_refused_and_nothing_changes():
+    policy = sparse_policy()
+    before = policy.rule_q.clone()
+    with pytest.raises(ValueError, match="a rule already sits at"):
+        policy.insert_rules([[0.5, 0.5, 1.0], [0.0, 0.5, 0.0]], [7.0, 8.0])
+    assert policy.n_rules == 4 and th.equal(policy.rule_q, before)
+    policy.insert_rules([0.5, 0.5, 1.0], 7.0)
+    assert policy.n_rules == 5 and th.equal(policy.rule_q[:4], before) and policy.rule_q[4] == 7.0
+    assert policy.has_rule([0.5, 0.5, 1.0]) and not policy.has_rule([0.5, 0.5, 0.0])
+
+
+def test_removing_rules_keeps_the_others_consequents():
+    policy = sparse_policy()
+    policy.remove_rules([1, 3])
+    assert policy.rule_q.tolist() == [1.0, 3.5]
+    assert policy.rule_points.tolist() == [[-1.0, -1.0, 0.0], [0.0, 0.5, 0.0]]
+    with pytest.raises(ValueError, match="cannot remove every rule"):
+        policy.remove_rules([0, 1])
+    with pytest.raises(ValueError, match="rule indices must be in"):
+        policy.remove_rules([2])
+
+
+def test_dont_care_antecedent_adds_no_distance():
+    # One rule that does not care about s0: its distance (and so Q~) cannot depend on s0.
+    rules = {"points": [[np.nan, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 1.0, 1.0]], "q": [1.0, 5.0, -1.0, 2.0]}
+    policy = FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=[[-1, 1], [-1, 1]], rules=rules)
+    q = policy.q_values(th.tensor([[-0.9, 0.0], [0.3, 0.0], [0.8, 0.0]], dtype=th.float64))
+    assert th.allclose(q[:, 0], th.ones(3, dtype=th.float64))  # exact hit on the don't-care rule for any s0
+    varied = policy.q_values(th.tensor([[-0.9, 0.4], [0.8, 0.4]], dtype=th.float64))
+    assert not th.allclose(varied[0], varied[1])  # the other rules do care
+    assert policy.rules_table()[0]["antecedents"][0] != policy.rules_table()[0]["antecedents"][0]  # NaN
+
+
+def labelled_policy():
+    labels = [["N", "Z", "P"], ["N", "P"], ["L", "R"]]
+    return FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=[[-1, 0, 1], [-1, 1]], labels=labels)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".json"])
+def test_export_then_import_gives_identical_q_values(tmp_path, suffix):
+    policy = FiveRuleBase(
+        BOX2, spaces.Discrete(2), state_cores=[[-1, 0, 1], [-1, 1]], labels=[["N", "Z", "P"], ["N", "P"], ["L", "R"]]
+    )
+    policy.rule_q.copy_(th.as_tensor(np.random.default_rng(0).normal(size=policy.n_rules) / 3.0))
+    policy.remove_rules([2, 5])
+    policy.insert_rules([[np.nan, 0.25, 1.0]], [0.1 + 1e-17])
+    path = tmp_path / f"rules{suffix}"
+    export_rules(policy, path)
+    fresh = FiveRuleBase(
+        BOX2, spaces.Discrete(2), state_cores=[[-1, 0, 1], [-1, 1]], labels=[["N", "Z", "P"], ["N", "P"], ["L", "R"]]
+    )
+    import_rules(fresh, path)
+    assert th.equal(fresh.rule_q, policy.rule_q)
+    assert th.equal(fresh.rule_points.nan_to_num(9.0), policy.rule_points.nan_to_num(9.0))
+    obs = th.as_tensor(np.random.default_rng(1).uniform(-1, 1, (25, 2)))
+    assert th.equal(fresh.q_values(obs), policy.q_values(obs))
+    text = path.read_text()
+    assert ("N" in text) and (("null" in text) if suffix == ".json" else (",," in text or text.count("\n,") > 0))
+    assert read_rules(path)["antecedents"] == ["s0", "s1", "action"]
+
+
+def test_import_checks_the_file(tmp_path):
+    policy = sparse_policy()
+    bad = tmp_path / "rules.json"
+    bad.write_text(json.dumps({"rules": 3}))
+    with pytest.raises(ValueError, match="is not a rule file"):
+        import_rules(policy, bad)
+    with pytest.raises(ValueError, match=r"rule files are \.csv or \.json"):
+        export_rules(policy, tmp_path / "rules.txt")
+    wide = FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(3,)), spaces.Discrete(2), state_cores=2)
+    export_rules(wide, tmp_path / "wide.csv")
+    with pytest.raises(ValueError, match="antecedents"):
+        import_rules(policy, tmp_path / "wide.csv")
+    assert policy.n_rules == 4
+
+
+def test_places_snap_and_refine():
+    places = RulePlaces([[0.0, 1.0], [0.0, 4.0]], min_division=[0.2, 1.5])
+    assert places.snap([0.45, 0.9]).tolist() == [0.5, 0.0]  # middle half of [0, 1]: a new place; 0.9 is nearer 0
+    assert places.places[0] == [0.0, 0.5, 1.0]
+    assert places.snap([0.3, 2.2]).tolist() == [0.25, 2.0]  # refined again (0.25 >= 0.2); [0, 4] -> 2
+    assert places.snap([0.2, 1.0]).tolist() == [0.25, 0.0]  # [0, 0.25]: half spacing 0.125 < 0.2, nearer place
+    assert places.snap([-3.0, 9.0]).tolist() == [0.0, 4.0]
+    with pytest.raises(ValueError, match="min_division"):
+        RulePlaces([[0.0, 1.0]], [0.0])
+
+
+def test_construction_starts_from_the_corners_and_inserts_on_large_qdiff():
+    model = FRIQ(
+        "FiveRuleBase",
+        GridWorld(size=4),
+        learning_rate=0.5,
+        gamma=0.9,
+        exploration_initial_eps=1.0,
+        exploration_final_eps=1.0,
+        qdiff_pos_boundary=0.01,
+        qdiff_neg_boundary=-0.01,
+        policy_kwargs=dict(state_cores=[[0, 1, 2, 3], [0, 1, 2, 3]], construct=True),
+        seed=0,
+    )
+    assert model.policy.n_rules == 2**3
+    np.testing.assert_array_equal(model.policy.rule_points.numpy(), corner_points(model.policy.cores))
+    model.learn(400)
+    points = model.policy.rule_points.numpy()
+    assert 2**3 < model.policy.n_rules <= 4 * 4 * 4
+    assert set(np.unique(points[:, 0])) <= {0.0, 1.0, 2.0, 3.0}  # on the places (the cores: no refinement)
+    assert len(np.unique(points, axis=0)) == len(points)
+
+
+def test_grown_and_reduced_rule_bases_round_trip_through_save_and_load(tmp_path):
+    env = gym.make("sb3_friq/CartPolePaper-v0", initial_state="framework", quantize="two_s1")
+    kwargs = paper_policy_kwargs()
+    kwargs["construct"] = True
+    model = FRIQ(
+        "FiveRuleBase", env, gamma=1.0, exploration_initial_eps=0.0, exploration_final_eps=0.0, policy_kwargs=kwargs, seed=0
+    )
+    model.learn(1500)
+    grown = model.policy.n_rules
+    assert grown > 32
+    for name, change in (("grown", None), ("reduced", [0, 5, grown - 1])):
+        if change is not None:
+            model.policy.remove_rules(change)
+        model.save(tmp_path / name)
+        loaded = FRIQ.load(tmp_path / name, env=env)
+        assert loaded.policy.n_rules == model.policy.n_rules
+        assert th.equal(loaded.policy.rule_points, model.policy.rule_points)
+        assert th.equal(loaded.policy.rule_q, model.policy.rule_q)
+        assert loaded.rule_places.places == model.rule_places.places
+        obs = th.as_tensor(np.random.default_rng(0).uniform(-1, 1, (10, 4)))
+        assert th.equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+
+
+def test_rule_counts_are_logged(tmp_path):
+    model = FRIQ(
+        "FiveRuleBase",
+        GridWorld(size=3),
+        qdiff_pos_boundary=0.01,
+        qdiff_neg_boundary=-0.01,
+        policy_kwargs=dict(state_cores=[[0, 1, 2], [0, 1, 2]], construct=True),
+        seed=0,
+    )
+    model.set_logger(configure(str(tmp_path), ["json"]))
+    model.learn(300, log_interval=1)
+    records = [json.loads(line) for line in (tmp_path / "progress.json").read_text().splitlines()]
+    counts = [r["rules/count"] for r in records if "rules/count" in r]
+    inserted = [r["rules/inserted_per_episode"] for r in records if "rules/inserted_per_episode" in r]
+    assert counts[-1] == model.policy.n_rules > 8 and sum(inserted) > 0
+
+
+def test_convergence_callback_stops_on_two_identical_good_episodes():
+    class Model:
+        policy = sparse_policy()
+
+    callback = StopOnRuleBaseConvergence(good_reward=10.0, q_tolerance=0.5)
+    callback.model = Model()  # type: ignore[assignment]
+    callback._on_training_start()
+    episode = [{"episode": {"r": 12.0, "l": 30}}]
+    no_episode = [{}]
+    callback.locals = {"infos": no_episode}
+    assert callback._on_step()
+    callback.locals = {"infos": episode}
+    assert callback._on_step()  # first good episode
+    Model.policy.rule_q[0] += 1.0  # a rule moved by more than the tolerance
+    assert callback._on_step()
+    assert not callback._on_step()  # identical again, nothing moved: converged
+    assert callback.converged_at == 3
+    bad = StopOnRuleBaseConvergence(good_reward=100.0)
+    bad.model = Model()  # type: ignore[assignment]
+    bad._on_training_start()
+    bad.locals = {"infos": episode}
+    assert bad._on_step() and bad._on_step()  # identical but not good enough
