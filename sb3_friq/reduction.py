@@ -885,10 +885,11 @@ class BuildUp(ReductionStrategy):
         if count <= 2:
             return
         base_points, base_q = session.points.copy(), session.q.copy()
-        by_q = np.argsort(base_q, kind="stable")
+        # Ties: the lower rule number first, at both ends.
+        ascending, descending = np.argsort(base_q, kind="stable"), np.argsort(-base_q, kind="stable")
         priority: list[int] = []
         seen: set[int] = set()
-        for high, low in zip(by_q[::-1].tolist(), by_q.tolist()):
+        for high, low in zip(descending.tolist(), ascending.tolist()):
             for i in (high, low):
                 if i not in seen:
                     seen.add(i)

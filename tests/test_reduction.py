@@ -1,0 +1,387 @@
+"""Reduction of rule bases (spec section 6): strategies keep only validated candidates, and restore exactly otherwise."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from gymnasium.wrappers import TimeLimit
+
+from sb3_friq import FRIQ
+from sb3_friq.policies import FiveRuleBase, TakagiSugenoRuleBase, rule_keys
+from sb3_friq.reduction import (
+    ANTECEDENT_REDUNDANCY,
+    BUILD_UP,
+    DEFAULT_STRATEGIES,
+    HALF_GROUP_REMOVAL,
+    KMEANS,
+    MAX_Q,
+    MIN_Q,
+    AntecedentRedundancy,
+    Evaluation,
+    GreedyValidator,
+    KMeans,
+    SimilarRules,
+    reduce_rule_base,
+)
+from tests.envs import GridWorld
+
+SIZE = 4
+#: Every strategy, with settings that give it candidates on the grid world below.
+ALL_STRATEGIES = (
+    MIN_Q,
+    MAX_Q,
+    HALF_GROUP_REMOVAL,
+    AntecedentRedundancy(q_tolerance=3.0),
+    SimilarRules(distance=1.5),
+    SimilarRules(distance=1.5, keep="first"),
+    KMEANS,
+    BUILD_UP,
+)
+
+
+def grid_values(policy: FiveRuleBase) -> np.ndarray:
+    """Optimal action values of the grid world (reward -1 per step, 0 on the step into the goal)."""
+    values = []
+    for x, y, a in policy.rule_points.numpy():
+        nx, ny = np.clip(np.array([x, y]) + np.array(GridWorld.moves[int(a)]), 0, SIZE - 1)
+        at_goal = nx == SIZE - 1 and ny == SIZE - 1
+        values.append(0.0 if at_goal else -1.0 - ((SIZE - 1 - nx) + (SIZE - 1 - ny)))
+    return np.array(values)
+
+
+def grid_policy() -> FiveRuleBase:
+    """The full 4 x 4 x 4 grid (64 rules) holding the optimal values: greedy reaches the goal in 6 steps."""
+    env = GridWorld(SIZE)
+    policy = FiveRuleBase(env.observation_space, env.action_space, state_cores=[list(range(SIZE))] * 2)
+    policy.set_rules(policy.rule_points, th.as_tensor(grid_values(policy)))
+    return policy
+
+
+def grid_env() -> TimeLimit:
+    return TimeLimit(GridWorld(SIZE), max_episode_steps=30)
+
+
+class SuccessGridWorld(GridWorld):
+    """The grid world that says ``is_success`` at the goal."""
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = super().step(action)
+        if terminated:
+            info["is_success"] = True
+        return obs, reward, terminated, truncated, info
+
+
+def rules_of(policy: FiveRuleBase) -> tuple[np.ndarray, np.ndarray]:
+    return policy.rule_points.numpy().copy(), policy.rule_q.numpy().copy()
+
+
+def same_rules(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Bit-for-bit the same rules (NaN "don't care" equal to NaN)."""
+    return (
+        a[0].shape == b[0].shape
+        and np.array_equal(a[0], b[0], equal_nan=True)
+        and np.array_equal(a[1], b[1])
+        and a[1].dtype == b[1].dtype
+    )
+
+
+class Recorder:
+    """A validator from a predicate that records every rule base it saw and its verdict."""
+
+    def __init__(self, predicate: Any) -> None:
+        self.predicate = predicate
+        self.calls: list[tuple[np.ndarray, np.ndarray, bool]] = []
+
+    def __call__(self, policy: FiveRuleBase) -> bool:
+        points, q = rules_of(policy)
+        verdict = bool(self.predicate(points, q))
+        self.calls.append((points, q, verdict))
+        return verdict
+
+
+def has_rule(point: np.ndarray, value: float) -> Any:
+    key = tuple(rule_keys(point))
+
+    def predicate(points: np.ndarray, q: np.ndarray) -> bool:
+        return any(tuple(row) == key and q[i] == value for i, row in enumerate(rule_keys(points)))
+
+    return predicate
+
+
+def check_report(report: Any, policy: FiveRuleBase, before: int) -> None:
+    assert report.rules_before == before and report.rules_after == policy.n_rules
+    assert sum(r.tried for r in report.strategies) == report.tried == len(report.candidates)
+    assert sum(r.accepted for r in report.strategies) == report.accepted
+    previous = before
+    for result in report.strategies:
+        assert result.rules_before == previous
+        previous = result.rules_after
+        mine = [c for c in report.candidates if c.strategy == result.name]
+        assert len(mine) >= result.tried  # (two strategies may share a label)
+    assert previous == report.rules_after
+    # Accepted candidates chain: each starts from the previous one's size.
+    size = before
+    for candidate in report.candidates:
+        assert candidate.rules_before == size
+        if candidate.accepted:
+            size = candidate.rules_after
+        else:
+            assert candidate.note
+    assert size == report.rules_after
+    skipped = sum(c.note == "repeats a point" for c in report.candidates)
+    assert report.validations == 1 + report.tried - skipped
+    text = str(report)
+    assert f"{before} -> {report.rules_after} rules" in text
+    for result in report.strategies:
+        assert result.name in text
+
+
+@pytest.mark.parametrize("strategy", ALL_STRATEGIES, ids=lambda s: s.label)
+def test_never_accepts_a_candidate_that_fails_validation(strategy):
+    policy = grid_policy()
+    points, q = rules_of(policy)
+    protected = int(np.argmin(np.abs(q)))  # the rule MIN_Q and HALF_GROUP_REMOVAL try first
+    recorder = Recorder(has_rule(points[protected], q[protected]))
+    report = reduce_rule_base(policy, recorder, strategies=(strategy,))
+
+    assert has_rule(points[protected], q[protected])(*rules_of(policy))
+    verdicts = [verdict for _, _, verdict in recorder.calls]
+    assert verdicts[0] and sum(verdicts) == 1 + report.accepted
+    assert len(recorder.calls) == report.validations
+    # The policy ends with the last rule base that passed.
+    last_pass = [(p, v) for p, v, verdict in recorder.calls if verdict][-1]
+    assert same_rules(rules_of(policy), last_pass)
+    check_report(report, policy, len(q))
+
+
+@pytest.mark.parametrize("strategy", ALL_STRATEGIES, ids=lambda s: s.label)
+def test_a_failing_candidate_restores_points_and_q_exactly(strategy):
+    policy = grid_policy()
+    rng = np.random.default_rng(0)
+    policy.set_rules(policy.rule_points, policy.rule_q + th.as_tensor(rng.normal(0, 1e-3, policy.n_rules)))
+    original = rules_of(policy)
+    obs = th.as_tensor(rng.uniform(0, SIZE - 1, size=(20, 2)))
+    q_before = policy.q_values(obs)
+    recorder = Recorder(lambda points, q: points.shape == original[0].shape and np.array_equal(q, original[1]))
+    report = reduce_rule_base(policy, recorder, strategies=(strategy,))
+    assert report.accepted == 0 and report.tried > 0 and report.rules_after == len(original[1])
+    assert same_rules(rules_of(policy), original)
+    assert th.equal(policy.q_values(obs), q_before)
+    # Every candidate differed from the original and was rejected.
+    assert all(not verdict for _, _, verdict in recorder.calls[1:])
+
+
+def test_min_q_and_max_q_remove_in_order_of_abs_q():
+    policy = grid_policy()
+    rng = np.random.default_rng(1)
+    values = rng.permutation(np.arange(1, policy.n_rules + 1)) * rng.choice([-1.0, 1.0], policy.n_rules)
+    policy.set_rules(policy.rule_points, th.as_tensor(values))
+    keys = [tuple(row) for row in rule_keys(policy.rule_points.numpy())]
+    for strategy, order in ((MIN_Q, np.argsort(np.abs(values))), (MAX_Q, np.argsort(-np.abs(values)))):
+        work = FiveRuleBase(policy.observation_space, policy.action_space, state_cores=[list(range(SIZE))] * 2)
+        work.set_rules(policy.rule_points, policy.rule_q)
+        recorder = Recorder(lambda points, q: True)
+        report = reduce_rule_base(work, recorder, strategies=(strategy,))
+        assert work.n_rules == 1 and report.accepted == len(values) - 1
+        removed = []
+        for (before, _, _), (after, _, _) in zip(recorder.calls, recorder.calls[1:]):
+            gone = {tuple(r) for r in rule_keys(before)} - {tuple(r) for r in rule_keys(after)}
+            assert len(gone) == 1
+            removed.append(keys.index(gone.pop()))
+        assert removed == order[:-1].tolist()
+        # The remaining rule keeps its consequent.
+        assert work.rule_q.item() == values[order[-1]]
+
+
+def test_half_group_removal_keeps_exactly_the_needed_rules():
+    policy = grid_policy()
+    values = np.linspace(0.5, 64.0, policy.n_rules)[np.random.default_rng(2).permutation(policy.n_rules)]
+    policy.set_rules(policy.rule_points, th.as_tensor(values))
+    needed = {tuple(row) for row, v in zip(policy.rule_points.numpy().tolist(), values) if v > 54.0}
+    recorder = Recorder(lambda points, q: needed <= {tuple(row) for row in points.tolist()})
+    report = reduce_rule_base(policy, recorder, strategies=(HALF_GROUP_REMOVAL,))
+    assert {tuple(row) for row in policy.rule_points.numpy().tolist()} == needed
+    # Far fewer candidates than removing one rule at a time.
+    assert report.tried < 20 and report.strategies[0].accepted >= 1
+
+
+def test_antecedent_redundancy_gives_dont_care_rules_with_the_same_conclusions():
+    # 3 x 3 states, 2 actions; q depends on (y, a) only, except for y = 2, a = 1 where it depends on x too.
+    observation_space = spaces.Box(0.0, 2.0, shape=(2,), dtype=np.float64)
+    policy = FiveRuleBase(observation_space, spaces.Discrete(2), state_cores=[[0, 1, 2], [0, 1, 2]])
+    points = policy.rule_points.numpy()
+    values = 10.0 * points[:, 1] + points[:, 2] + np.where((points[:, 1] == 2) & (points[:, 2] == 1), points[:, 0], 0.0)
+    policy.set_rules(policy.rule_points, th.as_tensor(values))
+    states = th.as_tensor(points[::2, :2].copy())  # every grid state
+    q_before = policy.q_values(states)
+
+    report = reduce_rule_base(policy, lambda p: True, strategies=(ANTECEDENT_REDUNDANCY,))
+    new_points = policy.rule_points.numpy()
+    assert policy.n_rules == 5 + 3 == report.rules_after  # 5 (y, a) groups merged, the 3 rules of (y=2, a=1) kept
+    dont_care = np.isnan(new_points[:, 0])
+    assert dont_care.sum() == 5 and not np.isnan(new_points[:, 1:]).any()
+    # Each don't-care rule carries the common q of its group; conclusions at every grid state are unchanged.
+    np.testing.assert_array_equal(policy.rule_q.numpy()[dont_care], 10.0 * new_points[dont_care, 1] + new_points[dont_care, 2])
+    assert th.equal(policy.q_values(states), q_before)
+    # Between the cores the don't-care dimension no longer matters.
+    assert th.allclose(policy.q_values(th.tensor([[0.3, 1.0]])), policy.q_values(th.tensor([[1.7, 1.0]])))
+
+
+def test_antecedent_redundancy_averages_within_the_tolerance():
+    observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float64)
+    policy = FiveRuleBase(observation_space, spaces.Discrete(2), state_cores=[[0, 1], [0, 1]])
+    points = policy.rule_points.numpy()
+    values = points[:, 1] * 10 + points[:, 0] * 0.1  # the x dimension changes q by 0.1
+    policy.set_rules(policy.rule_points, th.as_tensor(values))
+    reduce_rule_base(policy, lambda p: True, strategies=(AntecedentRedundancy(q_tolerance=0.05),))
+    assert policy.n_rules == 8  # 0.1 > tolerance: nothing merged
+    reduce_rule_base(policy, lambda p: True, strategies=(AntecedentRedundancy(q_tolerance=0.1, dims=(0,)),))
+    assert policy.n_rules == 4 and np.isnan(policy.rule_points.numpy()[:, 0]).all()
+    np.testing.assert_allclose(np.sort(policy.rule_q.numpy()), [0.05, 0.05, 10.05, 10.05])
+
+
+def sparse_policy(points: list[list[float]], q: list[float]) -> FiveRuleBase:
+    observation_space = spaces.Box(-1.0, 3.0, shape=(1,), dtype=np.float64)
+    return FiveRuleBase(observation_space, spaces.Discrete(2), state_cores=[[0, 1, 2]], rules={"points": points, "q": q})
+
+
+@pytest.mark.parametrize(
+    ("keep", "point", "value"), [("first", 0.0, 1.0), ("min_q", 0.0, 1.0), ("max_q", 0.2, 3.0), ("mean", 0.1, 2.0)]
+)
+def test_similar_rules_keep_options(keep, point, value):
+    policy = sparse_policy([[0.0, 0], [0.2, 0], [0.2, 1], [2.0, 0]], [1.0, 3.0, 5.0, 7.0])
+    report = reduce_rule_base(policy, lambda p: True, strategies=(SimilarRules(distance=0.25, keep=keep),))
+    assert report.rules_after == 3
+    rows = [(row["antecedents"], row["q"]) for row in policy.rules_table()]
+    # The merged rule takes the first member's place; the same state with another action is not merged.
+    assert rows[0][0][1] == 0.0 and rows[0][0][0] == pytest.approx(point) and rows[0][1] == pytest.approx(value)
+    assert rows[1:] == [((0.2, 1.0), 5.0), ((2.0, 0.0), 7.0)]
+
+
+def test_kmeans_reduces_the_rule_count_and_keeps_validation():
+    policy = grid_policy()
+    validator = GreedyValidator(grid_env)
+    report = reduce_rule_base(policy, validator, strategies=(KMEANS,))
+    assert report.rules_after < 64 and report.accepted >= 1
+    assert validator(policy) and validator.last_evaluation.rewards == [-5.0]
+    # Centroids have their action on an action core; the same seed gives the same clusters.
+    assert set(policy.rule_points.numpy()[:, -1].tolist()) <= {0.0, 1.0, 2.0, 3.0}
+    again = grid_policy()
+    reduce_rule_base(again, GreedyValidator(grid_env), strategies=(KMeans(seed=0),))
+    assert same_rules(rules_of(again), rules_of(policy))
+    check_report(report, policy, 64)
+
+
+def test_kmeans_with_explicit_ks_keeps_the_smallest_passing_k():
+    policy = grid_policy()
+    recorder = Recorder(lambda points, q: len(q) >= 20)
+    report = reduce_rule_base(policy, recorder, strategies=(KMeans(ks=(48, 32, 16, 8)),))
+    assert report.tried == 4 and [c.accepted for c in report.candidates] == [True, True, False, False]
+    assert 20 <= policy.n_rules <= 32
+
+
+def test_build_up_starts_from_the_max_and_min_q_rules():
+    policy = grid_policy()
+    q = policy.rule_q.numpy()
+    keep = {int(np.argmax(q)), int(np.argmin(q))}
+    needed = {tuple(policy.rule_points.numpy()[i].tolist()) for i in keep}
+    recorder = Recorder(lambda points, q: needed <= {tuple(row) for row in points.tolist()})
+    report = reduce_rule_base(policy, recorder, strategies=(BUILD_UP,))
+    assert policy.n_rules == 2 and {tuple(row) for row in policy.rule_points.numpy().tolist()} == needed
+    assert [c.accepted for c in report.candidates] == [True, False]  # 2 rules, then bisection tries 1
+
+
+def test_greedy_validation_on_the_grid_world():
+    policy = grid_policy()
+    validator = GreedyValidator(grid_env, episodes=2)
+    report = reduce_rule_base(policy, validator, strategies=DEFAULT_STRATEGIES)
+    assert validator.criterion == "reward" and validator.reference_reward == -5.0
+    assert report.rules_after < 16 and validator(policy)
+    assert validator.last_evaluation.lengths == [6, 6]
+    check_report(report, policy, 64)
+
+
+def test_greedy_validator_reads_is_success():
+    env = SuccessGridWorld(SIZE)
+    policy = grid_policy()
+    validator = GreedyValidator(TimeLimit(env, max_episode_steps=30))
+    assert validator(policy) and validator.criterion == "is_success"
+    assert validator.last_evaluation.successes == [True]
+    # All q equal: always the first action (left), the goal is never reached, the time limit ends the episode.
+    policy.set_rules(policy.rule_points, th.zeros(policy.n_rules, dtype=th.float64))
+    assert not validator(policy) and validator.last_evaluation.successes == [None]
+    assert validator.last_evaluation.lengths == [30]
+
+
+def test_greedy_validator_reward_tolerance():
+    validator = GreedyValidator(grid_env, success="reward", reward_tolerance=2.0, reference_reward=-10.0)
+    assert validator.passes(Evaluation([-12.0], [12], [None])) and not validator.passes(Evaluation([-12.5], [12], [None]))
+    relative = GreedyValidator(
+        grid_env, success="reward", reward_tolerance=0.1, relative_tolerance=True, reference_reward=-10.0
+    )
+    assert relative.allowed_drop == 1.0 and relative.passes(Evaluation([-11.0], [11], [None]))
+    assert not relative.passes(Evaluation([-11.5], [11], [None])) and relative.passes(Evaluation([100.0], [1], [None]))
+    both = GreedyValidator(grid_env, success="both", reference_reward=-10.0)
+    assert not both.passes(Evaluation([-5.0], [6], [False])) and both.passes(Evaluation([-5.0], [6], [True]))
+    with pytest.raises(ValueError, match="success"):
+        GreedyValidator(grid_env, success="sometimes")
+
+
+def test_reduces_a_friq_model_in_place():
+    model = FRIQ("FiveRuleBase", GridWorld(SIZE), policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2), seed=0)
+    model.policy.set_rules(model.policy.rule_points, th.as_tensor(grid_values(model.policy)))
+    report = reduce_rule_base(model, GreedyValidator(grid_env), strategies=(HALF_GROUP_REMOVAL, MIN_Q))
+    assert model.policy.n_rules == report.rules_after < 16
+    env = grid_env()
+    obs, _ = env.reset(seed=0)
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, _ = env.step(model.predict(obs, deterministic=True)[0])
+        steps += 1
+    assert terminated and steps == 6
+
+
+def test_an_exception_restores_the_last_accepted_rules():
+    policy = grid_policy()
+    seen: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def validator(p: FiveRuleBase) -> bool:
+        seen.append(rules_of(p))
+        if len(seen) == 4:
+            raise RuntimeError("env crashed")
+        return True
+
+    with pytest.raises(RuntimeError, match="env crashed"):
+        reduce_rule_base(policy, validator, strategies=(MIN_Q,))
+    assert policy.n_rules == 62 and same_rules(rules_of(policy), seen[2])
+
+
+def test_max_candidates_limits_each_strategy():
+    policy = grid_policy()
+    report = reduce_rule_base(policy, lambda p: True, strategies=(MIN_Q, MAX_Q), max_candidates=5)
+    assert [r.tried for r in report.strategies] == [5, 5] and policy.n_rules == 54
+    assert all(r.stopped == "max_candidates" for r in report.strategies)
+    assert "stopped: max_candidates" in report.table()
+
+
+def test_errors():
+    policy = grid_policy()
+    original = rules_of(policy)
+    with pytest.raises(ValueError, match="unreduced rule base fails validation"):
+        reduce_rule_base(policy, lambda p: False)
+    with pytest.raises(ValueError, match="unknown reduction strategy"):
+        reduce_rule_base(policy, lambda p: True, strategies=("fewer_rules",))
+    with pytest.raises(ValueError, match="q_tolerance"):
+        reduce_rule_base(policy, lambda p: True, strategies=(AntecedentRedundancy(q_tolerance=-1.0),))
+    assert same_rules(rules_of(policy), original)
+    env = GridWorld(SIZE)
+    ts = TakagiSugenoRuleBase(env.observation_space, env.action_space, state_cores=[list(range(SIZE))] * 2)
+    with pytest.raises(ValueError, match="cannot be reduced"):
+        reduce_rule_base(ts, lambda p: True)
+    # Strategies by name.
+    report = reduce_rule_base(policy, lambda p: True, strategies=("half_group_removal",))
+    assert report.rules_after == 1
