@@ -504,47 +504,66 @@ class ReductionStrategy:
         raise NotImplementedError
 
 
-def _remove_in_order(session: _Session, largest_first: bool) -> None:
-    """Try removing every rule once, one at a time, in order of |q| (ties: lower rule number first)."""
-    magnitude = np.abs(session.q)
-    order = np.argsort(-magnitude if largest_first else magnitude, kind="stable")
-    keys = _keys(session.points)
-    for k in order:
-        if session.n_rules <= 1:
-            break
-        index = {key: i for i, key in enumerate(_keys(session.points))}
-        i = index[keys[k]]
-        keep = np.arange(session.n_rules) != i
-        description = f"remove rule {_format_point(session.points[i])} q={session.q[i]:.6g}"
-        session.try_candidate(session.points[keep], session.q[keep], description)
+def _remove_in_order(session: _Session, largest_first: bool, passes: int) -> None:
+    """
+    Try removing every rule once per pass, one at a time, in order of |q| (ties: lower rule number first); a
+    further pass only when the previous one removed something.
+    """
+    if not (isinstance(passes, int) and passes >= 1):
+        raise ValueError(f"passes must be an integer >= 1, got {passes!r}")
+    for _ in range(passes):
+        magnitude = np.abs(session.q)
+        order = np.argsort(-magnitude if largest_first else magnitude, kind="stable")
+        keys = _keys(session.points)
+        removed = 0
+        for k in order:
+            if session.n_rules <= 1:
+                return
+            i = _keys(session.points).index(keys[k])
+            keep = np.arange(session.n_rules) != i
+            description = f"remove rule {_format_point(session.points[i])} q={session.q[i]:.6g}"
+            removed += session.try_candidate(session.points[keep], session.q[keep], description)
+        if not removed:
+            return
 
 
 @dataclass(frozen=True)
 class MinQ(ReductionStrategy):
     """
     MIN_Q: try removing each rule once, one at a time, smallest ``|q|`` first (ties: lower rule number first);
-    a removal that fails validation is undone and the next rule is tried. The order is fixed at the start
-    (removing a rule does not change the others' consequents).
+    a removal that fails validation is undone and the next rule is tried. The order is fixed at the start of a
+    pass (removing a rule does not change the others' consequents). With ``passes > 1`` the rules left are tried
+    again (a rule needed earlier may not be needed once others are gone), as long as a pass removes something.
+
+    :param passes: passes over the rules at most
     """
+
+    passes: int = 1
 
     @property
     def label(self) -> str:
-        return "min_q"
+        return "min_q" if self.passes == 1 else f"min_q(passes={self.passes})"
 
     def run(self, session: _Session) -> None:
-        _remove_in_order(session, largest_first=False)
+        _remove_in_order(session, largest_first=False, passes=self.passes)
 
 
 @dataclass(frozen=True)
 class MaxQ(ReductionStrategy):
-    """MAX_Q: as :class:`MinQ`, largest ``|q|`` first."""
+    """
+    MAX_Q: as :class:`MinQ`, largest ``|q|`` first.
+
+    :param passes: passes over the rules at most
+    """
+
+    passes: int = 1
 
     @property
     def label(self) -> str:
-        return "max_q"
+        return "max_q" if self.passes == 1 else f"max_q(passes={self.passes})"
 
     def run(self, session: _Session) -> None:
-        _remove_in_order(session, largest_first=True)
+        _remove_in_order(session, largest_first=True, passes=self.passes)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from sb3_friq.reduction import (
     Evaluation,
     GreedyValidator,
     KMeans,
+    MinQ,
     SimilarRules,
     reduce_rule_base,
 )
@@ -385,3 +386,21 @@ def test_errors():
     # Strategies by name.
     report = reduce_rule_base(policy, lambda p: True, strategies=("half_group_removal",))
     assert report.rules_after == 1
+
+
+def test_min_q_passes_retry_rules_needed_earlier():
+    policy = grid_policy()
+    values = np.arange(1.0, policy.n_rules + 1)
+    policy.set_rules(policy.rule_points, th.as_tensor(values))
+    a, b, c = (tuple(policy.rule_points.numpy()[i].tolist()) for i in (10, 0, 63))  # b is tried first, c last
+
+    def predicate(points: np.ndarray, q: np.ndarray) -> bool:
+        present = {tuple(row) for row in points.tolist()}
+        return c in present and (b in present or a not in present)  # b may go only once a has gone
+
+    for passes, expected in ((1, 2), (2, 1)):
+        work = FiveRuleBase(policy.observation_space, policy.action_space, state_cores=[list(range(SIZE))] * 2)
+        work.set_rules(policy.rule_points, policy.rule_q)
+        reduce_rule_base(work, Recorder(predicate), strategies=(MinQ(passes=passes),))
+        assert work.n_rules == expected
+        assert (b in {tuple(row) for row in work.rule_points.numpy().tolist()}) == (passes == 1)
