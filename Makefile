@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	# The CPU build of torch first (a plain "torch" requirement would pull a CUDA build of several GB).
 	$(PY) -m pip install -q torch==2.13.0 || $(PY) -m pip install -q "torch>=2.3"
-	$(PY) -m pip install -q -e ".[tests,plots]"
+	$(PY) -m pip install -q -e ".[tests,plots,zoo]"
 	touch $(STAMP)
 
 train: $(STAMP)
@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/cartpole.py
 	$(PY) benchmarks/paper_cartpole.py
 	$(PY) benchmarks/paper_tables.py
+	$(PY) benchmarks/run.py
 
 clean:
 	rm -rf runs logs friq_cartpole.zip friq_cartpole_curve.png .pytest_cache

@@ -77,14 +77,18 @@ def make_model(algo: str, env_id: str, seed: int, conf_file: Path) -> Any:
     """FRIQ from friq.yml, or the baseline from the RL Zoo's file (its step budget is not used)."""
     path = conf_file if algo == "friq" else zoo_file(algo)
     entry = read_hyperparams(path, env_id)
-    env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"])
+    env = make_vec_env(
+        env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]
+    )
     cls = FRIQ if algo == "friq" else BASELINES[algo]
     return cls(entry["policy"], env, seed=seed, **entry["kwargs"]), entry
 
 
 def run(algo: str, env_id: str, seed: int, budget: int, evals: int, episodes: int, conf_file: Path) -> dict[str, Any]:
     model, entry = make_model(algo, env_id, seed, conf_file)
-    eval_env = make_vec_env(env_id, n_envs=1, seed=10_000 + seed, env_kwargs=entry["env_kwargs"])
+    eval_env = make_vec_env(
+        env_id, n_envs=1, seed=10_000 + seed, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]
+    )
     eval_freq = max(1, budget // evals // entry["n_envs"])
     callback = TimedEvalCallback(eval_env, n_eval_episodes=episodes, eval_freq=eval_freq, deterministic=True, verbose=0)
     start = time.perf_counter()

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,10 +59,15 @@ class FRIQSampler:
     :param env_id: Gymnasium id of the environment being tuned (its spaces bound the grid), or None
     :param env_kwargs: keyword arguments for ``gym.make`` when reading the spaces
     :param max_rules: largest full grid a trial may build
+    :param wrapper_class: the hyperparameter file's ``env_wrapper`` (it may change the observation space)
     """
 
     def __init__(
-        self, env_id: str | None = None, env_kwargs: dict[str, Any] | None = None, max_rules: int = DEFAULT_MAX_RULES
+        self,
+        env_id: str | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        max_rules: int = DEFAULT_MAX_RULES,
+        wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
     ):
         if max_rules < 2:
             raise ValueError(f"max_rules must be >= 2, got {max_rules!r}")
@@ -71,6 +76,8 @@ class FRIQSampler:
         self.action_space: spaces.Space | None = None
         if env_id is not None:
             env = gym.make(env_id, **(env_kwargs or {}))
+            if wrapper_class is not None:
+                env = wrapper_class(env)
             try:
                 if not isinstance(env.observation_space, spaces.Box) or len(env.observation_space.shape) != 1:
                     raise ValueError(f"FRIQ needs a flat Box observation space, {env_id} has {env.observation_space}")
@@ -182,20 +189,21 @@ def policy_kwargs_namespace() -> dict[str, Any]:
 
 
 #: Keys of an rl_zoo3 entry that :func:`read_hyperparams` turns into arguments; any other key is refused.
-_HANDLED_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "policy_kwargs", "learning_rate"}
-_UNHANDLED_KEYS = {"normalize", "frame_stack", "env_wrapper", "vec_env_wrapper", "callback", "noise_type", "noise_std"}
+_HANDLED_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "env_wrapper", "policy_kwargs", "learning_rate"}
+_UNHANDLED_KEYS = {"normalize", "frame_stack", "vec_env_wrapper", "callback", "noise_type", "noise_std"}
 
 
 def read_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
     """
     One environment's entry of an rl_zoo3 hyperparameter file, turned into constructor arguments the way
     rl_zoo3 does it (``policy_kwargs`` strings evaluated, ``lin_<x>`` a linear schedule from x to 0, a
-    ``train_freq`` list a tuple), for scripts that build the model themselves (``benchmarks/run.py``).
-    Falls back to ``default:`` as rl_zoo3 does.
+    ``train_freq`` list a tuple, ``env_wrapper`` through rl_zoo3's own ``get_wrapper_class``), for scripts
+    that build the model themselves (``benchmarks/run.py``). Falls back to ``default:`` as rl_zoo3 does.
 
     :param path: the yml file
     :param env_id: the Gymnasium id
-    :return: ``dict(n_timesteps=..., n_envs=..., policy=..., env_kwargs=..., kwargs=...)``
+    :return: ``dict(n_timesteps=..., n_envs=..., policy=..., env_kwargs=..., wrapper_class=..., kwargs=...)``
+        (``wrapper_class`` for ``make_vec_env``, or None)
     """
     import yaml
     from stable_baselines3.common.utils import LinearSchedule
@@ -227,8 +235,14 @@ def read_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
             kwargs["learning_rate"] = float(rate)
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    wrapper_class = None
+    if entry.get("env_wrapper") is not None:
+        from rl_zoo3.utils import get_wrapper_class
+
+        wrapper_class = get_wrapper_class(entry)
     return dict(
         n_timesteps=int(float(entry["n_timesteps"])),
+        wrapper_class=wrapper_class,
         n_envs=int(entry.get("n_envs", 1)),
         policy=entry.get("policy", "MlpPolicy"),
         env_kwargs=dict(entry.get("env_kwargs") or {}),
@@ -236,7 +250,11 @@ def read_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
     )
 
 
-def register(env_id: str | None = None, env_kwargs: dict[str, Any] | None = None) -> None:
+def register(
+    env_id: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
+) -> None:
     """
     Register FRIQ as ``"friq"`` in rl_zoo3: its algorithm tables (``rl_zoo3.ALGOS`` and the copies the train,
     experiment-manager and enjoy modules hold), the hyperparameter sampler and converter tables, and the
@@ -244,6 +262,7 @@ def register(env_id: str | None = None, env_kwargs: dict[str, Any] | None = None
 
     :param env_id: environment to be tuned, so that the sampler bounds the grid by its spaces (optional)
     :param env_kwargs: keyword arguments of that environment
+    :param wrapper_class: the hyperparameter file's ``env_wrapper`` for that environment
     """
     import rl_zoo3
     import rl_zoo3.exp_manager
@@ -259,7 +278,7 @@ def register(env_id: str | None = None, env_kwargs: dict[str, Any] | None = None
         modules.append(sys.modules["rl_zoo3.enjoy"])
     for module in modules:
         module.ALGOS["friq"] = FRIQ
-    sampler = FRIQSampler(env_id, env_kwargs)
+    sampler = FRIQSampler(env_id, env_kwargs, wrapper_class=wrapper_class)
     for module in (rl_zoo3.hyperparams_opt, rl_zoo3.exp_manager):
         module.HYPERPARAMS_SAMPLER["friq"] = sampler
         module.HYPERPARAMS_CONVERTER["friq"] = sampler.convert_for_rl_zoo3
@@ -339,7 +358,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     tuned_env = seen.env if command == "train" and seen.env in gym.envs.registry else None
     if command == "enjoy":
         import rl_zoo3.enjoy
-    register(tuned_env, env_kwargs)
+    wrapper_class = None
+    if (
+        tuned_env is not None
+        and seen.algo == "friq"
+        and seen.conf_file is not None
+        and seen.conf_file.endswith((".yml", ".yaml"))
+    ):
+        entry = read_hyperparams(seen.conf_file, tuned_env)
+        wrapper_class = entry["wrapper_class"]
+        env_kwargs = env_kwargs or entry["env_kwargs"]
+    register(tuned_env, env_kwargs, wrapper_class)
     saved_argv = sys.argv
     sys.argv = [f"sb3_friq.zoo {command}", *rest]
     try:

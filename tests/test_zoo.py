@@ -186,6 +186,8 @@ def test_yml_cartpole_entry_mirrors_the_preset() -> None:
 def test_every_yml_entry_builds_a_model(env_id: str) -> None:
     entry = read_hyperparams(DEFAULT_CONF_FILE, env_id)
     env = gym.make(env_id, **entry["env_kwargs"])
+    if entry["wrapper_class"] is not None:
+        env = entry["wrapper_class"](env)
     model = FRIQ(entry["policy"], env, seed=0, **entry["kwargs"])
     assert model.policy.n_rules > 0
     if isinstance(env.action_space, gym.spaces.Box):
@@ -228,3 +230,31 @@ def test_sampler_caps_the_grid() -> None:
     assert FRIQSampler("Pendulum-v1").max_cores() == 9  # 9^3 * 21 action cores
     with pytest.raises(ValueError, match="max_rules"):
         FRIQSampler(max_rules=1)
+
+
+def test_sampler_sees_the_yml_env_wrapper() -> None:
+    wrapper = read_hyperparams(DEFAULT_CONF_FILE, "Acrobot-v1")["wrapper_class"]
+    sampler = FRIQSampler("Acrobot-v1", wrapper_class=wrapper)
+    assert sampler.n_state_dims == 4
+    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1)).ask()
+    model = FRIQ("FiveRuleBase", wrapper(gym.make("Acrobot-v1")), **sampler(trial))
+    assert model.policy.n_rules == trial.params["cores"] ** 4 * 3
+
+
+def test_cos_sin_to_angle() -> None:
+    from sb3_friq.wrappers import CosSinToAngle
+
+    env = gym.make("Acrobot-v1")
+    wrapped = CosSinToAngle(env, pairs=[[0, 1], [2, 3]])
+    raw, _ = env.reset(seed=3)
+    obs, _ = wrapped.reset(seed=3)
+    assert wrapped.observation_space.shape == (4,)
+    assert obs[0] == pytest.approx(np.arctan2(raw[1], raw[0])) and obs[1] == pytest.approx(np.arctan2(raw[3], raw[2]))
+    assert obs[2:] == pytest.approx(raw[4:])
+    for _ in range(50):
+        obs, *_ = wrapped.step(wrapped.action_space.sample())
+        assert wrapped.observation_space.contains(obs)
+    with pytest.raises(ValueError, match="pairs"):
+        CosSinToAngle(env, pairs=[[0, 0]])
+    with pytest.raises(ValueError, match="pairs"):
+        CosSinToAngle(env, pairs=[[0, 9]])

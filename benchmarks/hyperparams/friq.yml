@@ -37,18 +37,23 @@ MountainCar-v0:
     scaling=['ruspini', 'ruspini', 100.0],
     q_init=0.0)"
 
-# cos/sin of both angles at -1, 0, 1; the angular velocities on 5 cores each (inside their bounds); 3 actions:
-# 6075 rules.
+# The link angles instead of their cosines and sines (sb3_friq.wrappers.CosSinToAngle: the observation becomes
+# theta1, theta2, dtheta1, dtheta2), 7 cores each, 3 actions: 7203 rules. (On the raw cos/sin observation with
+# 3 cores per cos/sin the greedy policy never swung up within 100k steps in brief trials.)
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
+  env_wrapper:
+    - sb3_friq.wrappers.CosSinToAngle:
+        pairs: [[0, 1], [2, 3]]
   learning_rate: lin_0.5
   gamma: 0.99
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
-    state_cores=[[-1.0, 0.0, 1.0]] * 4 + [[-6.0, -2.0, 0.0, 2.0, 6.0], [-12.0, -4.0, 0.0, 4.0, 12.0]],
-    scaling=['ruspini'] * 6 + [100.0],
+    state_cores=[np.linspace(-np.pi, np.pi, 7).tolist(), np.linspace(-np.pi, np.pi, 7).tolist(),
+                 [-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0], [-12.0, -6.0, -2.0, 0.0, 2.0, 6.0, 12.0]],
+    scaling=['ruspini'] * 4 + [100.0],
     q_init=0.0)"
 
 # 1-D Box torque on 5 action cores; cos and sin on 5 cores, the angular velocity on 7: 875 rules.
