@@ -956,8 +956,9 @@ STRATEGIES: dict[str, ReductionStrategy] = {
     "kmeans": KMEANS,
     "build_up": BUILD_UP,
 }
-#: What :func:`reduce_rule_base` runs by default: cheap merges first, then removals.
-DEFAULT_STRATEGIES: tuple[ReductionStrategy, ...] = (ANTECEDENT_REDUNDANCY, DUPLICATES, HALF_GROUP_REMOVAL, MIN_Q)
+#: What :func:`reduce_rule_base` runs by default: cheap merges and group searches first (a few dozen validations),
+#: then single removals (one validation per rule left).
+DEFAULT_STRATEGIES: tuple[ReductionStrategy, ...] = (ANTECEDENT_REDUNDANCY, DUPLICATES, HALF_GROUP_REMOVAL, BUILD_UP, MIN_Q)
 
 
 def _resolve(strategy: ReductionStrategy | str) -> ReductionStrategy:
