@@ -36,6 +36,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
@@ -68,15 +69,39 @@ def paper_env(quantize: str | None = "two_s1", discrete: bool = False) -> gym.En
     return DiscreteCores(env) if discrete else env
 
 
+class StepClock(BaseCallback):
+    """Times the steps themselves: from the first step's callback to the last, leaving out learn()'s set-up."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.first: float | None = None
+        self.last = 0.0
+        self.first_timesteps = 0
+
+    def _on_step(self) -> bool:
+        now = time.perf_counter()
+        if self.first is None:
+            self.first, self.first_timesteps = now, self.num_timesteps
+        self.last = now
+        return True
+
+    def rate(self) -> float:
+        assert self.first is not None
+        return (self.num_timesteps - self.first_timesteps) / (self.last - self.first)
+
+
 def median_rate(make: Callable[[], BaseAlgorithm], steps: int, repeats: int) -> float:
-    """Median steps/s of ``learn(steps)`` over fresh models (construction and a 200-step warm-up not timed)."""
+    """
+    Median env steps/s of ``learn(steps)`` over fresh models, timed from the first step to the last (model
+    construction, a 200-step warm-up and learn()'s own set-up are not timed). learn() counts the steps of all envs.
+    """
     rates = []
     for _ in range(repeats):
         model = make()
         model.learn(200)
-        start = time.perf_counter()
-        model.learn(steps, reset_num_timesteps=False)
-        rates.append(steps / (time.perf_counter() - start))  # learn() counts the steps of all envs
+        clock = StepClock()
+        model.learn(steps, reset_num_timesteps=False, callback=clock)
+        rates.append(clock.rate())
     return statistics.median(rates)
 
 

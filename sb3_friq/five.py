@@ -16,6 +16,8 @@ Conventions:
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -124,13 +126,48 @@ def vague_coordinates(points: th.Tensor, scalings: Sequence[Scaling]) -> th.Tens
     """
     Map points into the vague environment, one scaling function per dimension (spec section 3).
 
+    When every dimension has a constant factor, or every one a Ruspini scaling, all dimensions are mapped
+    together (a handful of tensor operations instead of a handful per dimension); the result is the same, element
+    for element.
+
     :param points: ``[..., m]`` points in the original units
     :param scalings: ``m`` scaling functions
     :return: ``[..., m]`` vague-environment coordinates ``v_n(x_n)``
     """
     if points.shape[-1] != len(scalings):
         raise ValueError(f"points have {points.shape[-1]} dimensions but {len(scalings)} scaling functions were given")
+    scalings = tuple(scalings)
+    if all(isinstance(s, ConstantScaling) for s in scalings):
+        return points * _stacked_factors(scalings, points.dtype, points.device)
+    if len(scalings) > 1 and all(isinstance(s, RuspiniScaling) for s in scalings):
+        return _ruspini_coordinates(points, scalings)
     return th.stack([scaling.coordinates(points[..., n]) for n, scaling in enumerate(scalings)], dim=-1)
+
+
+@functools.lru_cache(maxsize=64)
+def _stacked_factors(scalings: tuple[ConstantScaling, ...], dtype: th.dtype, device: th.device) -> th.Tensor:
+    return th.tensor([s.factor for s in scalings], dtype=dtype, device=device)
+
+
+@functools.lru_cache(maxsize=64)
+def _padded_cores(scalings: tuple[RuspiniScaling, ...], dtype: th.dtype, device: th.device) -> tuple[th.Tensor, th.Tensor]:
+    """Every dimension's cores in one ``[m, K_max]`` tensor, padded with +inf (rows stay sorted), and ``K_n - 1``."""
+    width = max(len(s.cores) for s in scalings)
+    padded = th.full((len(scalings), width), math.inf, dtype=dtype, device=device)
+    for n, s in enumerate(scalings):
+        padded[n, : len(s.cores)] = th.tensor(s.cores, dtype=dtype, device=device)
+    last = th.tensor([[len(s.cores) - 1] for s in scalings], device=device)
+    return padded, last
+
+
+def _ruspini_coordinates(points: th.Tensor, scalings: tuple[RuspiniScaling, ...]) -> th.Tensor:
+    """:meth:`RuspiniScaling.coordinates` of every dimension at once (same operations, batched over dimensions)."""
+    padded, last = _padded_cores(scalings, points.dtype, points.device)
+    values = points.reshape(-1, len(scalings)).T.contiguous()  # [m, B]
+    right = th.minimum(th.searchsorted(padded, values).clamp_min(1), last)
+    left_core = padded.gather(1, right - 1)
+    coordinates = (right - 1).to(points.dtype) + (values - left_core) / (padded.gather(1, right) - left_core)
+    return coordinates.T.reshape(points.shape)
 
 
 def squared_scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.Tensor, dont_care: bool = False) -> th.Tensor:

@@ -43,10 +43,15 @@ class GridIndex:
     ) -> None:
         self.core_coordinates = [c.contiguous() for c in state_core_coordinates]
         self.counts = [len(c) for c in self.core_coordinates]
+        # All dimensions in one [N, K_max] tensor, padded with +inf (rows stay sorted): one operation serves them all.
+        dtype, device = action_squared_distance.dtype, action_squared_distance.device
+        self._padded = th.full((len(self.counts), max(self.counts)), math.inf, dtype=dtype, device=device)
+        for n, cores in enumerate(self.core_coordinates):
+            self._padded[n, : len(cores)] = cores
+        self._last = th.tensor([[k - 1] for k in self.counts], device=device)
         self.n_actions = int(action_squared_distance.shape[0])
         self.action_squared_distance = action_squared_distance
         self.hit_tolerance = hit_tolerance
-        device = action_squared_distance.device
         # State grid point j = sum_n index_n * stride_n (the last state dimension fastest).
         strides = [math.prod(self.counts[n + 1 :]) for n in range(len(self.counts))]
         self.strides = th.tensor(strides, dtype=th.long, device=device)
@@ -57,6 +62,8 @@ class GridIndex:
             self.window_offsets = th.tensor(
                 list(itertools.product(*(range(w) for w in self.window_sizes))), dtype=th.long, device=device
             ).reshape(-1, len(self.counts))
+            self._last_window_start = th.tensor([k - w for k, w in zip(self.counts, self.window_sizes)], device=device)
+            self._row_offsets = th.arange(len(self.counts), device=device) * max(self.counts)  # rows of _padded, flat
 
     @staticmethod
     def usable(state_core_coordinates: Sequence[th.Tensor], hit_tolerance: float) -> bool:
@@ -79,17 +86,12 @@ class GridIndex:
         :param state_coordinates: ``[B, N]`` vague coordinates of observations
         :return: ``[B, N]`` core indices and ``[B]`` squared distances
         """
-        indices = []
-        squared = th.zeros(state_coordinates.shape[0], dtype=state_coordinates.dtype, device=state_coordinates.device)
-        for n, cores in enumerate(self.core_coordinates):
-            x = state_coordinates[:, n].contiguous()
-            right = th.searchsorted(cores, x).clamp(1, len(cores) - 1)
-            left = right - 1
-            index = th.where(x - cores[left] <= cores[right] - x, left, right)
-            diff = x - cores[index]
-            squared = squared + diff * diff
-            indices.append(index)
-        return th.stack(indices, dim=1), squared
+        values = state_coordinates.T.contiguous()  # [N, B]
+        right = th.minimum(th.searchsorted(self._padded, values).clamp_min(1), self._last)
+        left = right - 1
+        index = th.where(values - self._padded.gather(1, left) <= self._padded.gather(1, right) - values, left, right)
+        diff = values - self._padded.gather(1, index)
+        return index.T, (diff * diff).sum(dim=0)
 
     def hit_starts(self, state_coordinates: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
@@ -113,12 +115,11 @@ class GridIndex:
         :param state_coordinates: ``[B, N]`` vague coordinates
         """
         batch = state_coordinates.shape[0]
-        squared = None
-        for n, cores in enumerate(self.core_coordinates):
-            diff = state_coordinates[:, n].unsqueeze(1) - cores  # [B, K_n]
-            part = diff * diff
-            squared = part if squared is None else (squared.unsqueeze(2) + part.unsqueeze(1)).reshape(batch, -1)
-        assert squared is not None
+        diff = state_coordinates.unsqueeze(2) - self._padded  # [B, N, K_max], one table per dimension
+        parts = diff * diff
+        squared = parts[:, 0, : self.counts[0]]
+        for n in range(1, len(self.counts)):
+            squared = (squared.unsqueeze(2) + parts[:, n, : self.counts[n]].unsqueeze(1)).reshape(batch, -1)
         distances = squared.unsqueeze(1).unsqueeze(3) + self.action_squared_distance.unsqueeze(1)  # [B, U, J, U]
         return distances.reshape(batch, self.n_actions, -1)
 
@@ -140,15 +141,13 @@ class GridIndex:
         """
         assert self.neighbourhood is not None
         batch = state_coordinates.shape[0]
-        squared = th.zeros(batch, self.window_offsets.shape[0], dtype=state_coordinates.dtype, device=state_coordinates.device)
-        grid_points = th.zeros(batch, self.window_offsets.shape[0], dtype=th.long, device=state_coordinates.device)
-        for n, cores in enumerate(self.core_coordinates):
-            # Window start, shifted inwards at the edges so that the window always has its full size.
-            first = (nearest_indices[:, n] - self.neighbourhood).clamp(0, self.counts[n] - self.window_sizes[n])
-            index = first.unsqueeze(1) + self.window_offsets[:, n]  # [B, W]
-            diff = state_coordinates[:, n].unsqueeze(1) - cores[index]
-            squared = squared + diff * diff
-            grid_points = grid_points + index * self.strides[n]
+        # Window start per dimension, shifted inwards at the edges so that the window always has its full size.
+        first = th.minimum((nearest_indices - self.neighbourhood).clamp_min(0), self._last_window_start)  # [B, N]
+        index = first.unsqueeze(1) + self.window_offsets  # [B, W, N] core indices
+        cores = self._padded.reshape(-1)[index + self._row_offsets]  # their vague coordinates
+        diff = state_coordinates.unsqueeze(1) - cores
+        squared = (diff * diff).sum(dim=-1)  # [B, W]
+        grid_points = (index * self.strides).sum(dim=-1)
         rules = (grid_points.unsqueeze(2) * self.n_actions + th.arange(self.n_actions, device=grid_points.device)).reshape(
             batch, -1
         )

@@ -164,6 +164,13 @@ def _build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Sc
     return PiecewiseLinearScaling(xs, tuple(float(s) for s in ss))
 
 
+def _largest_magnitude(values: th.Tensor) -> float:
+    """``max |values|``, through NumPy on the CPU (one call instead of three tensor operations)."""
+    if values.device.type == "cpu":
+        return float(np.abs(values.numpy()).max()) if values.numel() else 0.0
+    return float(values.abs().max()) if values.numel() else 0.0
+
+
 def _defined(values: np.ndarray) -> np.ndarray:
     return values[~np.isnan(values)]
 
@@ -483,6 +490,9 @@ class FiveRuleBase(BasePolicy):
         # Plain attributes, not properties over module buffers: the learning loop reads them on every step.
         self.plans_use_numpy = self.rule_q.device.type == "cpu" and not getattr(self, "_torch_plans", False)
         self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
+        hit_flags = th.ones(self.n_actions, dtype=th.bool, device=self.rule_q.device)
+        self._all_hit = hit_flags.numpy() if self.plans_use_numpy else hit_flags
+        self._no_hit = ~self._all_hit
 
     def _full_grid(self) -> th.Tensor:
         """Every combination of the cores, ``[R, m]``, in ``itertools.product`` order (the action fastest)."""
@@ -546,9 +556,7 @@ class FiveRuleBase(BasePolicy):
         for row in new_points:
             if self.has_rule(row):
                 raise ValueError(f"a rule already sits at {row.tolist()}: update its consequent instead of inserting")
-        self.set_rules(
-            th.cat([self.rule_points.cpu(), th.tensor(new_points)]), th.cat([self.rule_q.cpu(), th.tensor(new_q)])
-        )
+        self.set_rules(th.cat([self.rule_points.cpu(), th.tensor(new_points)]), th.cat([self.rule_q.cpu(), th.tensor(new_q)]))
         self.rules_inserted += len(new_points)
 
     def has_rule(self, point: Sequence[float] | np.ndarray) -> bool:
@@ -733,33 +741,41 @@ class FiveRuleBase(BasePolicy):
 
     def _make_plans(self, states: np.ndarray) -> list[WeightPlan]:
         with th.no_grad():
-            state = self._state_tensor(th.as_tensor(states))
+            if not np.isfinite(states).all():
+                self._state_tensor(th.as_tensor(states))  # raises, naming the dimensions
+            state = th.from_numpy(states).to(self.rule_q.device)
             convert = (lambda t: t.cpu().numpy()) if self.plans_use_numpy else (lambda t: t)
             plans: list[WeightPlan | None] = [None] * len(states)
             dense_rows = th.arange(len(states), device=state.device)
             grid = self._grid
             if grid is not None:
                 coordinates = five.vague_coordinates(state, self.scalings[:-1])
-                if float(coordinates.abs().max()) <= _LARGE_COORDINATE:
+                if _largest_magnitude(coordinates) <= _LARGE_COORDINATE:
                     starts, nearest = grid.hit_starts(coordinates)
-                    all_hit = convert(th.ones(self.n_actions, dtype=th.bool, device=state.device))
-                    for i in th.nonzero(starts >= 0).flatten().tolist():
-                        plans[i] = WeightPlan(start=int(starts[i]), hits=all_hit)
-                    dense_rows = th.nonzero(starts < 0).flatten()
-                    if grid.neighbourhood is not None and len(dense_rows):
-                        rules, squared_distance = grid.window(coordinates[dense_rows], nearest[dense_rows])
+                    starts_list = starts.tolist()
+                    missed = [i for i, start in enumerate(starts_list) if start < 0]
+                    for i, start in enumerate(starts_list):
+                        if start >= 0:
+                            plans[i] = WeightPlan(start=start, hits=self._all_hit)
+                    if len(missed) < len(states):
+                        dense_rows = th.tensor(missed, dtype=th.long, device=state.device)
+                        coordinates, nearest = coordinates[dense_rows], nearest[dense_rows]
+                    if grid.neighbourhood is not None and missed:
+                        rules, squared_distance = grid.window(coordinates, nearest)
                         weights, hits = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
-                        for j, i in enumerate(dense_rows.tolist()):
+                        for j, i in enumerate(missed):
                             plans[i] = WeightPlan(-1, convert(weights[j]), convert(rules[j]), convert(hits[j]))
-                    elif len(dense_rows):
+                    elif missed:
                         # No hit anywhere on these rows (the nearest grid point is beyond the tolerance): plain Shepard
                         # weights (9) over distances built per dimension.
-                        no_hit = convert(th.zeros(self.n_actions, dtype=th.bool, device=state.device))
-                        for chunk in th.split(dense_rows, self._dense_batch_rows):
-                            squared_distance = grid.squared_distances(coordinates[chunk])
+                        rows = th.arange(len(missed), device=state.device)
+                        for chunk in th.split(rows, self._dense_batch_rows):
+                            squared_distance = grid.squared_distances(
+                                coordinates[chunk] if len(missed) > len(chunk) else coordinates
+                            )
                             weights = th.softmax(squared_distance.log_().mul_(-0.5 * self.lam), dim=-1)  # in place
-                            for j, i in enumerate(chunk.tolist()):
-                                plans[i] = WeightPlan(-1, convert(weights[j]), None, no_hit)
+                            for j, r in enumerate(chunk.tolist()):
+                                plans[missed[r]] = WeightPlan(-1, convert(weights[j]), None, self._no_hit)
                     dense_rows = dense_rows[:0]
             for chunk in th.split(dense_rows, self._dense_batch_rows) if len(dense_rows) else ():
                 weights, hits = self._weights(state[chunk], None, per_row=False)
