@@ -221,7 +221,8 @@ class WeightPlan:
             if isinstance(q, th.Tensor):
                 q.add_(self.weights[action], alpha=step)
             else:
-                q += step * self.weights[action]
+                # The same fused multiply-add on the same memory, without NumPy's temporary array of R values.
+                th.from_numpy(q).add_(th.from_numpy(self.weights[action]), alpha=step)
         else:
             q[self.rules] += step * self.weights[action]  # window rules are distinct
 
@@ -687,7 +688,13 @@ class FiveRuleBase(BasePolicy):
                     rules, squared_distance = grid.window(coordinates[dense_rows], nearest[dense_rows])
                     weights, _ = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
                     out[dense_rows] = (weights * q[rules].unsqueeze(1)).sum(-1)
-                    dense_rows = dense_rows[:0]
+                elif len(dense_rows):
+                    # No hit on these rows: Shepard weights (9) over distances built per dimension, as in _make_plans.
+                    for chunk in th.split(dense_rows, self._dense_batch_rows):
+                        squared_distance = grid.squared_distances(coordinates[chunk])
+                        weights = th.softmax(squared_distance.log_().mul_(-0.5 * self.lam), dim=-1)
+                        out[chunk] = five.interpolate(weights, q)
+                dense_rows = dense_rows[:0]
         for chunk in th.split(dense_rows, self._dense_batch_rows) if len(dense_rows) else ():
             weights, _ = self._weights(state[chunk], None, per_row=False)
             out[chunk] = five.interpolate(weights, q)
