@@ -193,6 +193,19 @@ _HANDLED_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "env_wrapper",
 _UNHANDLED_KEYS = {"normalize", "frame_stack", "vec_env_wrapper", "callback", "noise_type", "noise_std"}
 
 
+def _yml_entry(path: str | Path, env_id: str) -> dict[str, Any]:
+    """The raw entry of ``env_id`` in an rl_zoo3 yml file, or its ``default:`` entry."""
+    import yaml
+
+    with open(path) as file:
+        table = yaml.safe_load(file)
+    if env_id in table:
+        return dict(table[env_id])
+    if "default" in table:
+        return dict(table["default"])
+    raise ValueError(f"no entry for {env_id!r} (and no 'default') in {path}")
+
+
 def read_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
     """
     One environment's entry of an rl_zoo3 hyperparameter file, turned into constructor arguments the way
@@ -205,17 +218,9 @@ def read_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
     :return: ``dict(n_timesteps=..., n_envs=..., policy=..., env_kwargs=..., wrapper_class=..., kwargs=...)``
         (``wrapper_class`` for ``make_vec_env``, or None)
     """
-    import yaml
     from stable_baselines3.common.utils import LinearSchedule
 
-    with open(path) as file:
-        table = yaml.safe_load(file)
-    if env_id in table:
-        entry = dict(table[env_id])
-    elif "default" in table:
-        entry = dict(table["default"])
-    else:
-        raise ValueError(f"no entry for {env_id!r} (and no 'default') in {path}")
+    entry = _yml_entry(path, env_id)
     refused = sorted(set(entry) & _UNHANDLED_KEYS)
     if refused:
         raise ValueError(f"{path}, {env_id}: keys {refused} need rl_zoo3's experiment manager (python -m sb3_friq.zoo)")
@@ -357,17 +362,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     # The sampler and converter read the tuned env's spaces (for -optimize and --trial-id).
     tuned_env = seen.env if command == "train" and seen.env in gym.envs.registry else None
     if command == "enjoy":
-        import rl_zoo3.enjoy
+        import rl_zoo3.enjoy  # before register(), so that its ALGOS gets FRIQ too
     wrapper_class = None
-    if (
-        tuned_env is not None
-        and seen.algo == "friq"
-        and seen.conf_file is not None
-        and seen.conf_file.endswith((".yml", ".yaml"))
-    ):
-        entry = read_hyperparams(seen.conf_file, tuned_env)
-        wrapper_class = entry["wrapper_class"]
-        env_kwargs = env_kwargs or entry["env_kwargs"]
+    if tuned_env is not None and seen.algo == "friq" and str(seen.conf_file).endswith((".yml", ".yaml")):
+        # The file's env_wrapper and env_kwargs may change the spaces the sampler bounds the grid by.
+        entry = _yml_entry(seen.conf_file, tuned_env)
+        if entry.get("env_wrapper") is not None:
+            from rl_zoo3.utils import get_wrapper_class
+
+            wrapper_class = get_wrapper_class(entry)
+        env_kwargs = env_kwargs or entry.get("env_kwargs")
     register(tuned_env, env_kwargs, wrapper_class)
     saved_argv = sys.argv
     sys.argv = [f"sb3_friq.zoo {command}", *rest]
