@@ -6,8 +6,8 @@ Rule bases that grow and shrink (issue 4): incremental construction from the 2^m
    1000-step episode, with the reference boundaries (Qdiff > +1 or < -200) and with the best boundaries found
    here (the settings tried are listed in the output); then reduce the rule base with ``sb3_friq.reduction``,
    every candidate validated by a greedy 1000-step episode.
-2. MountainCar-v0 and Acrobot-v1 with the documented cores below: construction against the full grid over the same
-   cores, same budget, final greedy evaluation over 20 episodes.
+2. MountainCar-v0 and Acrobot-v1 with the documented settings of ``benchmarks/hyperparams/friq.yml``: construction
+   from the corners against the full grid over the same cores, same budget, final greedy evaluation over 20 episodes.
 
     python benchmarks/rule_base_growth.py            # about 10 minutes on 2 cores
     python benchmarks/rule_base_growth.py --quick    # the cart-pole part only
@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
@@ -36,25 +37,24 @@ from sb3_friq import FRIQ
 from sb3_friq.paper import paper_policy_kwargs
 from sb3_friq.reduction import DEFAULT_STRATEGIES as REDUCTION_DEFAULTS
 from sb3_friq.reduction import KMEANS, MIN_Q, GreedyValidator, reduce_rule_base
+from sb3_friq.zoo import read_hyperparams
 
 RESULTS = Path(__file__).resolve().parent / "results"
 GREEDY = dict(exploration_initial_eps=0.0, exploration_final_eps=0.0)
-# Construction boundaries tried on the paper cart-pole (Qdiff above pos or below neg inserts a rule).
-CARTPOLE_BOUNDARIES = [(1.0, -200.0), (5.0, -2000.0), (5.0, -1000.0), (5.0, -500.0), (10.0, -1000.0), (3.0, -1000.0)]
-# Documented cores (spec: "with documented cores"): the failure / goal limits and the velocity ranges.
+# Construction settings tried on the paper cart-pole: (qdiff_pos_boundary, qdiff_neg_boundary, update_threshold);
+# Qdiff above pos or below neg inserts a rule, otherwise rules weighing more than the threshold are updated. The
+# first row is the reference framework's; the others are the grid searched here (every row is printed).
+CARTPOLE_SETTINGS = [
+    (pos, neg, threshold) for pos, neg in ((1.0, -200.0), (5.0, -2000.0)) for threshold in (0.05, 0.01, 0.1, 0.2, 0.3)
+]
+# MountainCar-v0 and Acrobot-v1: the documented settings of benchmarks/hyperparams/friq.yml (cores, alpha, gamma,
+# optimistic q_init = 0 for -1-per-step rewards, greedy), construction with boundaries scaled to these rewards
+# (a Qdiff of -1 per step at most: the reference's -4 for mountain car would never insert) and a minimum division
+# of a quarter of the core spacing (places refine between the cores).
+HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "friq.yml"
 OTHER_ENVS: dict[str, dict[str, Any]] = {
-    "MountainCar-v0": dict(
-        state_cores=[np.linspace(-1.2, 0.6, 9).tolist(), np.linspace(-0.07, 0.07, 9).tolist()],
-        steps=120_000,
-        qdiff_neg_boundary=-4.0,  # the reference's mountain-car boundary
-        min_division=[0.05, 0.004, 1.0],
-    ),
-    "Acrobot-v1": dict(
-        state_cores=[[-1.0, 0.0, 1.0]] * 4 + [np.linspace(-12.57, 12.57, 5).tolist(), np.linspace(-28.27, 28.27, 5).tolist()],
-        steps=100_000,
-        qdiff_neg_boundary=-200.0,
-        min_division=[0.25, 0.25, 0.25, 0.25, 3.0, 6.0, 1.0],
-    ),
+    "MountainCar-v0": dict(qdiff_pos_boundary=0.5, qdiff_neg_boundary=-0.25),
+    "Acrobot-v1": dict(qdiff_pos_boundary=0.5, qdiff_neg_boundary=-0.25),
 }
 
 
@@ -78,12 +78,12 @@ def paper_env() -> gym.Env:
     return gym.make("sb3_friq/CartPolePaper-v0", initial_state="framework", quantize="two_s1")
 
 
-def construct_cartpole(pos: float, neg: float, budget: int) -> tuple[FRIQ, dict[str, Any]]:
+def construct_cartpole(pos: float, neg: float, threshold: float, budget: int) -> tuple[FRIQ, dict[str, Any]]:
     kwargs = paper_policy_kwargs()
     kwargs["construct"] = True
     model = FRIQ(
         "FiveRuleBase", paper_env(), learning_rate=0.3, gamma=1.0, policy_kwargs=kwargs, seed=0,
-        qdiff_pos_boundary=pos, qdiff_neg_boundary=neg, **GREEDY,
+        qdiff_pos_boundary=pos, qdiff_neg_boundary=neg, update_threshold=threshold, **GREEDY,
     )  # fmt: skip
     log = EpisodeLog(stop_length=1000)
     start = time.perf_counter()
@@ -93,6 +93,7 @@ def construct_cartpole(pos: float, neg: float, budget: int) -> tuple[FRIQ, dict[
     row = dict(
         qdiff_pos_boundary=pos,
         qdiff_neg_boundary=neg,
+        update_threshold=threshold,
         first_1000_step_episode=len(log.episodes) if reached else None,
         steps=model.num_timesteps,
         rules=model.policy.n_rules,
@@ -103,24 +104,28 @@ def construct_cartpole(pos: float, neg: float, budget: int) -> tuple[FRIQ, dict[
 
 
 def other_env(env_id: str, construct: bool) -> dict[str, Any]:
-    settings = OTHER_ENVS[env_id]
-    policy_kwargs = dict(state_cores=settings["state_cores"], scaling=["ruspini"] * len(settings["state_cores"]) + [100.0])
-    extra: dict[str, Any] = {}
+    entry = read_hyperparams(HYPERPARAMS, env_id)
+    kwargs = dict(entry["kwargs"])
     if construct:
-        policy_kwargs["construct"] = True
-        extra = dict(qdiff_neg_boundary=settings["qdiff_neg_boundary"], min_division=settings["min_division"])
-    model = FRIQ(
-        "FiveRuleBase", env_id, learning_rate=0.3, gamma=0.99, exploration_fraction=0.2, exploration_final_eps=0.01,
-        policy_kwargs=policy_kwargs, seed=0, **extra,
-    )  # fmt: skip
+        policy_kwargs = dict(kwargs["policy_kwargs"], construct=True)
+        spacing = [min(np.diff(c)) / 4 for c in policy_kwargs["state_cores"]] + [1.0]
+        kwargs.update(policy_kwargs=policy_kwargs, min_division=spacing, **OTHER_ENVS[env_id])
+
+    def make_env() -> gym.Env:
+        env = gym.make(env_id)
+        return entry["wrapper_class"](env) if entry["wrapper_class"] is not None else env
+
+    model = FRIQ(entry["policy"], make_vec_env(make_env, n_envs=1, seed=0), seed=0, **kwargs)
     start = time.perf_counter()
-    model.learn(settings["steps"])
+    model.learn(int(entry["n_timesteps"]))
     seconds = time.perf_counter() - start
-    mean, std = evaluate_policy(model, gym.make(env_id), n_eval_episodes=20, deterministic=True)
+    eval_env = make_env()
+    eval_env.reset(seed=10_000)
+    mean, std = evaluate_policy(model, eval_env, n_eval_episodes=20, deterministic=True)
     return dict(
         env=env_id,
         rule_base="constructed from the corners" if construct else "full grid",
-        steps=settings["steps"],
+        steps=int(entry["n_timesteps"]),
         rules=model.policy.n_rules,
         final_eval_mean=float(mean),
         final_eval_std=float(std),
@@ -139,7 +144,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true", help="the cart-pole part only, reference and best boundaries")
+    parser.add_argument("--quick", action="store_true", help="the cart-pole part only: the reference and the best setting")
     args = parser.parse_args()
     th.set_num_threads(1)
     warnings.filterwarnings("ignore", category=UserWarning)
@@ -148,10 +153,10 @@ def main() -> None:
     report = ["# Rule bases that grow and shrink", "", header, ""]
     out: dict[str, Any] = {"command": header}
 
-    boundaries = CARTPOLE_BOUNDARIES[:2] if args.quick else CARTPOLE_BOUNDARIES
+    settings = CARTPOLE_SETTINGS[:1] + CARTPOLE_SETTINGS[-2:-1] if args.quick else CARTPOLE_SETTINGS
     rows, models = [], []
-    for pos, neg in boundaries:
-        model, row = construct_cartpole(pos, neg, budget=60_000)
+    for pos, neg, threshold in settings:
+        model, row = construct_cartpole(pos, neg, threshold, budget=60_000)
         rows.append(row)
         models.append(model)
         print(row, flush=True)
@@ -173,7 +178,8 @@ def main() -> None:
         print(reduction.table(), flush=True)
         report += [
             f"## Reduction of the rule base built with boundaries (+{rows[best]['qdiff_pos_boundary']:g}, "
-            f"{rows[best]['qdiff_neg_boundary']:g}); every candidate validated by a greedy episode that must reach 1000 steps",
+            f"{rows[best]['qdiff_neg_boundary']:g}) and update threshold {rows[best]['update_threshold']:g}; every "
+            "candidate validated by a greedy episode that must reach 1000 steps",
             "",
             reduction.table(),
             "",
