@@ -3,6 +3,7 @@
 import gymnasium as gym
 
 from sb3_friq.envs.cartpole_paper import CartPolePaperEnv, quantize
+from sb3_friq.envs.cartpole_paper_vec import CartPolePaperVecEnv, quantize_batch
 
 PAPER_CARTPOLE_ID = "sb3_friq/CartPolePaper-v0"
 
@@ -14,4 +15,4 @@ def register_envs() -> None:
         gym.register(id=PAPER_CARTPOLE_ID, entry_point="sb3_friq.envs.cartpole_paper:CartPolePaperEnv")
 
 
-__all__ = ["PAPER_CARTPOLE_ID", "CartPolePaperEnv", "quantize", "register_envs"]
+__all__ = ["PAPER_CARTPOLE_ID", "CartPolePaperEnv", "CartPolePaperVecEnv", "quantize", "quantize_batch", "register_envs"]
