@@ -7,7 +7,8 @@ Speed of FRIQ inside SB3, all in one run with ``torch.set_num_threads(1)`` (issu
 2. time per ``q_values`` call and ``learn()`` steps/s against the rule count, 10^3 to 10^6 rules (full grids on
    CartPole-v1 with 2 actions, and on the paper cart-pole with 21 action cores), exact and with ``neighbourhood``,
    with the neighbourhood's measured error against exact FIVE;
-3. aggregate env steps/s with ``n_envs`` = 1, 8, 32 on the paper cart-pole.
+3. aggregate env steps/s with ``n_envs`` = 1, 8, 32 on the paper cart-pole, as a ``DummyVecEnv`` of gym envs and as
+   the NumPy-vectorised ``CartPolePaperVecEnv``.
 
 Every figure is a median over interleaved repeats (the machines are shared and noisy: read the ratios).
 
@@ -38,9 +39,11 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
 from sb3_friq import FRIQ, FiveRuleBase
+from sb3_friq.envs import CartPolePaperVecEnv
 from sb3_friq.paper import PAPER_ACTION_CORES, paper_policy_kwargs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -269,31 +272,55 @@ def part_rules(quick: bool) -> list[dict[str, Any]]:
 
 
 # ---------------------------------------------------------------------------------------------------- part 3
+class DiscreteCoresVec(VecEnvWrapper):
+    """The vectorised paper cart-pole with ``Discrete(21)`` actions, for DQN's loop floor."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv, action_space=gym.spaces.Discrete(len(PAPER_ACTION_CORES)))
+        self.cores = np.asarray(PAPER_ACTION_CORES, dtype=np.float32)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(self.cores[np.asarray(actions, dtype=np.int64)].reshape(-1, 1))
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        return self.venv.step_wait()
+
+
 def part_envs(steps: int, repeats: int) -> list[dict[str, Any]]:
+    paper_kwargs = dict(initial_state="martin", quantize="two_s1")
     rows = []
-    for n_envs in (1, 8, 32):
+    for vectorised in (False, True):
+        for n_envs in (1, 8, 32):
 
-        def friq(n_envs: int = n_envs) -> FRIQ:
-            env = make_vec_env(PAPER_ID, n_envs=n_envs, seed=0, env_kwargs=dict(initial_state="martin", quantize="two_s1"))
-            return FRIQ("FiveRuleBase", env, policy_kwargs=paper_policy_kwargs(), gamma=1.0, seed=0)
+            def make_env(n_envs: int = n_envs, vectorised: bool = vectorised) -> VecEnv:
+                if vectorised:
+                    return CartPolePaperVecEnv(n_envs, **paper_kwargs)
+                return make_vec_env(PAPER_ID, n_envs=n_envs, seed=0, env_kwargs=paper_kwargs)
 
-        def loop(n_envs: int = n_envs) -> DQN:
-            env = make_vec_env(lambda: paper_env(discrete=True), n_envs=n_envs, seed=0)
-            return floor(env)()
+            def friq(make_env: Callable[[], VecEnv] = make_env) -> FRIQ:
+                return FRIQ("FiveRuleBase", make_env(), policy_kwargs=paper_policy_kwargs(), gamma=1.0, seed=0)
 
-        budget = steps
-        friq_rates, floor_rates = [], []
-        for _ in range(repeats):
-            friq_rates.append(median_rate(friq, budget, 1))
-            floor_rates.append(median_rate(loop, budget, 1))
-        row = dict(
-            n_envs=n_envs,
-            friq_env_steps_per_s=statistics.median(friq_rates),
-            floor_env_steps_per_s=statistics.median(floor_rates),
-        )
-        row["vs_floor"] = row["friq_env_steps_per_s"] / row["floor_env_steps_per_s"]
-        rows.append(row)
-        print(row, flush=True)
+            def loop(n_envs: int = n_envs, vectorised: bool = vectorised) -> DQN:
+                if vectorised:
+                    return floor(DiscreteCoresVec(CartPolePaperVecEnv(n_envs, **paper_kwargs)))()
+                return floor(make_vec_env(lambda: paper_env(discrete=True), n_envs=n_envs, seed=0))()
+
+            friq_rates, floor_rates = [], []
+            for _ in range(repeats):
+                friq_rates.append(median_rate(friq, steps, 1))
+                floor_rates.append(median_rate(loop, steps, 1))
+            row = dict(
+                vec_env="CartPolePaperVecEnv (NumPy)" if vectorised else "DummyVecEnv of gym envs",
+                n_envs=n_envs,
+                friq_env_steps_per_s=statistics.median(friq_rates),
+                floor_env_steps_per_s=statistics.median(floor_rates),
+            )
+            row["vs_floor"] = row["friq_env_steps_per_s"] / row["floor_env_steps_per_s"]
+            rows.append(row)
+            print(row, flush=True)
     return rows
 
 
@@ -350,9 +377,9 @@ def main() -> None:
     if 3 in args.parts:
         out["envs"] = part_envs(steps * 2, repeats)
         report += [
-            "## 3. Aggregate env steps/s on the paper cart-pole (two s1 states), DummyVecEnv",
+            "## 3. Aggregate env steps/s on the paper cart-pole (two s1 states, 2268 rules), floor: DQN random, no training",
             "",
-            table(out["envs"], ["n_envs", "friq_env_steps_per_s", "floor_env_steps_per_s", "vs_floor"]),
+            table(out["envs"], ["vec_env", "n_envs", "friq_env_steps_per_s", "floor_env_steps_per_s", "vs_floor"]),
             "",
         ]
     minutes = (time.perf_counter() - started) / 60

@@ -286,8 +286,14 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
         """Greedy action-core indices, the first maximum on ties (spec section 5), as in :meth:`_greedy_q`."""
-        q = self.policy.q_array
-        return np.array([int(plan.q_values(q).argmax()) for plan in self.policy.action_weight_plans(observation)])
+        policy = self.policy
+        q = policy.q_array
+        plans = policy.action_weight_plans(observation)
+        if len(plans) > 1 and policy.plans_use_numpy:
+            starts = np.fromiter((plan.start for plan in plans), dtype=np.int64, count=len(plans))
+            if starts.min() >= 0:  # every observation an exact grid hit: one gather for all envs
+                return q[starts[:, None] + np.arange(policy.n_actions)].argmax(axis=1)
+        return np.array([int(plan.q_values(q).argmax()) for plan in plans])
 
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""

@@ -185,3 +185,20 @@ def test_neighbourhood_needs_a_full_grid():
         FiveRuleBase(space, spaces.Discrete(2), rules=rules, neighbourhood=1)
     with pytest.raises(ValueError, match="neighbourhood must be None or an integer"):
         FiveRuleBase(space, spaces.Discrete(2), neighbourhood=0)
+
+
+def test_greedy_choice_for_many_envs_on_grid_hits_equals_q_values_argmax():
+    env = paper_env("two_s1")
+    model = FRIQ("FiveRuleBase", env, policy_kwargs=paper_policy_kwargs(), seed=0)
+    policy = model.policy
+    policy.rule_q.copy_(th.randn(policy.n_rules, generator=th.Generator().manual_seed(2), dtype=th.float64))
+    policy.rule_q[:21] = 1.0  # ties on the first grid point: the first maximum wins
+    cores = policy.state_cores
+    on_cores = np.array([[cores[0][i % 2], cores[1][i % 3], cores[2][i % 9], cores[3][(i // 3) % 2]] for i in range(32)])
+    on_cores[0] = [c[0] for c in cores]
+    expected = policy.q_values(th.as_tensor(on_cores)).argmax(dim=1).numpy()
+    np.testing.assert_array_equal(model._greedy_indices(on_cores), expected)
+    assert expected[0] == 0
+    mixed = on_cores.copy()
+    mixed[3, 0] = 0.0  # one observation between the s1 cores: the per-plan path
+    np.testing.assert_array_equal(model._greedy_indices(mixed), policy.q_values(th.as_tensor(mixed)).argmax(dim=1).numpy())
