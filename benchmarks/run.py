@@ -24,7 +24,9 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import sys
+import tempfile
 import time
 from datetime import date
 from pathlib import Path
@@ -90,11 +92,16 @@ def run(algo: str, env_id: str, seed: int, budget: int, evals: int, episodes: in
         env_id, n_envs=1, seed=10_000 + seed, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]
     )
     eval_freq = max(1, budget // evals // entry["n_envs"])
-    callback = TimedEvalCallback(eval_env, n_eval_episodes=episodes, eval_freq=eval_freq, deterministic=True, verbose=0)
+    # EvalCallback keeps its results only with a log path (its evaluations.npz is not needed here).
+    log_path = tempfile.mkdtemp(prefix="friq_bench_")
+    callback = TimedEvalCallback(
+        eval_env, n_eval_episodes=episodes, eval_freq=eval_freq, log_path=log_path, deterministic=True, verbose=0
+    )
     start = time.perf_counter()
     model.learn(budget, callback=callback)
     wall = time.perf_counter() - start - callback.eval_seconds
     curve = np.asarray(callback.evaluations_results, dtype=np.float64)
+    shutil.rmtree(log_path, ignore_errors=True)
     return dict(
         algo=algo,
         env=env_id,
@@ -245,7 +252,9 @@ def main() -> None:
                     name = "friq" if algo == "friq" else ENVS[env_id]["baseline"]
                     row = run(name, env_id, seed, budget, args.evals, args.episodes, args.conf_file)
                     rows.append(row)
-                    path.write_text(json.dumps(dict(command=" ".join(sys.argv), date=date.today().isoformat(), rows=rows)))
+                    protocol = dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale)
+                    data = dict(command=" ".join(sys.argv), date=date.today().isoformat(), protocol=protocol, rows=rows)
+                    path.write_text(json.dumps(data))
                     print(
                         f"{env_id} {name:4s} seed {seed}: final {row['final_mean']:7.1f} +- {row['final_std']:5.1f}, "
                         f"{row['wall']:6.1f} s, {row['steps_per_s']:6.0f} steps/s, curve {[round(r) for r in row['curve']]}",
@@ -253,17 +262,21 @@ def main() -> None:
                     )
 
     results: dict[str, list[dict[str, Any]]] = {}
-    commands = set()
+    commands, protocols = set(), set()
     for env_id in ENVS:
         path = out / f"{env_id.replace('/', '-')}.json"
         if path.exists() and (args.report_only or env_id in args.envs):
             data = json.loads(path.read_text())
             results[env_id] = data["rows"]
             commands.add(f"`python {data['command']}` ({data['date']})")
+            p = data.get("protocol", dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale))
+            protocols.add(
+                f"budget x {p['budget_scale']:g}, {p['evals']} evaluations per run of {p['episodes']} deterministic episodes"
+            )
             plot(env_id, data["rows"], out / f"{env_id.replace('/', '-')}.png")
     header = [
         f"Commands: {'; '.join(sorted(commands))}; machine: {machine()}.",
-        f"Protocol: budget per env for both algorithms, {args.evals} evaluations per run (EvalCallback, deterministic); "
+        f"Protocol: each env's step budget for both algorithms ({'; '.join(sorted(protocols))}; EvalCallback); "
         "final = the evaluation at the end of training. FRIQ settings: benchmarks/hyperparams/friq.yml; baselines: "
         "rl_zoo3's installed dqn.yml / sac.yml.",
     ]
