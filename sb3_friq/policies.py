@@ -203,7 +203,7 @@ class WeightPlan:
             return q[self.start : self.start + len(self.hits)]
         if self.rules is None:
             return self.weights @ q
-        return (self.weights * q[self.rules]).sum(-1)
+        return self.weights @ q[self.rules]
 
     def q_value(self, q: Any, action: int) -> float:
         """``Q~(s, A_a)`` (9)."""
@@ -768,10 +768,11 @@ class FiveRuleBase(BasePolicy):
                         dense_rows = th.tensor(missed, dtype=th.long, device=state.device)
                         coordinates, nearest = coordinates[dense_rows], nearest[dense_rows]
                     if grid.neighbourhood is not None and missed:
+                        # No hit on these rows (the nearest grid point is beyond the tolerance): plain Shepard weights.
                         rules, squared_distance = grid.window(coordinates, nearest)
-                        weights, hits = five.shepard_weights_and_hits(squared_distance, self.lam, self.hit_tolerance)
+                        weights = th.softmax(squared_distance.log_().mul_(-0.5 * self.lam), dim=-1)
                         for j, i in enumerate(missed):
-                            plans[i] = WeightPlan(-1, convert(weights[j]), convert(rules[j]), convert(hits[j]))
+                            plans[i] = WeightPlan(-1, convert(weights[j]), convert(rules[j]), self._no_hit)
                     elif missed:
                         # No hit anywhere on these rows (the nearest grid point is beyond the tolerance): plain Shepard
                         # weights (9) over distances built per dimension.
