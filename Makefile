@@ -30,6 +30,8 @@ bench: $(STAMP)
 	$(PY) benchmarks/paper_cartpole.py
 	$(PY) benchmarks/paper_tables.py
 	$(PY) benchmarks/run.py
+	$(PY) benchmarks/speed.py
+	$(PY) benchmarks/rule_base_growth.py
 
 clean:
 	rm -rf runs logs friq_cartpole.zip friq_cartpole_curve.png .pytest_cache
