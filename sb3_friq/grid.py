@@ -51,6 +51,9 @@ class GridIndex:
         self._last = th.tensor([[k - 1] for k in self.counts], device=device)
         self.n_actions = int(action_squared_distance.shape[0])
         self.action_squared_distance = action_squared_distance
+        # The weight of rule (j, u') for (s, A_u) depends on u and u' only through A[u, u']: Shepard weights are
+        # computed once per distinct value (K of them, K = U for evenly spaced action cores; 0 is one of them).
+        self.action_deltas, self.action_delta_index = th.unique(action_squared_distance, return_inverse=True)
         self.hit_tolerance = hit_tolerance
         # State grid point j = sum_n index_n * stride_n (the last state dimension fastest).
         strides = [math.prod(self.counts[n + 1 :]) for n in range(len(self.counts))]
@@ -115,13 +118,45 @@ class GridIndex:
         :param state_coordinates: ``[B, N]`` vague coordinates
         """
         batch = state_coordinates.shape[0]
+        squared = self.state_squared_distances(state_coordinates)
+        distances = squared.unsqueeze(1).unsqueeze(3) + self.action_squared_distance.unsqueeze(1)  # [B, U, J, U]
+        return distances.reshape(batch, self.n_actions, -1)
+
+    def state_squared_distances(self, state_coordinates: th.Tensor) -> th.Tensor:
+        """
+        The state part of (8) for every grid point, ``[B, J]``: one ``K_n`` table of squared differences per
+        dimension, summed by broadcasting.
+
+        :param state_coordinates: ``[B, N]`` vague coordinates
+        """
+        batch = state_coordinates.shape[0]
         diff = state_coordinates.unsqueeze(2) - self._padded  # [B, N, K_max], one table per dimension
         parts = diff * diff
         squared = parts[:, 0, : self.counts[0]]
         for n in range(1, len(self.counts)):
             squared = (squared.unsqueeze(2) + parts[:, n, : self.counts[n]].unsqueeze(1)).reshape(batch, -1)
-        distances = squared.unsqueeze(1).unsqueeze(3) + self.action_squared_distance.unsqueeze(1)  # [B, U, J, U]
-        return distances.reshape(batch, self.n_actions, -1)
+        return squared
+
+    def factored_weights(self, state_coordinates: th.Tensor, lam: float) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Shepard weights (9) of observations that hit no rule, factored: ``W[b, k, j] = (d_min / d)^lambda`` for
+        grid point ``j`` at action distance ``action_deltas[k]``, with ``d_min`` the distance to the nearest rule,
+        and the normaliser of each action ``Z[b, u] = sum_u' sum_j W[b, index[u, u'], j]``; the weight of rule
+        ``j * U + u'`` for ``(s, A_u)`` is ``W[b, index[u, u'], j] / Z[b, u]``. ``K * J`` powers instead of the
+        ``U * U * J`` of the dense ``[U, R]`` weights.
+
+        :param state_coordinates: ``[B, N]`` vague coordinates of observations that hit no rule
+        :param lam: Shepard power
+        :return: ``[B, K, J]`` weights and ``[B, U]`` normalisers
+        """
+        squared = self.state_squared_distances(state_coordinates)  # [B, J]
+        nearest = squared.amin(dim=1, keepdim=True).unsqueeze(1)  # A[u, u] = 0: the nearest rule is the same for all u
+        distances = squared.unsqueeze(1) + self.action_deltas.view(1, -1, 1)  # [B, K, J]
+        # (d_min^2 / d^2)^(lambda / 2) through logarithms: ratios at most 1, no overflow, tiny ones underflow to 0.
+        weights = distances.log_().sub_(nearest.log()).mul_(-0.5 * lam).exp_()
+        totals = weights.sum(dim=2)  # [B, K]
+        normalisers = totals[:, self.action_delta_index].sum(dim=2)  # [B, U]
+        return weights, normalisers
 
     def window(self, state_coordinates: th.Tensor, nearest_indices: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """

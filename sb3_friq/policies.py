@@ -188,6 +188,8 @@ class WeightPlan:
     rules change. Arrays are NumPy on the CPU (one array call per use) and torch elsewhere; ``q`` must match.
 
     - ``start >= 0``: an exact hit on a full grid; ``Q~(s, A_u) = q[start + u]``, cost ``O(U)``;
+    - ``delta_index`` given: a full grid without a hit, factored (:meth:`sb3_friq.grid.GridIndex.factored_weights`):
+      ``weights`` is ``[K, J]``, ``delta_index`` ``[U, U]`` and ``inverse_normalisers`` ``[U]``;
     - ``rules`` given: only those rules weigh (a neighbourhood window), ``weights`` is ``[U, K]``;
     - otherwise ``weights`` is the dense ``[U, R]``.
     """
@@ -196,11 +198,22 @@ class WeightPlan:
     weights: Any = None
     rules: Any = None
     hits: Any = None
+    delta_index: Any = None
+    inverse_normalisers: Any = None
+
+    def _factored_rows(self, action: int) -> Any:
+        """The factored weights of ``(s, A_a)`` as ``[J, U]`` (grid point, rule's action core): rule order."""
+        return self.weights[self.delta_index[action]].T * self.inverse_normalisers[action]
 
     def q_values(self, q: Any) -> Any:
         """``Q~(s, A_u)`` for every action core (9), ``[U]``."""
         if self.start >= 0:
             return q[self.start : self.start + len(self.hits)]
+        if self.delta_index is not None:
+            n_actions = len(self.hits)
+            per_delta = self.weights @ q.reshape(-1, n_actions)  # [K, U]: sum_j W[k, j] q[j * U + u']
+            columns = self.delta_index.new_tensor(range(n_actions)) if isinstance(q, th.Tensor) else np.arange(n_actions)
+            return per_delta[self.delta_index, columns].sum(-1) * self.inverse_normalisers
         if self.rules is None:
             return self.weights @ q
         return self.weights @ q[self.rules]
@@ -209,6 +222,8 @@ class WeightPlan:
         """``Q~(s, A_a)`` (9)."""
         if self.start >= 0:
             return float(q[self.start + action])
+        if self.delta_index is not None:
+            return float((self._factored_rows(action) * q.reshape(-1, len(self.hits))).sum())
         if self.rules is None:
             return float(self.weights[action] @ q)
         return float(self.weights[action] @ q[self.rules])
@@ -217,6 +232,9 @@ class WeightPlan:
         """``q_k += step * w_k(s, A_a)`` in place: update (11) with ``step = alpha * td_error``."""
         if self.start >= 0:
             q[self.start + action] += step  # the hit rule's weight is exactly 1, the others' 0
+        elif self.delta_index is not None:
+            grid_q = q.reshape(-1, len(self.hits))  # a view: [J, U]
+            grid_q += step * self._factored_rows(action)
         elif self.rules is None:
             if isinstance(q, th.Tensor):
                 q.add_(self.weights[action], alpha=step)
@@ -233,12 +251,16 @@ class WeightPlan:
         """
         if self.start >= 0:
             return np.array([self.start + action]), np.ones(1)
+        if self.delta_index is not None:
+            return None, self._factored_rows(action).reshape(-1)
         return self.rules, self.weights[action]
 
     @property
     def nbytes(self) -> int:
         """Memory held by the plan's arrays."""
-        arrays = (a for a in (self.weights, self.rules, self.hits) if a is not None)
+        arrays = (
+            a for a in (self.weights, self.rules, self.hits, self.delta_index, self.inverse_normalisers) if a is not None
+        )
         return 64 + sum(int(a.nbytes) if hasattr(a, "nbytes") else a.numel() * a.element_size() for a in arrays)
 
 
@@ -777,13 +799,15 @@ class FiveRuleBase(BasePolicy):
                         # No hit anywhere on these rows (the nearest grid point is beyond the tolerance): plain Shepard
                         # weights (9) over distances built per dimension.
                         rows = th.arange(len(missed), device=state.device)
+                        delta_index = convert(grid.action_delta_index)
                         for chunk in th.split(rows, self._dense_batch_rows):
-                            squared_distance = grid.squared_distances(
-                                coordinates[chunk] if len(missed) > len(chunk) else coordinates
-                            )
-                            weights = th.softmax(squared_distance.log_().mul_(-0.5 * self.lam), dim=-1)  # in place
+                            block = coordinates[chunk] if len(missed) > len(chunk) else coordinates
+                            weights, normalisers = grid.factored_weights(block, self.lam)
+                            inverse = convert(normalisers.reciprocal_())
                             for j, r in enumerate(chunk.tolist()):
-                                plans[missed[r]] = WeightPlan(-1, convert(weights[j]), None, self._no_hit)
+                                plans[missed[r]] = WeightPlan(
+                                    -1, convert(weights[j]), None, self._no_hit, delta_index, inverse[j]
+                                )
                     dense_rows = dense_rows[:0]
             for chunk in th.split(dense_rows, self._dense_batch_rows) if len(dense_rows) else ():
                 weights, hits = self._weights(state[chunk], None, per_row=False)

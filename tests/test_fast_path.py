@@ -137,8 +137,9 @@ def test_plan_memo_stays_within_its_budget(monkeypatch):
     monkeypatch.setattr(policies, "PLAN_CACHE_BYTES", 200_000)
     policy = FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(2,)), spaces.Discrete(2), state_cores=30)  # 1800 rules
     policy.action_weight_plans(np.random.default_rng(0).uniform(-1, 1, (50, 2)))
-    assert 1 <= len(policy._plan_cache) <= 200_000 // (2 * 1800 * 8)
+    assert 1 <= len(policy._plan_cache) < 50  # the oldest were evicted
     assert policy._plan_cache_bytes <= 200_000
+    assert policy._plan_cache_bytes == sum(plan.nbytes for plan in policy._plan_cache.values())
 
 
 def _neighbourhood_pair(h):
@@ -202,3 +203,30 @@ def test_greedy_choice_for_many_envs_on_grid_hits_equals_q_values_argmax():
     mixed = on_cores.copy()
     mixed[3, 0] = 0.0  # one observation between the s1 cores: the per-plan path
     np.testing.assert_array_equal(model._greedy_indices(mixed), policy.q_values(th.as_tensor(mixed)).argmax(dim=1).numpy())
+
+
+def test_factored_plans_equal_dense_weights_with_uneven_action_cores():
+    # Action cores 0, 1, 3: squared action distances {0, 1, 4, 9}, so K = 4 weight rows per observation.
+    space = spaces.Box(-2.0, 2.0, shape=(2,), dtype=np.float64)
+    policy = FiveRuleBase(
+        space,
+        spaces.Box(0.0, 3.0, shape=(1,)),
+        state_cores=[[-1, 0, 2], [-2, 2]],
+        action_cores=[0, 1, 3],
+        scaling=["ruspini", "ruspini", 1.0],
+    )
+    policy.rule_q.copy_(th.as_tensor(np.random.default_rng(4).normal(size=policy.n_rules)))
+    states = np.random.default_rng(5).uniform(-2, 2, (6, 2))
+    plans = policy.action_weight_plans(states)
+    assert all(plan.delta_index is not None and plan.weights.shape == (4, 6) for plan in plans)
+    dense, hits = policy.all_action_weights(th.as_tensor(states))
+    assert not bool(hits.any())
+    q = policy.q_array
+    for plan, weights in zip(plans, dense.numpy()):
+        np.testing.assert_allclose(plan.q_values(q), weights @ q, rtol=1e-13)
+        for action in range(3):
+            assert plan.q_value(q, action) == pytest.approx(float(weights[action] @ q), rel=1e-13)
+            np.testing.assert_allclose(plan.action_weights(action)[1], weights[action], rtol=1e-12, atol=1e-300)
+    before = q.copy()
+    plans[0].add(q, 2, 0.7)
+    np.testing.assert_allclose(q - before, 0.7 * dense.numpy()[0, 2], rtol=1e-12, atol=1e-15)
