@@ -223,7 +223,7 @@ class WeightPlan:
         if self.start >= 0:
             return float(q[self.start + action])
         if self.delta_index is not None:
-            return float((self._factored_rows(action) * q.reshape(-1, len(self.hits))).sum())
+            return float(self.q_values(q)[action])  # one small matrix product: cheaper than gathering [U, J]
         if self.rules is None:
             return float(self.weights[action] @ q)
         return float(self.weights[action] @ q[self.rules])
@@ -234,7 +234,14 @@ class WeightPlan:
             q[self.start + action] += step  # the hit rule's weight is exactly 1, the others' 0
         elif self.delta_index is not None:
             grid_q = q.reshape(-1, len(self.hits))  # a view: [J, U]
-            grid_q += step * self._factored_rows(action)
+            scale = step * float(self.inverse_normalisers[action])
+            if grid_q.shape[0] < 4096:
+                grid_q += scale * self.weights[self.delta_index[action]].T
+            else:  # large grids: one fused multiply-add per action core, no [U, J] temporary
+                tensor_q = grid_q if isinstance(grid_q, th.Tensor) else th.from_numpy(grid_q)
+                for column, delta in enumerate(self.delta_index[action].tolist()):
+                    row = self.weights[delta]
+                    tensor_q[:, column].add_(row if isinstance(row, th.Tensor) else th.from_numpy(row), alpha=scale)
         elif self.rules is None:
             if isinstance(q, th.Tensor):
                 q.add_(self.weights[action], alpha=step)

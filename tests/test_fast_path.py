@@ -230,3 +230,16 @@ def test_factored_plans_equal_dense_weights_with_uneven_action_cores():
     before = q.copy()
     plans[0].add(q, 2, 0.7)
     np.testing.assert_allclose(q - before, 0.7 * dense.numpy()[0, 2], rtol=1e-12, atol=1e-15)
+
+
+def test_factored_update_on_a_large_grid_equals_the_dense_update():
+    policy = FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64), spaces.Discrete(2), state_cores=[64, 64])
+    policy.rule_q.copy_(th.as_tensor(np.random.default_rng(6).normal(size=policy.n_rules)))
+    plan = policy.action_weight_plans(np.array([[0.1234, -0.5678]]))[0]
+    assert plan.delta_index is not None and plan.weights.shape[1] == 4096  # the per-column path
+    dense = policy.rule_weights(th.tensor([[0.1234, -0.5678]], dtype=th.float64), th.tensor([1]))[0].numpy()
+    q = policy.q_array
+    before = q.copy()
+    plan.add(q, 1, -2.5)
+    np.testing.assert_allclose(q - before, -2.5 * dense, rtol=1e-10, atol=1e-15)
+    assert plan.q_value(q, 1) == pytest.approx(float(dense @ q), rel=1e-12)
