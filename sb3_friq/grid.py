@@ -153,7 +153,9 @@ class GridIndex:
         nearest = squared.amin(dim=1, keepdim=True).unsqueeze(1)  # A[u, u] = 0: the nearest rule is the same for all u
         distances = squared.unsqueeze(1) + self.action_deltas.view(1, -1, 1)  # [B, K, J]
         # (d_min^2 / d^2)^(lambda / 2) through logarithms: ratios at most 1, no overflow, tiny ones underflow to 0.
-        weights = distances.log_().sub_(nearest.log()).mul_(-0.5 * lam).exp_()
+        # One pass for the affine part: -lambda/2 * log d^2 + lambda/2 * log d_min^2, then one exponential.
+        log_distances = distances.log_()
+        weights = th.add((0.5 * lam) * nearest.log(), log_distances, alpha=-0.5 * lam, out=log_distances).exp_()
         totals = weights.sum(dim=2)  # [B, K]
         normalisers = totals[:, self.action_delta_index].sum(dim=2)  # [B, U]
         return weights, normalisers
