@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import math
 import pathlib
+import warnings
 from collections.abc import Iterable, Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -134,6 +135,19 @@ class FRIQ(OffPolicyAlgorithm):
             raise ValueError(f"update_style must be 'reference' or 'gradient', got {update_style!r}")
         if not (isinstance(update_threshold, int | float) and 0 <= update_threshold < 1):
             raise ValueError(f"update_threshold must be in [0, 1), got {update_threshold!r}")
+        for name, value in (("qdiff_pos_boundary", qdiff_pos_boundary), ("qdiff_neg_boundary", qdiff_neg_boundary)):
+            if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+        if min_division is not None:
+            divisions = [min_division] if isinstance(min_division, int | float | np.integer | np.floating) else min_division
+            try:
+                valid = all(not isinstance(v, bool) and float(v) > 0 for v in divisions)
+            except (TypeError, ValueError):
+                valid = False
+            if not valid:
+                raise ValueError(
+                    f"min_division must be None, a number > 0 or one number > 0 per antecedent, got {min_division!r}"
+                )
         boundaries_finite = math.isfinite(qdiff_pos_boundary) and math.isfinite(qdiff_neg_boundary)
         if not boundaries_finite or qdiff_neg_boundary > qdiff_pos_boundary:
             raise ValueError(
@@ -197,13 +211,22 @@ class FRIQ(OffPolicyAlgorithm):
         if self.env is not None and self._needs_data_cores():
             self.policy_kwargs["state_cores"] = self._cores_from_data()
         super()._setup_model()
+        construction_defaults = (self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold)
+        if not self.policy.construct and (
+            construction_defaults != (1.0, -200.0, None, 0.05) or self.update_style != "reference"
+        ):
+            warnings.warn(
+                "qdiff_pos_boundary, qdiff_neg_boundary, min_division, update_threshold and update_style only act with "
+                "policy_kwargs=dict(construct=True); they are ignored here",
+                stacklevel=2,
+            )
         if self.policy.construct and self.rule_places is None:  # load() brings back the saved, refined places
             if self.replay:
                 raise ValueError("incremental construction (construct=True) is an online method: use replay=False")
             m = self.policy.n_antecedents
             if self.min_division is None:
                 divisions = [math.inf] * m
-            elif isinstance(self.min_division, int | float):
+            elif isinstance(self.min_division, int | float | np.integer | np.floating):
                 divisions = [float(self.min_division)] * m
             else:
                 divisions = [float(v) for v in self.min_division]
@@ -408,6 +431,9 @@ class FRIQ(OffPolicyAlgorithm):
             obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
             n = len(rewards)
             policy = self.policy
+            if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
+                # Refused before any update (the error names the dimension), whatever the chunking or construction.
+                policy._state_tensor(th.as_tensor(np.concatenate([obs, next_obs])))
             # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then
             # each update only reads and writes q, in NumPy on the CPU (the same memory as rule_q).
             q = policy.q_array
@@ -519,6 +545,8 @@ class FRIQ(OffPolicyAlgorithm):
                 self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
             self.logger.record("train/q_histogram", q.detach().cpu(), exclude=("stdout", "log", "json", "csv"))
         # Rule-base size and changes (construction inserts rules, reduction removes them).
+        if self._episode_num < self._episodes_logged:  # learn(reset_num_timesteps=True) restarted the episode count
+            self._episodes_logged = 0
         episodes = max(1, self._episode_num - self._episodes_logged)
         self.logger.record("rules/count", self.policy.n_rules)
         self.logger.record("rules/inserted_per_episode", self.policy.rules_inserted / episodes)

@@ -539,12 +539,17 @@ class FiveRuleBase(BasePolicy):
             scaling.coordinates(th.tensor(cores, dtype=th.float64, device=device))
             for scaling, cores in zip(self.scalings[:-1], self.state_cores)
         ]
-        if not GridIndex.usable(state_core_coordinates, self.hit_tolerance):
+        if not GridIndex.usable([*state_core_coordinates, self.action_coordinates], self.hit_tolerance):
             return None
         # Rules 0..U-1 sit on the first grid point with every action core: their columns are the [U, U] action table.
         return GridIndex(
             state_core_coordinates, self._action_squared_distance[:, : self.n_actions], self.hit_tolerance, self.neighbourhood
         )
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # A copy (copy.deepcopy, pickle) gets its own rule_q: rebind q_array and the derived state to it.
+        super().__setstate__(state)
+        self._refresh()
 
     def _apply(self, fn: Any, *args: Any, **kwargs: Any) -> FiveRuleBase:
         result = super()._apply(fn, *args, **kwargs)
@@ -582,7 +587,12 @@ class FiveRuleBase(BasePolicy):
         :raises ValueError: when a rule already sits at one of the points
         """
         new_points = np.atleast_2d(np.asarray(points, dtype=np.float64))
-        new_q = np.broadcast_to(np.asarray(q, dtype=np.float64), (len(new_points),))
+        q_array = np.asarray(q, dtype=np.float64)
+        if q_array.ndim > 1 or (q_array.ndim == 1 and len(q_array) != len(new_points)):
+            raise ValueError(
+                f"insert_rules needs one consequent per point ({len(new_points)}) or one for all, got shape {q_array.shape}"
+            )
+        new_q = np.broadcast_to(q_array, (len(new_points),))
         for row in new_points:
             if self.has_rule(row):
                 raise ValueError(f"a rule already sits at {row.tolist()}: update its consequent instead of inserting")
@@ -606,7 +616,10 @@ class FiveRuleBase(BasePolicy):
         :param indices: 0-based rule indices
         :raises ValueError: for an index out of range or when no rule would be left
         """
-        index = np.unique(np.asarray(indices, dtype=np.int64).reshape(-1))
+        given = np.asarray(indices.cpu() if isinstance(indices, th.Tensor) else indices)
+        if given.dtype == bool:
+            raise ValueError("remove_rules takes rule indices, not a boolean mask: pass np.flatnonzero(mask)")
+        index = np.unique(given.astype(np.int64).reshape(-1))
         if len(index) and (index.min() < 0 or index.max() >= self.n_rules):
             raise ValueError(f"rule indices must be in [0, {self.n_rules}), got {index.tolist()}")
         keep = np.ones(self.n_rules, dtype=bool)
@@ -768,12 +781,14 @@ class FiveRuleBase(BasePolicy):
         if not missing:
             return [cache[key] for key in keys]
         new_plans = dict(zip(missing, self._make_plans(states[list(missing.values())])))
+        # The answer is collected before any eviction: a plan evicted below may still be one asked for here.
+        plans = [new_plans[key] if key in new_plans else cache[key] for key in keys]
         for key, plan in new_plans.items():
             cache[key] = plan
             self._plan_cache_bytes += plan.nbytes
         while self._plan_cache_bytes > PLAN_CACHE_BYTES and len(cache) > 1:
             self._plan_cache_bytes -= cache.pop(next(iter(cache))).nbytes  # oldest first
-        return [new_plans[key] if key in new_plans else cache[key] for key in keys]
+        return plans
 
     def _make_plans(self, states: np.ndarray) -> list[WeightPlan]:
         with th.no_grad():
@@ -996,6 +1011,8 @@ class TakagiSugenoRuleBase(FiveRuleBase):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         if kwargs.get("rules") is not None:
             raise ValueError("TakagiSugenoRuleBase needs the full grid of rules: it does not take an explicit rule base")
+        if kwargs.get("construct"):
+            raise ValueError("TakagiSugenoRuleBase needs the full grid of rules: construct=True is for FiveRuleBase")
         super().__init__(*args, **kwargs)
 
     def _refresh(self) -> None:

@@ -105,6 +105,8 @@ def read_rules(path: str | pathlib.Path, file_format: str | None = None) -> dict
             q = [float(row[width]) for row in records]
     except (KeyError, ValueError, TypeError, StopIteration, IndexError, json.JSONDecodeError) as error:
         raise ValueError(f"{path} is not a rule file written by sb3_friq.rule_io ({error!r})") from error
+    if any(len(point) != len(columns) for point in points):
+        raise ValueError(f"{path} is not a rule file written by sb3_friq.rule_io: rules need {len(columns)} antecedents each")
     return {"points": np.array(points, dtype=np.float64).reshape(len(q), -1), "q": np.array(q), "antecedents": columns}
 
 

@@ -13,9 +13,10 @@ from sb3_friq.paper import paper_policy_kwargs
 class PlainFRIQ(FRIQ):
     """The online update (11) written plainly: dense [U, R] weights from all_action_weights, torch, no memo."""
 
-    def _greedy_q(self, observation: np.ndarray) -> np.ndarray:
+    def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
+        # The action choice FRIQ makes while learning (epsilon-greedy calls this), from dense weights.
         weights, _ = self.policy.all_action_weights(th.as_tensor(observation))
-        return (weights @ self.policy.rule_q).numpy()
+        return (weights @ self.policy.rule_q).argmax(dim=1).numpy()
 
     def train(self, gradient_steps: int, batch_size: int) -> None:
         alpha = self.lr_schedule(self._current_progress_remaining)
@@ -243,3 +244,26 @@ def test_factored_update_on_a_large_grid_equals_the_dense_update():
     plan.add(q, 1, -2.5)
     np.testing.assert_allclose(q - before, -2.5 * dense, rtol=1e-10, atol=1e-15)
     assert plan.q_value(q, 1) == pytest.approx(float(dense @ q), rel=1e-12)
+
+
+def test_the_memo_never_evicts_a_plan_it_is_about_to_return(monkeypatch):
+    from sb3_friq import policies
+
+    policy = FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64), spaces.Discrete(2), state_cores=30)
+    states = np.random.default_rng(7).uniform(-1, 1, (3, 2))
+    one_plan = policy.action_weight_plans(states[:1])[0].nbytes
+    monkeypatch.setattr(policies, "PLAN_CACHE_BYTES", int(1.5 * one_plan))  # room for one plan only
+    plans = policy.action_weight_plans(states)  # the first was a hit in the memo, then evicted by the new ones
+    assert len(plans) == 3 and all(plan is not None for plan in plans)
+
+
+def test_copies_of_a_model_learn_into_their_own_rule_q():
+    import copy
+
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(50)
+    twin = copy.deepcopy(model)
+    assert np.shares_memory(twin.policy.q_array, twin.policy.rule_q.numpy())
+    before = twin.policy.rule_q.clone()
+    twin.learn(200)
+    assert not th.equal(twin.policy.rule_q, before)  # learning changed the copy's own consequents

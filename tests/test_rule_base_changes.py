@@ -194,3 +194,44 @@ def test_convergence_callback_stops_on_two_identical_good_episodes():
     bad._on_training_start()
     bad.locals = {"infos": episode}
     assert bad._on_step() and bad._on_step()  # identical but not good enough
+
+
+def test_bad_construction_input_is_refused_with_a_clear_error():
+    policy = sparse_policy()
+    with pytest.raises(ValueError, match="not a boolean mask"):
+        policy.remove_rules(np.array([True, False, False, True]))
+    with pytest.raises(ValueError, match="one consequent per point"):
+        policy.insert_rules([[0.5, 0.5, 1.0], [0.25, 0.5, 1.0]], [1.0, 2.0, 3.0])
+    assert policy.n_rules == 4
+    grid = dict(state_cores=[[0, 1, 2], [0, 1, 2]], construct=True)
+    for bad in ("0.5", [0.1, -1.0, 1.0], True):
+        with pytest.raises(ValueError, match="min_division"):
+            FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=grid, min_division=bad)
+    with pytest.raises(ValueError, match="qdiff_pos_boundary must be a number"):
+        FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=grid, qdiff_pos_boundary="1")
+    with pytest.raises(ValueError, match="construct=True is for FiveRuleBase"):
+        FRIQ("TakagiSugenoRuleBase", GridWorld(size=3), policy_kwargs=grid)
+    with pytest.warns(UserWarning, match="only act with"):
+        FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=dict(state_cores=3), update_threshold=0.2)
+    model = FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=grid, min_division=np.float64(0.5))
+    assert model.rule_places.min_division == [0.5, 0.5, 0.5]
+
+
+def test_a_nan_observation_during_construction_updates_no_rule():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from tests.envs import ScriptedEnv
+
+    good = ScriptedEnv(np.array([[0.25, 0.5], [0.5, 0.5]]), rewards=[5.0, 5.0])
+    bad = ScriptedEnv(np.array([[0.25, 0.5], [np.nan, 0.5]]), rewards=[5.0, 5.0])
+    model = FRIQ(
+        "FiveRuleBase",
+        DummyVecEnv([lambda: good, lambda: bad]),
+        qdiff_pos_boundary=0.01,
+        policy_kwargs=dict(state_cores=[[-1.0, 1.0], [-1.0, 1.0]], construct=True),
+        seed=0,
+    )
+    points, q = model.policy.rule_points.clone(), model.policy.rule_q.clone()
+    with pytest.raises(ValueError, match="NaN or inf in dimension"):
+        model.learn(4)
+    assert th.equal(model.policy.rule_points, points) and th.equal(model.policy.rule_q, q)

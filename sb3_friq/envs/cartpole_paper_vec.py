@@ -69,7 +69,7 @@ class CartPolePaperVecEnv(VecEnv):
         self.state = np.tile(self.initial_state, (self.num_envs, 1))
         self.steps[:] = 0
         self.episode_returns[:] = 0.0
-        self._reset_infos = [{} for _ in range(self.num_envs)]
+        self.reset_infos = [{} for _ in range(self.num_envs)]
         return quantize_batch(self.state, self.quantize)
 
     def step_async(self, actions: np.ndarray) -> None:
