@@ -24,7 +24,8 @@ lint: $(STAMP)
 	$(PY) -m ruff check sb3_friq tests benchmarks scripts
 	$(PY) -m ruff format --check sb3_friq tests benchmarks scripts
 
-# Benchmarks print tables and write figures under benchmarks/results/ (about 45 minutes on 2 cores).
+# Benchmarks print tables and write figures under benchmarks/results/ (about 4 hours on 2 cores, 3 of them
+# benchmarks/run.py: 5 envs x 5 seeds x FRIQ and DQN/SAC; `.venv/bin/python benchmarks/run.py --quick` takes minutes).
 bench: $(STAMP)
 	$(PY) benchmarks/cartpole.py
 	$(PY) benchmarks/paper_cartpole.py
