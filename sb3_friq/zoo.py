@@ -328,7 +328,6 @@ def with_defaults(command: str, argv: Sequence[str]) -> list[str]:
             defaults += ["--conf-file", str(DEFAULT_CONF_FILE)]
         if seen.optimize and seen.storage is None:
             folder = Path(seen.folder or "logs")
-            folder.mkdir(parents=True, exist_ok=True)
             defaults += ["--storage", f"sqlite:///{folder / (seen.algo + '_optuna.db')}"]
         if seen.optimize and seen.study_name is None:
             defaults += ["--study-name", f"{seen.algo}_{seen.env.replace('/', '-')}"]
@@ -350,6 +349,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     seen = _scan(rest)
     if seen.conf_file is not None and seen.algo == "friq" and not seen.help and not Path(seen.conf_file).exists():
         raise ValueError(f"hyperparameter file {seen.conf_file} not found; pass --conf-file path/to/friq.yml")
+    if seen.optimize and seen.storage is not None and seen.storage.startswith("sqlite:///"):
+        # SQLite creates the database file, not its folder.
+        Path(seen.storage[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
     import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
 
     env_kwargs = None
