@@ -35,12 +35,14 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN, SAC
-from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
 from sb3_friq import FRIQ
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cartpole import TimedEvalCallback  # the same evaluation timing as benchmarks/cartpole.py
 
 #: Per environment: the issue's reward threshold, the step budget both algorithms get, the baseline.
 ENVS: dict[str, dict[str, Any]] = {
@@ -52,20 +54,6 @@ ENVS: dict[str, dict[str, Any]] = {
     "MountainCarContinuous-v0": dict(threshold=90.0, budget=50_000, baseline="sac"),
 }
 BASELINES = {"dqn": DQN, "sac": SAC}
-
-
-class TimedEvalCallback(EvalCallback):
-    """EvalCallback that adds up the time it spends evaluating, so that it can be left out of learn() time."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.eval_seconds = 0.0
-
-    def _on_step(self) -> bool:
-        start = time.perf_counter()
-        result = super()._on_step()
-        self.eval_seconds += time.perf_counter() - start
-        return result
 
 
 def zoo_file(algo: str) -> Path:
