@@ -291,7 +291,9 @@ class FiveRuleBase(BasePolicy):
         (default ``0..n-1``, the action indices). Box: values within the bounds (default
         ``linspace(low, high, 11)``).
     :param scaling: ``"ruspini"`` for every dimension, or one entry per dimension (states, then action):
-        ``"ruspini"``, a constant factor ``> 0``, or piecewise-linear ``{"points": [...], "values": [...]}``
+        ``"ruspini"``, a constant factor ``> 0``, or piecewise-linear ``{"points": [...], "values": [...]}``;
+        or ``{"state": spec, "action": spec}`` (either key optional, default ``"ruspini"``), e.g.
+        ``{"action": 100.0}`` to keep discrete actions from interpolating into each other
     :param lam: Shepard power lambda (default: ``m``, the number of antecedents)
     :param q_init: initial consequent of every generated rule
     :param rules: an explicit (sparse) rule base ``{"points": [[...] * m] * R, "q": [...] * R}`` in original
@@ -321,7 +323,7 @@ class FiveRuleBase(BasePolicy):
         lr_schedule: Schedule | None = None,
         state_cores: Sequence[Sequence[float]] | int | None = None,
         action_cores: Sequence[float] | None = None,
-        scaling: str | Sequence[ScalingSpec] = "ruspini",
+        scaling: str | Sequence[ScalingSpec] | dict[str, ScalingSpec] = "ruspini",
         lam: float | None = None,
         q_init: float = 0.0,
         rules: dict[str, Any] | None = None,
@@ -445,10 +447,18 @@ class FiveRuleBase(BasePolicy):
             )
         return tuple(check_cores(cores, f"observation dimension {n}") for n, cores in enumerate(state_cores))
 
-    def _make_scalings(self, scaling: str | Sequence[ScalingSpec]) -> tuple[Scaling, ...]:
+    def _make_scalings(self, scaling: str | Sequence[ScalingSpec] | dict[str, ScalingSpec]) -> tuple[Scaling, ...]:
         names = [f"observation dimension {n}" for n in range(self.n_state_dims)] + ["the action"]
         if isinstance(scaling, str):
             specs: Sequence[ScalingSpec] = [scaling] * self.n_antecedents
+        elif isinstance(scaling, dict) and set(scaling) <= {"state", "action"} and scaling:
+            # {"state": spec for every state dimension, "action": spec}; a missing key means "ruspini".
+            specs = [scaling.get("state", "ruspini")] * self.n_state_dims + [scaling.get("action", "ruspini")]
+        elif isinstance(scaling, dict):
+            raise ValueError(
+                f"a scaling dict takes the keys 'state' and 'action' (one spec each), got {sorted(scaling)}; piecewise "
+                "scaling of one dimension goes in the list form"
+            )
         else:
             specs = scaling
             if len(specs) != self.n_antecedents:

@@ -94,3 +94,15 @@ def test_device_follows_the_rules():
     policy = FiveRuleBase(BOX3, spaces.Discrete(2), state_cores=3)
     assert policy.device == th.device("cpu") and list(policy.parameters()) == []
     assert policy.to(th.float64).device == policy.rule_q.device
+
+
+def test_scaling_by_state_and_action():
+    cores = [[-1, 0, 1], [-2, 2], [-1.5, 0.5, 1.5]]
+    short = FiveRuleBase(BOX3, spaces.Discrete(3), state_cores=cores, scaling={"action": 100.0})
+    spelled = FiveRuleBase(BOX3, spaces.Discrete(3), state_cores=cores, scaling=["ruspini"] * 3 + [100.0])
+    assert short.scalings == spelled.scalings
+    assert th.equal(short.rule_coordinates, spelled.rule_coordinates)
+    constant = FiveRuleBase(BOX3, spaces.Discrete(3), state_cores=cores, scaling={"state": 2.0})
+    assert constant.scalings[0] == five.ConstantScaling(2.0) and isinstance(constant.scalings[-1], five.RuspiniScaling)
+    with pytest.raises(ValueError, match="keys 'state' and 'action'"):
+        FiveRuleBase(BOX3, spaces.Discrete(3), state_cores=cores, scaling={"points": [0, 1], "values": [1, 1]})
