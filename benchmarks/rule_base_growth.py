@@ -17,8 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
+import sys
 import time
 import warnings
 from datetime import date
@@ -38,6 +37,9 @@ from sb3_friq.paper import paper_policy_kwargs
 from sb3_friq.reduction import DEFAULT_STRATEGIES as REDUCTION_DEFAULTS
 from sb3_friq.reduction import KMEANS, MIN_Q, GreedyValidator, reduce_rule_base
 from sb3_friq.zoo import read_hyperparams
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cartpole import machine  # the machine line of every benchmark
 
 RESULTS = Path(__file__).resolve().parent / "results"
 GREEDY = dict(exploration_initial_eps=0.0, exploration_final_eps=0.0)
@@ -148,8 +150,7 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)
     warnings.filterwarnings("ignore", category=UserWarning)
-    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {th.__version__} (1 thread)"
-    header = f"`python benchmarks/rule_base_growth.py{' --quick' if args.quick else ''}` on {date.today()}, {machine}."
+    header = f"`python benchmarks/rule_base_growth.py{' --quick' if args.quick else ''}` on {date.today()}, {machine()}."
     report = ["# Rule bases that grow and shrink", "", header, ""]
     out: dict[str, Any] = {"command": header}
 

@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -42,7 +40,7 @@ from sb3_friq import FRIQ
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cartpole import TimedEvalCallback  # the same evaluation timing as benchmarks/cartpole.py
+from cartpole import TimedEvalCallback, machine  # the same evaluation timing and machine line as cartpole.py
 
 #: Per environment: the issue's reward threshold, the step budget both algorithms get, the baseline.
 ENVS: dict[str, dict[str, Any]] = {
@@ -103,16 +101,6 @@ def run(algo: str, env_id: str, seed: int, budget: int, evals: int, episodes: in
         steps_per_s=model.num_timesteps / wall,
         rules=int(model.policy.n_rules) if algo == "friq" else None,
     )
-
-
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as info:
-            cpu = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} with 1 thread, Python {platform.python_version()}"
 
 
 def first_reach(row: dict[str, Any], threshold: float) -> int | None:

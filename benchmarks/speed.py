@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import sys
 import time
@@ -47,7 +45,7 @@ from sb3_friq.envs import CartPolePaperVecEnv
 from sb3_friq.paper import PAPER_ACTION_CORES, paper_policy_kwargs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cartpole import DQN_ZOO  # RL Zoo's CartPole-v1 DQN settings, shared with benchmarks/cartpole.py
+from cartpole import DQN_ZOO, machine  # RL Zoo's CartPole-v1 DQN settings and the machine line
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PAPER_ID = "sb3_friq/CartPolePaper-v0"
@@ -196,10 +194,6 @@ def q_values_time(policy: FiveRuleBase, obs: np.ndarray, number: int) -> float:
     return min(timeit.repeat(lambda: policy.q_values(tensor), number=number, repeat=3)) / number
 
 
-def learn_rate(make: Callable[[], FRIQ], steps: int) -> float:
-    return median_rate(make, steps, 1)
-
-
 def neighbourhood_error(counts: list[int], h: int, lam: float | None, n_states: int = 64) -> dict[str, float]:
     """Largest |Q~_window - Q~| over random states, relative to the q range, for random and for smooth consequents."""
     space = gym.spaces.Box(np.array(CARTPOLE_LOW), np.array(CARTPOLE_HIGH), dtype=np.float64)
@@ -245,7 +239,7 @@ def part_rules(quick: bool) -> list[dict[str, Any]]:
                 rules=model.policy.n_rules,
                 mode="exact" if exact else f"neighbourhood h={h}, lam={model.policy.lam:g}",
                 q_values_us=1e6 * q_values_time(model.policy, off_core, 3 if target == 1_000_000 else 20),
-                learn_steps_per_s=learn_rate(make, steps),
+                learn_steps_per_s=median_rate(make, steps, 1),
             )
             if not exact and target >= 100_000:
                 row.update({f"error_{k}_q": v for k, v in neighbourhood_error(counts, h, lam).items()})
@@ -264,7 +258,7 @@ def part_rules(quick: bool) -> list[dict[str, Any]]:
             rules=model.policy.n_rules,
             mode=f"exact, {what.strip()} grid (observations hit)",
             q_values_us=1e6 * q_values_time(model.policy, on_core, 200),
-            learn_steps_per_s=learn_rate(make_paper, 1000 if quick else 4000),
+            learn_steps_per_s=median_rate(make_paper, 1000 if quick else 4000, 1),
         )
         rows.append(row)
         print(row, flush=True)
@@ -345,10 +339,8 @@ def main() -> None:
     warnings.filterwarnings("ignore", category=UserWarning)
     steps, repeats = (4000, 1) if args.quick else (20_000, 3)
     started = time.perf_counter()
-    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {th.__version__} (1 thread)"
     header = (
-        f"`python benchmarks/speed.py{' --quick' if args.quick else ''}` on {date.today().isoformat()}, {machine}, "
-        f"Python {platform.python_version()}."
+        f"`python benchmarks/speed.py{' --quick' if args.quick else ''}` on {date.today().isoformat()}, {machine()}."
     )
     out: dict[str, Any] = {"command": header}
     report = ["# FRIQ speed inside SB3", "", header, ""]
