@@ -295,20 +295,11 @@ class FRIQ(OffPolicyAlgorithm):
         return cores
 
     # ------------------------------------------------------------------ acting
-    def _greedy_q(self, observation: np.ndarray) -> np.ndarray:
-        """
-        ``Q~(s, A_u)`` ``[n, U]`` from the policy's memoised weights: the ``s'`` of the last update was just
-        planned by ``train()``, so the next greedy choice reuses its weights (``O(U)`` on an exact grid hit).
-        """
-        policy = self.policy
-        q = policy.q_array
-        values = [plan.q_values(q) for plan in policy.action_weight_plans(observation)]
-        if policy.plans_use_numpy:
-            return np.stack(values)
-        return th.stack(values).cpu().numpy()
-
     def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
-        """Greedy action-core indices, the first maximum on ties (spec section 5), as in :meth:`_greedy_q`."""
+        """
+        Greedy action-core indices, the first maximum on ties (spec section 5), from the policy's memoised weight
+        plans: the ``s'`` of the last update was just planned by ``train()``, so the choice reuses its weights.
+        """
         policy = self.policy
         q = policy.q_array
         plans = policy.action_weight_plans(observation)

@@ -115,21 +115,26 @@ def test_q_values_mixing_hits_and_misses_equal_dense_five():
     np.testing.assert_array_equal(policy.q_values(th.as_tensor(states)).numpy(), (dense @ policy.rule_q).numpy())
 
 
+def planned_q(model, obs):
+    """Q~(s, .) as the learning loop reads it: the memoised plans applied to q_array."""
+    return np.stack([plan.q_values(model.policy.q_array) for plan in model.policy.action_weight_plans(obs)])
+
+
 def test_plans_follow_the_rules_and_the_consequents():
     model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
     model.learn(200)
     obs = model._last_obs
     fresh = model.policy.q_values(th.as_tensor(obs)).numpy()
-    np.testing.assert_allclose(model._greedy_q(obs), fresh, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(planned_q(model, obs), fresh, rtol=1e-12, atol=1e-12)
     model.policy.rule_q.add_(1.0)  # consequents changed in place: plans hold weights only
-    np.testing.assert_allclose(model._greedy_q(obs), fresh + 1.0, rtol=1e-12)
+    np.testing.assert_allclose(planned_q(model, obs), fresh + 1.0, rtol=1e-12)
     # New rule points: the memoised weights must be dropped.
     points = model.policy.rule_points.clone()
     points[:, 0] *= 2.0
     model.policy.set_rules(points, model.policy.rule_q)
     moved = model.policy.q_values(th.as_tensor(obs)).numpy()
     assert not np.allclose(moved, fresh + 1.0)
-    np.testing.assert_allclose(model._greedy_q(obs), moved, rtol=1e-12)
+    np.testing.assert_allclose(planned_q(model, obs), moved, rtol=1e-12)
 
 
 def test_plan_memo_stays_within_its_budget(monkeypatch):
