@@ -297,17 +297,10 @@ class FRIQ(OffPolicyAlgorithm):
     # ------------------------------------------------------------------ acting
     def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
         """
-        Greedy action-core indices, the first maximum on ties (spec section 5), from the policy's memoised weight
+        Greedy action-core indices, the first maximum on ties (``docs/method.md`` section 5), from the engine's memoised
         plans: the ``s'`` of the last update was just planned by ``train()``, so the choice reuses its weights.
         """
-        policy = self.policy
-        q = policy.q_array
-        plans = policy.action_weight_plans(observation)
-        if len(plans) > 1 and policy.plans_use_numpy:
-            starts = np.fromiter((plan.start for plan in plans), dtype=np.int64, count=len(plans))
-            if starts.min() >= 0:  # every observation an exact grid hit: one gather for all envs
-                return q[starts[:, None] + np.arange(policy.n_actions)].argmax(axis=1)
-        return np.array([int(plan.q_values(q).argmax()) for plan in plans])
+        return self.policy.greedy_indices(observation)
 
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
@@ -390,7 +383,7 @@ class FRIQ(OffPolicyAlgorithm):
             obs = buffer._normalize_obs(obs, self._vec_normalize_env)
             next_obs = buffer._normalize_obs(next_obs, self._vec_normalize_env)
             rewards = buffer._normalize_reward(rewards, self._vec_normalize_env)
-        # Truncation by a time limit is not termination: bootstrap through it (spec section 5).
+        # Truncation by a time limit is not termination: bootstrap through it (``docs/method.md`` section 5).
         terminated = buffer.dones[positions] * (1 - buffer.timeouts[positions])
         flat = buffer.n_envs * count
         return (
@@ -412,65 +405,87 @@ class FRIQ(OffPolicyAlgorithm):
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"the learning-rate schedule gave alpha = {alpha}, outside [0, 1]: no rule was updated")
         self.logger.record("train/learning_rate", alpha)
-        rule_q = self.policy.rule_q
+        if self.replay:
+            self._train_replay(gradient_steps, batch_size, alpha)
+        else:
+            self._train_online(alpha)
 
-        if not self.replay:
-            # The paper's online FRIQ-learning: update (11) on every new transition, one after the other,
-            # so that each update sees the consequents left by the previous one (tabular Q-learning on hits).
-            if self._positions_written == self._positions_trained:
-                return  # nothing new since the last update
-            obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
-            n = len(rewards)
-            policy = self.policy
-            if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
-                # Refused before any update (the error names the dimension), whatever the chunking or construction.
-                policy._state_tensor(th.as_tensor(np.concatenate([obs, next_obs])))
-            # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then
-            # each update only reads and writes q, in NumPy on the CPU (the same memory as rule_q).
-            q = policy.q_array
-            actions = action_indices.tolist()
-            reward_list = rewards.tolist()
-            bootstrap = (self.gamma * (1.0 - terminated)).tolist()
+    def _train_online(self, alpha: float) -> None:
+        """
+        The paper's online FRIQ-learning: update (11) on every new transition, one after the other, so that each update
+        sees the consequents left by the previous one (tabular Q-learning on exact hits).
+        """
+        if self._positions_written == self._positions_trained:
+            return  # nothing new since the last update
+        obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
+        n = len(rewards)
+        policy = self.policy
+        if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
+            # Refused before any update (the error names the dimension), whatever the chunking or construction.
+            policy.engine.check_states(np.concatenate([obs, next_obs]))
+        q = policy.q_array
+        actions = action_indices.tolist()
+        reward_list = rewards.tolist()
+        bootstrap = (self.gamma * (1.0 - terminated)).tolist()
+        if policy.construct:
+            td_abs_sum, hit_count = self._construction_updates(obs, actions, next_obs, reward_list, bootstrap, alpha)
+        else:
             td_abs_sum, hit_count = 0.0, 0
-            if policy.construct:
-                td_abs_sum, hit_count = self._construction_updates(obs, actions, next_obs, reward_list, bootstrap, alpha)
-                n = len(reward_list)
-            with th.no_grad():
-                # Chunks bound the memory of the batched weights when many transitions are pending (warm-up).
-                for start in range(0, 0 if policy.construct else n, _ONLINE_CHUNK):
-                    stop = min(start + _ONLINE_CHUNK, n)
-                    size = stop - start
-                    plans = policy.action_weight_plans(np.concatenate([obs[start:stop], next_obs[start:stop]]))
-                    for j in range(size):
-                        i, plan, action = start + j, plans[j], actions[start + j]
-                        next_q = float(plans[size + j].q_values(q).max())
-                        td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)  # r + gamma max - Q~(s,a)
-                        plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
-                        td_abs_sum += abs(td_error)
-                        hit_count += bool(plan.hits[action])
-            self._td_abs_sum += td_abs_sum
-            self._hit_count += hit_count
-            self._stat_count += n
-            self._n_updates += n
-            return
+            # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then each update
+            # only reads and writes q (on the CPU a NumPy view of rule_q). Chunks bound the memory when many transitions
+            # are pending (warm-up).
+            for start in range(0, n, _ONLINE_CHUNK):
+                stop = min(start + _ONLINE_CHUNK, n)
+                size = stop - start
+                plans = policy.action_weight_plans(np.concatenate([obs[start:stop], next_obs[start:stop]]))
+                for j in range(size):
+                    i, plan, action = start + j, plans[j], actions[start + j]
+                    next_q = float(plans[size + j].q_values(q).max())
+                    td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)  # r + gamma max - Q~(s,a)
+                    plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
+                    td_abs_sum += abs(td_error)
+                    hit_count += bool(plan.hits[action])
+        self._td_abs_sum += td_abs_sum
+        self._hit_count += hit_count
+        self._stat_count += n
+        self._n_updates += n
 
+    def _train_replay(self, gradient_steps: int, batch_size: int, alpha: float) -> None:
+        """
+        ``replay=True``: minibatches sampled from the replay buffer. Every sampled transition's increment (11) is
+        computed from the same consequents; a rule's increments are averaged when their weights add up to more than 1,
+        so that no rule moves further than one transition moves it.
+        """
+        policy = self.policy
+        q = policy.q_array
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            action_indices = self._buffer_actions_to_indices(replay_data.actions)
-            with th.no_grad():
-                next_q = self.policy.q_values(replay_data.next_observations).max(dim=1).values
-                # ReplayBuffer.sample already turns timeouts into non-terminal dones.
-                dones = replay_data.dones.reshape(-1).to(th.float64)
-                target = replay_data.rewards.reshape(-1).to(th.float64) + self.gamma * (1.0 - dones) * next_q
-                weights, hits = self.policy.update_weights(replay_data.observations, action_indices)  # (10)
-                td_error = target - weights @ rule_q
-                # (11) for every sampled transition from the same consequents; a rule's increments are averaged
-                # when their weights add up to more than 1, so no rule moves further than one transition moves it.
-                weight_mass = weights.sum(dim=0).clamp_min(1.0)
-                rule_q.add_(alpha * (td_error @ weights) / weight_mass)
-            self._td_abs_sum += float(td_error.abs().sum())
-            self._hit_count += int(hits.sum())
-            self._stat_count += len(td_error)
+            actions = self._buffer_actions_to_indices(replay_data.actions).tolist()
+            observations = replay_data.observations.cpu().numpy()
+            next_observations = replay_data.next_observations.cpu().numpy()
+            # ReplayBuffer.sample already turns timeouts into non-terminal dones.
+            bootstrap = (self.gamma * (1.0 - replay_data.dones.reshape(-1).cpu().numpy().astype(np.float64))).tolist()
+            rewards = replay_data.rewards.reshape(-1).cpu().numpy().astype(np.float64).tolist()
+            size = len(actions)
+            plans = policy.action_weight_plans(np.concatenate([observations, next_observations]))
+            steps = []
+            for j in range(size):
+                next_q = float(plans[size + j].q_values(q).max())
+                td_error = rewards[j] + bootstrap[j] * next_q - plans[j].q_value(q, actions[j])
+                steps.append(td_error)
+                self._td_abs_sum += abs(td_error)
+                self._hit_count += bool(plans[j].hits[actions[j]])
+            # Sum of the weighted increments and of the weights, rule by rule, with the plans' own update (11).
+            increment = np.zeros_like(q) if policy.plans_use_numpy else th.zeros_like(q)
+            weight_mass = np.zeros_like(q) if policy.plans_use_numpy else th.zeros_like(q)
+            for j in range(size):
+                plans[j].add(increment, actions[j], alpha * steps[j])
+                plans[j].add(weight_mass, actions[j], 1.0)
+            if policy.plans_use_numpy:
+                q += increment / np.maximum(weight_mass, 1.0)
+            else:
+                q.add_(increment / weight_mass.clamp_min(1.0))
+            self._stat_count += size
             self._n_updates += 1
 
     def _construction_updates(
@@ -483,7 +498,7 @@ class FRIQ(OffPolicyAlgorithm):
         alpha: float,
     ) -> tuple[float, int]:
         """
-        Incremental construction (spec section 6), transition by transition: insert a rule where
+        Incremental construction (``docs/method.md`` section 6), transition by transition: insert a rule where
         ``Qdiff = alpha * (target - Q~(s, a))`` leaves ``[qdiff_neg_boundary, qdiff_pos_boundary]`` and no rule
         sits at the snapped point, with ``q = Q~(s, a) + Qdiff``; else update the rules weighing more than
         ``update_threshold``.

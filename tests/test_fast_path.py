@@ -7,6 +7,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_friq import FRIQ, FiveRuleBase, five
+from sb3_friq.engine import HitPlan
 from sb3_friq.paper import paper_policy_kwargs
 
 
@@ -91,7 +92,7 @@ def test_grid_hits_cost_one_rule_per_action():
     cores = policy.state_cores
     states = np.array([[cores[0][i % 2], cores[1][i % 3], cores[2][i % 9], cores[3][(i // 2) % 2]] for i in range(30)])
     plans = policy.action_weight_plans(states)
-    assert all(plan.start >= 0 and plan.weights is None for plan in plans)  # no [U, R] weights at all
+    assert all(isinstance(plan, HitPlan) and plan.start >= 0 for plan in plans)  # no [U, R] weights at all
     dense, hits = policy.all_action_weights(th.as_tensor(states))
     assert bool(hits.all())
     expected = (dense @ policy.rule_q).numpy()
@@ -112,7 +113,7 @@ def test_q_values_mixing_hits_and_misses_equal_dense_five():
     states[1::5] = [[1.0, -2.0, -1.5 + 1e-12]]  # within the hit tolerance
     dense, hits = policy.all_action_weights(th.as_tensor(states))
     assert 0 < int(hits.any(dim=1).sum()) < len(states)
-    np.testing.assert_array_equal(policy.q_values(th.as_tensor(states)).numpy(), (dense @ policy.rule_q).numpy())
+    np.testing.assert_allclose(policy.q_values(th.as_tensor(states)).numpy(), (dense @ policy.rule_q).numpy(), rtol=1e-13)
 
 
 def planned_q(model, obs):
@@ -252,12 +253,11 @@ def test_factored_update_on_a_large_grid_equals_the_dense_update():
 
 
 def test_the_memo_never_evicts_a_plan_it_is_about_to_return(monkeypatch):
-    from sb3_friq import policies
 
     policy = FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64), spaces.Discrete(2), state_cores=30)
     states = np.random.default_rng(7).uniform(-1, 1, (3, 2))
     one_plan = policy.action_weight_plans(states[:1])[0].nbytes
-    monkeypatch.setattr(policies, "PLAN_CACHE_BYTES", int(1.5 * one_plan))  # room for one plan only
+    policy.engine.plan_cache_bytes = int(1.5 * one_plan)  # room for one plan only
     plans = policy.action_weight_plans(states)  # the first was a hit in the memo, then evicted by the new ones
     assert len(plans) == 3 and all(plan is not None for plan in plans)
 

@@ -209,7 +209,7 @@ def test_bad_construction_input_is_refused_with_a_clear_error():
             FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=grid, min_division=bad)
     with pytest.raises(ValueError, match="qdiff_pos_boundary must be a number"):
         FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=grid, qdiff_pos_boundary="1")
-    with pytest.raises(ValueError, match="construct=True is for FiveRuleBase"):
+    with pytest.raises(ValueError, match="takes no construct"):
         FRIQ("TakagiSugenoRuleBase", GridWorld(size=3), policy_kwargs=grid)
     with pytest.warns(UserWarning, match="only act with"):
         FRIQ("FiveRuleBase", GridWorld(size=3), policy_kwargs=dict(state_cores=3), update_threshold=0.2)

@@ -1,0 +1,281 @@
+"""
+Compiled kernels (numba) for the hot loops of FIVE inference and update (11); no SB3 import.
+
+Each kernel computes, in one pass of plain loops, what :mod:`sb3_friq.engine`'s NumPy/torch reference path computes
+with a dozen array calls: per observation that overhead, not arithmetic, bounds FRIQ inside SB3's step loop.
+The kernels are optional: without numba (or with ``SB3_FRIQ_NUMBA=0`` in the environment) the engine uses the
+reference path, and the test suite checks both against a plainly written FIVE (``docs/method.md`` sections 3-5).
+
+Conventions as in :mod:`sb3_friq.grid`: a full grid has ``J`` state grid points (last state dimension fastest)
+times ``U`` action cores, rule ``j * U + u``; ``cores`` arrays are ``[N, K_max]`` padded with ``+inf``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # numba is a dependency, but the reference path must keep working without it
+    import numba
+
+    _HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is missing
+    numba = None
+    _HAVE_NUMBA = False
+
+#: Whether the compiled kernels are used by default (numba importable and not switched off by SB3_FRIQ_NUMBA=0).
+NUMBA_ENABLED = _HAVE_NUMBA and os.environ.get("SB3_FRIQ_NUMBA", "1") != "0"
+
+
+def _jit(function):  # type: ignore[no-untyped-def]
+    if not _HAVE_NUMBA:
+        return None
+    return numba.njit(cache=True, nogil=True, fastmath=False)(function)
+
+
+def _shepard_power(ratio: float, half_lam: float, integer_lam: int) -> float:
+    """``ratio ** (lambda / 2)`` for ``0 <= ratio <= 1``: multiplications (and one sqrt for odd lambda) when lambda is
+    an integer, as it is by default (lambda = m, the number of antecedents)."""
+    if integer_lam > 0:
+        result = 1.0
+        for _ in range(integer_lam // 2):
+            result *= ratio
+        if integer_lam % 2 == 1:
+            result *= math.sqrt(ratio)
+        return result
+    if ratio <= 0.0:
+        return 0.0
+    return math.exp(half_lam * math.log(ratio))
+
+
+def _snap_to_cores(states, rounded_cores, cores, counts):  # type: ignore[no-untyped-def]
+    """Exact hits at the observation's own precision (``docs/method.md`` section 4): a value equal to a core rounded to
+    the observation's dtype becomes that core. ``states`` float64 ``[B, N]`` (in place), ``rounded_cores`` the cores
+    rounded to that dtype and back."""
+    batch, dims = states.shape
+    for b in range(batch):
+        for n in range(dims):
+            x = states[b, n]
+            k = np.searchsorted(rounded_cores[n, : counts[n]], x)
+            if k < counts[n] and rounded_cores[n, k] == x:
+                states[b, n] = cores[n, k]
+    return states
+
+
+def _coordinates(states, kinds, cores, counts, factors):  # type: ignore[no-untyped-def]
+    """Vague coordinates (``docs/method.md`` section 3) of ``[B, N]`` states: kind 0 Ruspini (``v(c_i) = i``, outer
+    segments extrapolated), kind 1 a constant factor. Same operations as :class:`sb3_friq.five.RuspiniScaling`."""
+    batch, dims = states.shape
+    out = np.empty((batch, dims))
+    for b in range(batch):
+        for n in range(dims):
+            x = states[b, n]
+            if kinds[n] == 1:
+                out[b, n] = x * factors[n]
+            else:
+                right = np.searchsorted(cores[n, : counts[n]], x)
+                right = min(max(right, 1), counts[n] - 1)
+                left_core = cores[n, right - 1]
+                out[b, n] = (right - 1) + (x - left_core) / (cores[n, right] - left_core)
+    return out
+
+
+def _nearest_grid_points(coordinates, core_coordinates, counts, strides):  # type: ignore[no-untyped-def]
+    """For each ``[N]`` row of vague coordinates: the nearest state grid point ``j`` and its squared distance (8)
+    (per dimension the nearest core; halfway: the lower one, as :meth:`sb3_friq.grid.GridIndex.nearest`)."""
+    batch, dims = coordinates.shape
+    points = np.empty(batch, dtype=np.int64)
+    squared = np.empty(batch)
+    for b in range(batch):
+        j = 0
+        total = 0.0
+        for n in range(dims):
+            x = coordinates[b, n]
+            row = core_coordinates[n, : counts[n]]
+            right = min(max(np.searchsorted(row, x), 1), counts[n] - 1)
+            index = right - 1 if x - row[right - 1] <= row[right] - x else right
+            diff = x - row[index]
+            total += diff * diff
+            j += index * strides[n]
+        points[b] = j
+        squared[b] = total
+    return points, squared
+
+
+def _factored_weights(coordinates, core_coordinates, counts, action_deltas, delta_index, half_lam, integer_lam, weights):  # type: ignore[no-untyped-def]
+    """
+    Factored Shepard weights (9) of one observation that hits no grid rule (see
+    :meth:`sb3_friq.grid.GridIndex.factored_weights`): ``weights[k, j] = (d_min^2 / (S_j + A_k))^(lambda/2)`` with
+    ``S_j`` the squared state distance to grid point ``j``; returns the inverse normalisers ``[U]`` and the nearest
+    grid point.
+    """
+    dims = coordinates.shape[0]
+    n_deltas, n_points = weights.shape
+    # S_j built dimension by dimension in product order (the last dimension fastest): O(J) additions.
+    state_squared = np.empty(n_points)
+    size = 1
+    state_squared[0] = 0.0
+    for n in range(dims):
+        k_n = counts[n]
+        for j in range(size - 1, -1, -1):
+            base = state_squared[j]
+            for i in range(k_n - 1, -1, -1):
+                diff = coordinates[n] - core_coordinates[n, i]
+                state_squared[j * k_n + i] = base + diff * diff
+        size *= k_n
+    nearest_point = 0
+    nearest = state_squared[0]
+    for j in range(1, n_points):
+        if state_squared[j] < nearest:
+            nearest = state_squared[j]
+            nearest_point = j
+    totals = np.zeros(n_deltas)
+    for k in range(n_deltas):
+        delta = action_deltas[k]
+        total = 0.0
+        for j in range(n_points):
+            w = _shepard_power_jit(nearest / (state_squared[j] + delta), half_lam, integer_lam)
+            weights[k, j] = w
+            total += w
+        totals[k] = total
+    n_actions = delta_index.shape[0]
+    inverse = np.empty(n_actions)
+    for u in range(n_actions):
+        z = 0.0
+        for v in range(n_actions):
+            z += totals[delta_index[u, v]]
+        inverse[u] = 1.0 / z
+    return inverse, nearest_point
+
+
+def _factored_q_values(weights, q, delta_index, inverse, anchor, out):  # type: ignore[no-untyped-def]
+    """``Q~(s, A_u)`` (9) of a factored plan, shifted by ``c = q[anchor]``: ``c + sum_k w_k (q_k - c)``, so that equal
+    consequents give exactly equal conclusions (exact ties, first maximum)."""
+    n_deltas, n_points = weights.shape
+    n_actions = delta_index.shape[0]
+    c = q[anchor]
+    per_delta = np.zeros((n_deltas, n_actions))
+    for j in range(n_points):
+        for v in range(n_actions):
+            d = q[j * n_actions + v] - c
+            if d != 0.0:
+                for k in range(n_deltas):
+                    per_delta[k, v] += weights[k, j] * d
+    for u in range(n_actions):
+        s = 0.0
+        for v in range(n_actions):
+            s += per_delta[delta_index[u, v], v]
+        out[u] = c + s * inverse[u]
+    return out
+
+
+def _factored_add(weights, q, delta_index, inverse, action, step):  # type: ignore[no-untyped-def]
+    """Update (11) with a factored plan: ``q[j * U + v] += step * w(s, A_action)`` in place."""
+    n_points = weights.shape[1]
+    n_actions = delta_index.shape[0]
+    scale = step * inverse[action]
+    for j in range(n_points):
+        for v in range(n_actions):
+            q[j * n_actions + v] += scale * weights[delta_index[action, v], j]
+
+
+def _dense_weights(state_coordinates, rule_coordinates, action_coordinates, half_lam, integer_lam, tolerance, weights, hits):  # type: ignore[no-untyped-def]
+    """
+    Normalised weights (9)/(10) of one observation for every action core over any rule base: squared distances (8)
+    (a NaN rule coordinate is "don't care", distance 0 there), exact hits within ``tolerance`` share the weight, else
+    ``(d_min^2 / d^2)^(lambda/2)`` normalised. Returns the anchor: the heaviest rule of the first action.
+    """
+    n_rules, m = rule_coordinates.shape
+    dims = m - 1
+    state_part = np.empty(n_rules)
+    for r in range(n_rules):
+        total = 0.0
+        for n in range(dims):
+            diff = state_coordinates[n] - rule_coordinates[r, n]
+            if diff == diff:  # NaN: "don't care"
+                total += diff * diff
+        state_part[r] = total
+    squared = np.empty(n_rules)
+    tolerance_squared = tolerance * tolerance
+    anchor = 0
+    for u in range(action_coordinates.shape[0]):
+        nearest = np.inf
+        n_hits = 0
+        for r in range(n_rules):
+            diff = action_coordinates[u] - rule_coordinates[r, dims]
+            d = state_part[r] + diff * diff
+            squared[r] = d
+            if d < nearest:
+                nearest = d
+            if d <= tolerance_squared:
+                n_hits += 1
+        hits[u] = n_hits > 0
+        total = 0.0
+        if n_hits > 0:
+            share = 1.0 / n_hits
+            for r in range(n_rules):
+                weights[u, r] = share if squared[r] <= tolerance_squared else 0.0
+            total = 1.0
+        else:
+            for r in range(n_rules):
+                w = _shepard_power_jit(nearest / squared[r], half_lam, integer_lam)
+                weights[u, r] = w
+                total += w
+            inverse = 1.0 / total
+            for r in range(n_rules):
+                weights[u, r] *= inverse
+        if u == 0:
+            best = -1.0
+            for r in range(n_rules):
+                if weights[0, r] > best:
+                    best = weights[0, r]
+                    anchor = r
+    return anchor
+
+
+def _rows_q_values(weights, q, rules, hits, anchor, out):  # type: ignore[no-untyped-def]
+    """``Q~(s, A_u)`` of a dense (``rules`` empty: every rule) or window plan: shifted by ``c = q[anchor]`` where
+    no rule is hit; on an exact hit the plain weighted sum, so that a hit returns the hit rule's q exactly."""
+    n_actions, width = weights.shape
+    c = q[anchor]
+    windowed = rules.shape[0] > 0
+    for u in range(n_actions):
+        s = 0.0
+        if hits[u]:
+            for i in range(width):
+                w = weights[u, i]
+                if w != 0.0:
+                    s += w * q[rules[i] if windowed else i]
+            out[u] = s
+        else:
+            for i in range(width):
+                s += weights[u, i] * (q[rules[i] if windowed else i] - c)
+            out[u] = c + s
+    return out
+
+
+def _rows_add(weights, q, rules, action, step):  # type: ignore[no-untyped-def]
+    """Update (11) with a dense or window plan, in place."""
+    width = weights.shape[1]
+    if rules.shape[0] > 0:
+        for i in range(width):
+            q[rules[i]] += step * weights[action, i]
+    else:
+        for i in range(width):
+            q[i] += step * weights[action, i]
+
+
+_shepard_power_jit = _jit(_shepard_power)
+if _shepard_power_jit is None:  # pragma: no cover
+    _shepard_power_jit = _shepard_power
+snap_to_cores = _jit(_snap_to_cores)
+coordinates = _jit(_coordinates)
+nearest_grid_points = _jit(_nearest_grid_points)
+factored_weights = _jit(_factored_weights)
+factored_q_values = _jit(_factored_q_values)
+factored_add = _jit(_factored_add)
+dense_weights = _jit(_dense_weights)
+rows_q_values = _jit(_rows_q_values)
+rows_add = _jit(_rows_add)

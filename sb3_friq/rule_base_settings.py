@@ -1,0 +1,316 @@
+"""
+Parsing and validation of a FIVE rule base's settings (``docs/method.md`` sections 2-3): the spaces, the cores, the
+scaling functions, explicit rules and labels. Every user mistake is a ``ValueError`` that names the setting.
+No SB3 import.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+
+from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScaling, Scaling
+
+#: Cores per state dimension when only bounds are known.
+DEFAULT_CORES_PER_DIMENSION = 5
+#: Action cores of a 1-D Box action space when none are given (``docs/method.md`` section 2 leaves the count open).
+DEFAULT_BOX_ACTION_CORES = 11
+#: Bounds at or beyond this magnitude count as unbounded (Gymnasium spaces often use float32 max instead of inf).
+UNBOUNDED = 1e30
+
+ScalingSpec = str | float | dict[str, Sequence[float]] | tuple[Sequence[float], Sequence[float]]
+
+
+def check_observation_space(observation_space: spaces.Space) -> spaces.Box:
+    """
+    FIVE works on real vectors: accept a flat ``Box`` only.
+
+    :param observation_space: the space to check
+    :return: the same space
+    """
+    if not isinstance(observation_space, spaces.Box):
+        raise ValueError(
+            f"FRIQ needs a Box observation space (a vector of real state variables), got {observation_space}. "
+            "Flatten or encode other spaces with a wrapper first."
+        )
+    if len(observation_space.shape) != 1:
+        raise ValueError(
+            f"FRIQ needs a flat (1-D) Box observation space, got shape {observation_space.shape}; "
+            "image-shaped or multi-dimensional observations need a wrapper such as gymnasium.wrappers.FlattenObservation."
+        )
+    return observation_space
+
+
+def check_action_space(action_space: spaces.Space) -> spaces.Discrete | spaces.Box:
+    """
+    The action is one antecedent dimension: accept ``Discrete`` and 1-D ``Box``.
+
+    :param action_space: the space to check
+    :return: the same space
+    """
+    if isinstance(action_space, spaces.Discrete):
+        if action_space.n < 2:
+            raise ValueError(f"FRIQ needs at least 2 discrete actions, got {action_space}")
+        return action_space
+    if isinstance(action_space, spaces.Box):
+        if action_space.shape != (1,):
+            raise ValueError(
+                f"FRIQ supports Box action spaces of shape (1,) only (one action antecedent), got shape "
+                f"{action_space.shape}. Use a Discrete space or one action dimension."
+            )
+        if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+            raise ValueError(f"FRIQ needs finite bounds on a Box action space, got {action_space}")
+        return action_space
+    raise ValueError(f"FRIQ supports Discrete and 1-D Box action spaces, got {action_space}")
+
+
+def check_cores(cores: Any, name: str) -> tuple[float, ...]:
+    """
+    Validate one dimension's cores: finite, at least two, strictly increasing.
+
+    :param cores: a sequence of numbers
+    :param name: how to name the dimension in errors
+    :return: the cores as a tuple of floats
+    """
+    try:
+        values = np.asarray(cores, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"cores of {name} must be a sequence of numbers, got {cores!r}") from error
+    if values.ndim != 1:
+        raise ValueError(f"cores of {name} must be a flat sequence of numbers, got shape {values.shape}")
+    if len(values) < 2:
+        raise ValueError(f"{name} needs at least 2 cores, got {len(values)}: {values.tolist()}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"cores of {name} must be finite, got {values.tolist()}")
+    if not np.all(np.diff(values) > 0):
+        raise ValueError(f"cores of {name} must be strictly increasing (no duplicates), got {values.tolist()}")
+    return tuple(float(v) for v in values)
+
+
+def bounded_dimensions(space: spaces.Box) -> np.ndarray:
+    """
+    Which dimensions of a Box have finite bounds that cores can be spread over.
+
+    :param space: the observation space
+    :return: boolean ``[N]``
+    """
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    return np.isfinite(low) & np.isfinite(high) & (np.abs(low) < UNBOUNDED) & (np.abs(high) < UNBOUNDED)
+
+
+def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
+    """
+    Cores per dimension when ``state_cores`` gives counts (``None``, an int, or one int per dimension);
+    ``None`` when it gives the cores themselves.
+
+    :param state_cores: the ``state_cores`` argument of :class:`FiveRuleBase`
+    :param n_dims: number of observation dimensions
+    """
+    if state_cores is None:
+        counts = [DEFAULT_CORES_PER_DIMENSION] * n_dims
+    elif isinstance(state_cores, int | np.integer) and not isinstance(state_cores, bool):
+        counts = [int(state_cores)] * n_dims
+    elif isinstance(state_cores, Sequence) and all(isinstance(c, int | np.integer) for c in state_cores):
+        if len(state_cores) != n_dims:
+            raise ValueError(f"state_cores needs one count per observation dimension ({n_dims}), got {list(state_cores)}")
+        counts = [int(c) for c in state_cores]
+    else:
+        return None
+    if min(counts) < 2:
+        raise ValueError(f"every dimension needs at least 2 cores, got state_cores={state_cores!r}")
+    return counts
+
+
+def build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Scaling:
+    """Turn one dimension's scaling specification into a scaling function (spec section 3)."""
+    if isinstance(spec, str):
+        if spec == "ruspini":
+            return RuspiniScaling(cores)
+        raise ValueError(f"unknown scaling {spec!r} for {name}: use 'ruspini', a factor > 0, or piecewise points")
+    if isinstance(spec, bool):
+        raise ValueError(f"scaling of {name} must be 'ruspini', a number > 0 or piecewise points, got {spec!r}")
+    if isinstance(spec, int | float | np.floating | np.integer):
+        factor = float(spec)
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"scaling factor of {name} must be finite and > 0, got {spec!r}")
+        return ConstantScaling(factor)
+    if isinstance(spec, dict):
+        if set(spec) != {"points", "values"}:
+            raise ValueError(f"piecewise scaling of {name} needs exactly the keys 'points' and 'values', got {sorted(spec)}")
+        points, values = spec["points"], spec["values"]
+    elif isinstance(spec, tuple | list) and len(spec) == 2:
+        points, values = spec
+    else:
+        raise ValueError(f"scaling of {name} must be 'ruspini', a number > 0 or (points, values), got {spec!r}")
+    xs = check_cores(points, f"the piecewise scaling points of {name}")
+    ss = np.asarray(values, dtype=np.float64)
+    if ss.shape != (len(xs),):
+        raise ValueError(f"piecewise scaling of {name} needs one value per point: {len(xs)} points, values {ss.tolist()}")
+    if not (np.all(np.isfinite(ss)) and np.all(ss >= 0) and np.any(ss > 0)):
+        raise ValueError(f"piecewise scaling values of {name} must be finite, >= 0 and not all 0, got {ss.tolist()}")
+    return PiecewiseLinearScaling(xs, tuple(float(s) for s in ss))
+
+
+def rule_keys(points: np.ndarray) -> np.ndarray:
+    """Rule points with "don't care" (NaN) replaced by inf, so that equal points compare equal (NaN != NaN)."""
+    return np.where(np.isnan(points), np.inf, points)
+
+
+def make_action_cores(action_space: spaces.Discrete | spaces.Box, action_cores: Sequence[float] | None) -> tuple[float, ...]:
+    """
+    The candidate actions ``A_1..A_U`` (``docs/method.md`` section 2).
+
+    :param action_space: checked with :func:`check_action_space`
+    :param action_cores: ``None`` for the defaults (Discrete: ``0..n-1``; Box: ``linspace(low, high, 11)``)
+    """
+    if isinstance(action_space, spaces.Discrete):
+        n = int(action_space.n)
+        if action_cores is None:
+            return tuple(float(i) for i in range(n))
+        cores = check_cores(action_cores, "the action")
+        if len(cores) != n:
+            raise ValueError(f"a Discrete({n}) action space needs exactly {n} action cores, got {len(cores)}")
+        return cores
+    low, high = float(action_space.low[0]), float(action_space.high[0])
+    if action_cores is None:
+        return tuple(float(v) for v in np.linspace(low, high, DEFAULT_BOX_ACTION_CORES))
+    cores = check_cores(action_cores, "the action")
+    if cores[0] < low or cores[-1] > high:
+        raise ValueError(f"action cores must lie within the action bounds [{low}, {high}], got {list(cores)}")
+    return cores
+
+
+def make_state_cores(
+    space: spaces.Box, state_cores: Sequence[Sequence[float]] | int | None, rule_points: th.Tensor | None
+) -> tuple[tuple[float, ...], ...]:
+    """
+    The cores of every state dimension (``docs/method.md`` section 2).
+
+    :param space: the observation space
+    :param state_cores: the ``state_cores`` argument of :class:`~sb3_friq.policies.FiveRuleBase`
+    :param rule_points: an explicit rule base's points, whose values define the cores when ``state_cores`` is ``None``
+    """
+    n_state_dims = int(space.shape[0])
+    if state_cores is None and rule_points is not None:
+        # A sparse rule base defines its partitions by the values its rules use.
+        return tuple(
+            check_cores(_defined(np.unique(rule_points[:, n].numpy())), f"observation dimension {n} (from the rules)")
+            for n in range(n_state_dims)
+        )
+    counts = core_counts(state_cores, n_state_dims)
+    if counts is not None:
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        unbounded = np.nonzero(~bounded_dimensions(space))[0].tolist()
+        if unbounded:
+            raise ValueError(
+                f"observation dimensions {unbounded} have no finite bounds to spread cores over: pass state_cores "
+                "explicitly (one sequence per dimension), or let FRIQ derive them from data"
+            )
+        return tuple(
+            check_cores(np.linspace(low[n], high[n], counts[n]), f"observation dimension {n}") for n in range(n_state_dims)
+        )
+    if isinstance(state_cores, str | bool | int | float) or not isinstance(state_cores, Sequence | np.ndarray):
+        raise ValueError(
+            f"state_cores must be None, a count of cores (int >= 2), one count per dimension, or one sequence of cores "
+            f"per observation dimension ({n_state_dims}), got {state_cores!r}"
+        )
+    if len(state_cores) != n_state_dims:
+        raise ValueError(
+            f"state_cores needs one sequence of cores per observation dimension ({n_state_dims}), got {state_cores!r}"
+        )
+    return tuple(check_cores(cores, f"observation dimension {n}") for n, cores in enumerate(state_cores))
+
+
+def make_scalings(
+    scaling: str | Sequence[ScalingSpec] | dict[str, ScalingSpec], cores: Sequence[tuple[float, ...]]
+) -> tuple[Scaling, ...]:
+    """
+    One scaling function per antecedent (``docs/method.md`` section 3).
+
+    :param scaling: the ``scaling`` argument of :class:`~sb3_friq.policies.FiveRuleBase`
+    :param cores: the cores of every antecedent (states, then the action)
+    """
+    n_antecedents = len(cores)
+    n_state_dims = n_antecedents - 1
+    names = [f"observation dimension {n}" for n in range(n_state_dims)] + ["the action"]
+    if isinstance(scaling, str):
+        specs: Sequence[ScalingSpec] = [scaling] * n_antecedents
+    elif isinstance(scaling, dict) and set(scaling) <= {"state", "action"} and scaling:
+        # {"state": spec for every state dimension, "action": spec}; a missing key means "ruspini".
+        specs = [scaling.get("state", "ruspini")] * n_state_dims + [scaling.get("action", "ruspini")]
+    elif isinstance(scaling, dict):
+        raise ValueError(
+            f"a scaling dict takes the keys 'state' and 'action' (one spec each), got {sorted(scaling)}; piecewise "
+            "scaling of one dimension goes in the list form"
+        )
+    elif not isinstance(scaling, Sequence):
+        raise ValueError(
+            f"scaling must be 'ruspini', one entry per antecedent or {{'state': ..., 'action': ...}}, got {scaling!r}"
+        )
+    else:
+        specs = scaling
+        if len(specs) != n_antecedents:
+            raise ValueError(
+                f"scaling needs one entry per antecedent ({n_state_dims} state dimensions + the action = "
+                f"{n_antecedents}), got {len(specs)}"
+            )
+    return tuple(build_scaling(spec, c, name) for spec, c, name in zip(specs, cores, names))
+
+
+def check_rules(rules: dict[str, Any], n_antecedents: int, q_init: float) -> tuple[th.Tensor, th.Tensor]:
+    """
+    Validate an explicit rule base ``{"points": [R, m], "q": [R]}``: shapes, finiteness (NaN only for a "don't care"
+    state antecedent) and distinct points.
+
+    :return: float64 points and consequents
+    """
+    if not isinstance(rules, dict) or "points" not in rules:
+        raise ValueError("rules must be a dict with 'points' ([R, m] antecedent core values) and optionally 'q' ([R])")
+    try:
+        points = np.asarray(rules["points"], dtype=np.float64)
+        q = np.asarray(rules.get("q", np.full(len(points), q_init)), dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"rules['points'] and rules['q'] must be numbers: {error}") from error
+    if points.ndim != 2 or points.shape[1] != n_antecedents or len(points) == 0:
+        raise ValueError(
+            f"rules['points'] must have shape [R >= 1, {n_antecedents}] (state dimensions + action), got {points.shape}"
+        )
+    if q.shape != (len(points),):
+        raise ValueError(f"rules['q'] must have one consequent per rule ({len(points)}), got shape {q.shape}")
+    # NaN in a state antecedent means "don't care" (matches any value); the action must always be given.
+    state_part = points[:, :-1]
+    finite_actions = np.all(np.isfinite(points[:, -1]))
+    if not (finite_actions and np.all(np.isfinite(state_part) | np.isnan(state_part)) and np.all(np.isfinite(q))):
+        raise ValueError(
+            "rules must have finite consequents, finite actions and finite state antecedents (NaN only for a "
+            "'don't care' state antecedent)"
+        )
+    unique, counts = np.unique(rule_keys(points), axis=0, return_counts=True)
+    if np.any(counts > 1):
+        duplicate = unique[counts > 1][0]
+        duplicate = np.where(np.isinf(duplicate), np.nan, duplicate)
+        raise ValueError(f"rules must not repeat a point; duplicated: {duplicate.tolist()}")
+    return th.tensor(points), th.tensor(q)
+
+
+def check_labels(
+    labels: Sequence[Sequence[str]] | None, cores: Sequence[tuple[float, ...]]
+) -> tuple[tuple[str, ...], ...] | None:
+    """Linguistic labels: one list per antecedent with one label per core (or ``None``)."""
+    if labels is None:
+        return None
+    if len(labels) != len(cores):
+        raise ValueError(f"labels needs one list per antecedent ({len(cores)}), got {len(labels)}")
+    for n, (dim_labels, dim_cores) in enumerate(zip(labels, cores)):
+        if len(dim_labels) != len(dim_cores):
+            raise ValueError(f"labels of dimension {n} need one label per core ({len(dim_cores)}), got {len(dim_labels)}")
+    return tuple(tuple(str(label) for label in dim_labels) for dim_labels in labels)
+
+
+def _defined(values: np.ndarray) -> np.ndarray:
+    return values[~np.isnan(values)]

@@ -1,0 +1,290 @@
+"""
+The invariant suite of the FIVE engine (in the style of scipy's RBFInterpolator tests): one abstract suite, one
+subclass per path through :class:`sb3_friq.engine.FiveEngine`, each run on every backend, all against a plainly
+written FIVE (``docs/method.md`` sections 3-5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+from sb3_friq import FRIQ, FiveRuleBase, TakagiSugenoRuleBase, five, kernels
+from sb3_friq.engine import FactoredPlan, HitPlan, RowsPlan
+from tests.envs import GridWorld
+
+BACKENDS = ["numba", "numpy", "torch"] if kernels.NUMBA_ENABLED else ["numpy", "torch"]
+
+
+def reference_five(policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    FIVE written plainly, one (observation, action core) pair at a time: scaled distances (8) in the vague environment
+    (NaN "don't care" adds nothing), exact hits share the weight, else Shepard weights ``d^-lambda`` (9), normalised
+    through ``(d_min / d)^lambda`` so that nothing overflows.
+
+    :return: ``[B, U]`` conclusions, ``[B, U, R]`` weights, ``[B, U]`` hits
+    """
+    rules = five.vague_coordinates(policy.rule_points, policy.scalings).numpy()
+    q = policy.rule_q.numpy()
+    actions = policy.scalings[-1].coordinates(th.tensor(policy.action_cores, dtype=th.float64)).numpy()
+    out = np.zeros((len(states), policy.n_actions))
+    weights = np.zeros((len(states), policy.n_actions, policy.n_rules))
+    hits = np.zeros((len(states), policy.n_actions), dtype=bool)
+    for b, state in enumerate(states):
+        coordinates = five.vague_coordinates(th.as_tensor(state, dtype=th.float64).reshape(1, -1), policy.scalings[:-1])
+        for u, action in enumerate(actions):
+            point = np.append(coordinates.numpy()[0], action)
+            diff = np.nan_to_num(point - rules, nan=0.0)
+            scale = max(np.abs(diff).max(), 1e-300)
+            distance = np.sqrt(((diff / scale) ** 2).sum(axis=1)) * scale
+            hit = distance <= policy.hit_tolerance
+            if hit.any():
+                w = hit / hit.sum()
+            else:
+                w = (distance.min() / distance) ** policy.lam
+                w = w / w.sum()
+            weights[b, u], hits[b, u] = w, hit.any()
+            out[b, u] = w @ q
+    return out, weights, hits
+
+
+class EngineInvariants:
+    """Every path must pass these. Subclasses give the rule base, the observations and the plan type they exercise."""
+
+    plan_type: type = RowsPlan
+    tolerance = 1e-12
+
+    @pytest.fixture(params=BACKENDS)
+    def policy(self, request: pytest.FixtureRequest) -> FiveRuleBase:
+        policy = self.make_policy()
+        policy.use_backend(request.param)
+        assert policy.engine.backend == request.param
+        rng = np.random.default_rng(11)
+        policy.rule_q.copy_(th.as_tensor(rng.uniform(-5.0, 20.0, policy.n_rules)))
+        return policy
+
+    def make_policy(self) -> FiveRuleBase:
+        raise NotImplementedError
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        raise NotImplementedError
+
+    def reference(self, policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return reference_five(policy, states)
+
+    def test_the_path_is_the_one_meant(self, policy):
+        plans = policy.action_weight_plans(self.states(policy))
+        assert all(isinstance(plan, self.plan_type) for plan in plans), {type(plan).__name__ for plan in plans}
+
+    def test_q_values_equal_plain_five(self, policy):
+        states = self.states(policy)
+        expected, _, _ = self.reference(policy, states)
+        q_range = float(policy.rule_q.max() - policy.rule_q.min())
+        np.testing.assert_allclose(policy.q_values(states).numpy(), expected, rtol=0, atol=self.tolerance * q_range)
+
+    def test_weights_and_hits_equal_plain_five(self, policy):
+        states = self.states(policy)
+        _, weights, hits = self.reference(policy, states)
+        got, got_hits = policy.all_action_weights(states)
+        np.testing.assert_allclose(got.numpy(), weights, rtol=0, atol=self.tolerance)
+        np.testing.assert_allclose(got.numpy().sum(axis=2), 1.0, rtol=1e-12)
+        assert np.array_equal(got_hits.numpy(), hits)
+        actions = np.arange(len(states)) % policy.n_actions
+        rows = policy.rule_weights(states, actions).numpy()
+        np.testing.assert_allclose(rows, weights[np.arange(len(states)), actions], rtol=0, atol=self.tolerance)
+
+    def test_batched_q_values_are_the_learning_loops_numbers(self, policy):
+        states = self.states(policy)
+        planned = np.stack([np.asarray(plan.q_values(policy.q_array)) for plan in policy.action_weight_plans(states)])
+        policy.engine.cache.clear()  # rebuilt plans, one observation at a time: the same numbers, bit for bit
+        assert np.array_equal(policy.q_values(states).numpy(), planned)
+        assert np.array_equal(np.concatenate([policy.q_values(s[None]).numpy() for s in states]), planned)
+
+    def test_equal_consequents_tie_exactly_and_the_first_maximum_wins(self, policy):
+        policy.rule_q.fill_(20.0)  # an optimistic q_init: every conclusion must be exactly 20, every choice action 0
+        states = self.states(policy)
+        values = policy.q_values(states).numpy()
+        assert np.all(values == 20.0)
+        assert np.all(policy.greedy_indices(states) == 0)
+        actions, _ = policy.predict(states.astype(policy.observation_space.dtype), deterministic=True)
+        first = policy.action_from_index(np.zeros(len(states), dtype=np.int64))
+        assert np.array_equal(np.asarray(actions).reshape(len(states), -1), np.asarray(first).reshape(len(states), -1))
+
+    def test_update_11_equals_the_plain_update(self, policy):
+        states = self.states(policy)
+        _, weights, _ = self.reference(policy, states)
+        plans = policy.action_weight_plans(states)
+        for b, plan in enumerate(plans[:4]):
+            action = b % policy.n_actions
+            before = policy.rule_q.numpy().copy()
+            expected_after = before + 0.37 * weights[b, action]
+            plan.add(policy.q_array, action, 0.37)
+            np.testing.assert_allclose(policy.rule_q.numpy(), expected_after, rtol=0, atol=1e-12 * np.abs(before).max())
+
+    def test_array_likes_are_accepted(self, policy):
+        state = self.states(policy)[0]
+        expected = policy.q_values(state[None]).numpy()
+        for given in (state, state.tolist(), th.as_tensor(state), state[None], state.astype(np.float64)):
+            np.testing.assert_array_equal(policy.q_values(given).numpy(), expected)
+        np.testing.assert_array_equal(policy.rule_weights(state.tolist(), [0]).numpy(), policy.rule_weights(state, 0).numpy())
+        action = policy.action_from_index(np.array([0]))[0]
+        rows = policy.explain(th.as_tensor(state), action=action, threshold=0.0)
+        again = policy.explain(state.tolist(), action=action, threshold=0.0)
+        assert [(r["rule"], r["weight"], r["q"]) for r in rows] == [(r["rule"], r["weight"], r["q"]) for r in again]
+        assert abs(sum(row["weight"] for row in rows) - 1.0) < 1e-12
+
+    def test_wrong_observations_are_refused(self, policy):
+        state = self.states(policy)[0]
+        with pytest.raises(ValueError, match="shape"):
+            policy.q_values(np.concatenate([state, state]))
+        bad = state.copy()
+        bad[0] = np.nan
+        with pytest.raises(ValueError, match=r"NaN or inf in dimension\(s\) \[0\]"):
+            policy.q_values(bad)
+
+
+def _grid_policy(**kwargs) -> FiveRuleBase:
+    space = spaces.Box(-2.0, 2.0, shape=(3,), dtype=np.float64)
+    defaults = dict(state_cores=[[-1, 0, 1], [-2, -0.5, 2], [-1.5, 0.5, 1.5]], scaling=[1.0, "ruspini", 2.0, 10.0])
+    return FiveRuleBase(space, spaces.Discrete(3), **{**defaults, **kwargs})
+
+
+class TestGridHits(EngineInvariants):
+    """Observations on the grid points (and within the tolerance): O(U) hit plans."""
+
+    plan_type = HitPlan
+
+    def make_policy(self) -> FiveRuleBase:
+        return _grid_policy()
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        rng = np.random.default_rng(1)
+        cores = policy.state_cores
+        points = np.array([[c[rng.integers(len(c))] for c in cores] for _ in range(12)])
+        points[1, 0] += 1e-12  # within the hit tolerance
+        return points
+
+
+class TestFactoredGridMisses(EngineInvariants):
+    """A full grid, observations between the cores: factored plans."""
+
+    plan_type = FactoredPlan
+
+    def make_policy(self) -> FiveRuleBase:
+        return _grid_policy()
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(2).uniform(-2.5, 2.5, (12, 3))  # some beyond the outer cores
+
+
+class TestFactoredUnevenActionCores(EngineInvariants):
+    """A 1-D Box action with uneven cores: several distinct action distances, fractional lambda."""
+
+    plan_type = FactoredPlan
+
+    def make_policy(self) -> FiveRuleBase:
+        space = spaces.Box(-2.0, 2.0, shape=(2,), dtype=np.float64)
+        return FiveRuleBase(
+            space, spaces.Box(0.0, 3.0, shape=(1,)), state_cores=[[-1, 0, 2], [-2, 2]], action_cores=[0, 1, 3],
+            scaling=["ruspini", "ruspini", 1.0], lam=2.7,
+        )  # fmt: skip
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(3).uniform(-2, 2, (10, 2))
+
+
+class TestNeighbourhoodWindow(EngineInvariants):
+    """The online window path, with a window that covers the whole grid (then exact)."""
+
+    def make_policy(self) -> FiveRuleBase:
+        return _grid_policy(neighbourhood=3)
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(4).uniform(-2, 2, (10, 3))
+
+    def test_the_path_is_the_one_meant(self, policy):
+        plans = policy.action_weight_plans(self.states(policy))
+        assert all(isinstance(plan, RowsPlan) and plan.rules is not None for plan in plans)
+
+
+class TestDenseSparseRules(EngineInvariants):
+    """A sparse rule base with "don't care" antecedents: dense plans, some exact hits."""
+
+    def make_policy(self) -> FiveRuleBase:
+        rng = np.random.default_rng(5)
+        points = rng.integers(-2, 3, size=(40, 3)).astype(float)
+        points[:, 2] = rng.integers(0, 2, size=40)
+        points[::7, 1] = np.nan
+        points = np.unique(np.where(np.isnan(points), np.inf, points), axis=0)
+        points = np.where(np.isinf(points), np.nan, points)
+        space = spaces.Box(-3.0, 3.0, shape=(2,), dtype=np.float64)
+        return FiveRuleBase(space, spaces.Discrete(2), rules={"points": points.tolist()}, state_cores=[[-2, 2], [-2, 2]])
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        states = np.random.default_rng(6).uniform(-3, 3, (10, 2))
+        states[0] = policy.rule_points[0, :2].nan_to_num(0.0).numpy()
+        return states
+
+
+class TestRescaledHugeCoordinates(EngineInvariants):
+    """Coordinates near 1e200: squared distances would overflow, the rescaled path must not."""
+
+    def make_policy(self) -> FiveRuleBase:
+        space = spaces.Box(-1e20, 1e20, shape=(2,), dtype=np.float64)
+        cores = [[-1e10, 0.0, 1e10], [-1.0, 1.0]]
+        return FiveRuleBase(space, spaces.Discrete(2), state_cores=cores, scaling=[1e190, 1.0, 1.0])
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(7).uniform(-1, 1, (8, 2)) * np.array([1e10, 1.0])
+
+
+def test_float32_observations_on_the_cores_are_exact_hits():
+    space = spaces.Box(-1, 1, (2,), dtype=np.float32)
+    policy = FiveRuleBase(space, spaces.Discrete(2), state_cores=[[-1, 0.2, 1], [-0.7, 0.3]])
+    for backend in BACKENDS:
+        policy.use_backend(backend)
+        obs = np.array([[0.2, 0.3], [1.0, -0.7]], dtype=np.float32)
+        plans = policy.action_weight_plans(obs)
+        assert all(isinstance(plan, HitPlan) for plan in plans), backend
+        # float64 observations are judged at float64 precision: float32(0.2) as float64 is not the core 0.2.
+        assert not isinstance(policy.action_weight_plans(obs.astype(np.float64))[0], HitPlan)
+
+
+class TenthsGrid(GridWorld):
+    """GridWorld whose float32 observations are tenths (0.1, 0.2, ...): none is a float64 core exactly."""
+
+    def reset(self, **kwargs):
+        obs, info = super().reset(**kwargs)
+        return (obs * np.float32(0.1)).astype(np.float32), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return (obs * np.float32(0.1)).astype(np.float32), reward, terminated, truncated, info
+
+
+def test_float32_observations_on_the_cores_learn_as_tabular_q_learning():
+    env = TenthsGrid(size=4)
+    env.observation_space = spaces.Box(0.0, 0.3, shape=(2,), dtype=np.float32)
+    model = FRIQ("FiveRuleBase", env, policy_kwargs=dict(state_cores=[[0.0, 0.1, 0.2, 0.3]] * 2), seed=0)
+    model.learn(300)
+    assert model._stat_count > 0 and model._hit_count == model._stat_count  # every update an exact hit
+
+
+def test_takagi_sugeno_plans_equal_membership_products():
+    space = spaces.Box(-5.0, 5.0, (2,), dtype=np.float64)
+    policy = TakagiSugenoRuleBase(space, spaces.Discrete(2), state_cores=[[-1.0, 0.0, 2.0], [0.0, 1.0]])
+    policy.rule_q.copy_(th.linspace(-1, 3, policy.n_rules, dtype=th.float64))
+    states = np.random.default_rng(8).uniform(-2, 3, (6, 2))
+    weights, _ = policy.all_action_weights(states)
+    for b, (x, y) in enumerate(states):
+        mx = [np.interp(x, [-1.0, 0.0, 2.0], one_hot) for one_hot in ([1, 0, 0], [0, 1, 0], [0, 0, 1])]
+        my = np.interp(y, [0.0, 1.0], [1, 0]), np.interp(y, [0.0, 1.0], [0, 1])
+        for u in range(2):
+            expected = np.array([mx[i] * my[j] * (v == u) for i in range(3) for j in range(2) for v in range(2)])
+            np.testing.assert_allclose(weights[b, u].numpy(), expected, atol=1e-14)
+    np.testing.assert_allclose(policy.q_values(states).numpy(), (weights @ policy.rule_q).numpy(), rtol=1e-13)
+    policy.set_rules(policy.rule_points, policy.rule_q * 2)  # new consequents on the same grid are fine
+    with pytest.raises(ValueError, match="keeps the full grid"):
+        policy.remove_rules([0])
