@@ -26,6 +26,7 @@ on the CPU when numba is installed), ``"numpy"`` (the reference path: plans buil
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,17 +47,16 @@ DENSE_BATCH_ELEMENTS = 2**21
 BACKENDS = ("numba", "numpy", "torch")
 
 _EMPTY_RULES = np.zeros(0, dtype=np.int64)
+_FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+#: States up to this magnitude take the fused grid kernel when the scalings are moderate (see _moderate_scalings).
+_LARGE_STATE = 1e100
 
 
 def _nbytes(array: Any) -> int:
-    if array is None:
-        return 0
-    if isinstance(array, th.Tensor):
-        return array.numel() * array.element_size()
-    return int(np.asarray(array).nbytes)
+    return 0 if array is None else int(array.nbytes)  # NumPy arrays and torch tensors both have nbytes
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class Plan:
     """
     The weights of one observation ``s`` for every action core. ``q`` passed to the methods is the consequent array
@@ -100,10 +100,10 @@ class Plan:
     @property
     def nbytes(self) -> int:
         """Memory held by the plan's arrays."""
-        return 64 + sum(_nbytes(getattr(self, name)) for name in self.__dataclass_fields__)
+        return 64 + _nbytes(self.hits)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class HitPlan(Plan):
     """An exact hit on a full grid's state grid point: the hit rules are ``start .. start + U - 1``."""
 
@@ -122,7 +122,7 @@ class HitPlan(Plan):
         return np.array([self.start + action]), np.ones(1)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class FactoredPlan(Plan):
     """
     A full grid without a hit (:meth:`sb3_friq.grid.GridIndex.factored_weights`): the weight of rule ``j * U + v``
@@ -155,6 +155,13 @@ class FactoredPlan(Plan):
             columns = np.arange(n_actions)
         return per_delta[self.delta_index, columns].sum(-1) * self.inverse_normalisers + c
 
+    def q_value(self, q: Any, action: int) -> float:
+        if self.compiled:
+            return kernels.factored_q_value(
+                self.weights, q, self.delta_index, self.inverse_normalisers, self.anchor, action
+            )
+        return float(self.q_values(q)[action])
+
     def add(self, q: Any, action: int, step: float) -> None:
         if self.compiled:
             kernels.factored_add(self.weights, q, self.delta_index, self.inverse_normalisers, action, step)
@@ -169,12 +176,16 @@ class FactoredPlan(Plan):
                 row = self.weights[delta]
                 tensor_q[:, column].add_(row if isinstance(row, th.Tensor) else th.from_numpy(row), alpha=scale)
 
+    @property
+    def nbytes(self) -> int:
+        return 96 + _nbytes(self.weights) + _nbytes(self.inverse_normalisers) + _nbytes(self.hits)
+
     def action_weights(self, action: int) -> tuple[Any, Any]:
         # [J, U] in rule order (grid point, rule's action core), flattened.
         return None, (self.weights[self.delta_index[action]].T * self.inverse_normalisers[action]).reshape(-1)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class RowsPlan(Plan):
     """
     Weights ``[U, K]`` over the rules ``rules`` (a neighbourhood window) or over every rule (``rules`` ``None``).
@@ -213,6 +224,10 @@ class RowsPlan(Plan):
 
     def action_weights(self, action: int) -> tuple[Any, Any]:
         return self.rules, self.weights[action]
+
+    @property
+    def nbytes(self) -> int:
+        return 96 + _nbytes(self.weights) + _nbytes(self.rules) + _nbytes(self.hits)
 
 
 #: A neighbourhood window's plan.
@@ -278,7 +293,8 @@ class FiveEngine:
         action_diff = self.action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
         self.action_squared_distance = action_diff * action_diff  # [U, R]: the action half of the factored (8)
         self.grid = self._grid_index()
-        self.cache: dict[bytes, Plan] = {}
+        # Insertion-ordered with O(1) removal of the oldest (a dict's iterator would rescan the deleted slots).
+        self.cache: OrderedDict[bytes, Plan] = OrderedDict()
         self.cache_bytes = 0
         # Exact hits at the observation's precision: the cores per state dimension, padded with +inf.
         width = max(len(c) for c in self.state_cores)
@@ -290,6 +306,12 @@ class FiveEngine:
         self._compiled = self.backend == "numba"
         self._kernel_scalings = self._kernel_scaling_arrays()
         self.layout = self._grid_layout() if self.grid is not None else None
+        # The fused kernel needs coordinates of moderate size: states below _LARGE_STATE have them when every
+        # state scaling's factor (or Ruspini slope) is moderate; others take the dense path one by one.
+        self._fused_grid_plans = (
+            self._compiled and self.layout is not None and self._kernel_scalings is not None and self.neighbourhood is None
+            and self._moderate_scalings()
+        )  # fmt: skip
         self._rule_coordinates_np = self.rule_coordinates.cpu().numpy()
         self._action_coordinates_np = self.action_coordinates.cpu().numpy()
         lam = self.lam
@@ -337,6 +359,20 @@ class FiveEngine:
                 kinds[n], factors[n] = 1, s.factor
         return kinds, cores, counts, factors
 
+    def _moderate_scalings(self) -> bool:
+        """Whether a state below ``_LARGE_STATE`` in magnitude always has vague coordinates below ``LARGE_COORDINATE``."""
+        assert self._kernel_scalings is not None
+        kinds, cores, counts, factors = self._kernel_scalings
+        for n in range(self.n_state_dims):
+            if kinds[n] == 1:
+                slope = abs(float(factors[n]))
+            else:
+                row = cores[n, : counts[n]]
+                slope = 1.0 / float(np.diff(row).min())
+            if not slope * 2 * _LARGE_STATE + counts[n] < LARGE_COORDINATE:
+                return False
+        return True
+
     def _grid_layout(self) -> GridLayout:
         grid = self.grid
         assert grid is not None
@@ -361,21 +397,23 @@ class FiveEngine:
         """
         if isinstance(states, th.Tensor):
             states = states.detach().cpu().numpy()
-        array = np.asarray(states)
-        if array.dtype == object or not (np.issubdtype(array.dtype, np.number) or array.dtype == bool):
-            raise ValueError(f"observations must be numbers, got an array of {array.dtype}")
-        if array.ndim == 0 or array.shape[-1] != self.n_state_dims or (array.ndim > 2):
+        array = states if type(states) is np.ndarray else np.asarray(states)
+        dtype = array.dtype
+        # The learning loop's float32/float64 arrays skip the kind check.
+        if dtype not in _FAST_DTYPES and dtype.kind not in "biuf":
+            raise ValueError(f"observations must be numbers, got an array of {dtype}")
+        if array.ndim == 0 or array.ndim > 2 or array.shape[-1] != self.n_state_dims:
             raise ValueError(
                 f"observations must have shape [{self.n_state_dims}] or [batch, {self.n_state_dims}] "
                 f"(the observation space's size), got shape {array.shape}"
             )
-        values = np.array(array, dtype=np.float64, copy=True).reshape(-1, self.n_state_dims)
-        finite = np.isfinite(values)
-        if not finite.all():
+        values = array.astype(np.float64).reshape(-1, self.n_state_dims)  # always a copy: snapping writes
+        if not np.isfinite(values.sum()) and not np.isfinite(values).all():  # one reduction when all is well
+            finite = np.isfinite(values)
             bad = sorted({int(n) for n in np.nonzero(~finite)[1]})
             raise ValueError(f"observation has NaN or inf in dimension(s) {bad}: {values[~finite].tolist()}")
-        if np.issubdtype(array.dtype, np.floating) and array.dtype != np.float64 and len(values):
-            values = self._snap_to_cores(values, array.dtype)
+        if dtype != np.float64 and dtype.kind == "f" and len(values):
+            values = self._snap_to_cores(values, dtype)
         return values
 
     def _snap_to_cores(self, values: np.ndarray, dtype: np.dtype) -> np.ndarray:
@@ -401,38 +439,86 @@ class FiveEngine:
     # ------------------------------------------------------------------ plans
     def plans(self, states: Any) -> list[Plan]:
         """
-        One plan per observation, memoised per observation value: the memo holds up to ``plan_cache_bytes`` and is
-        dropped with the engine when the rules change.
+        One plan per observation, memoised per observation value (its bytes in its own dtype, so a memoised value was
+        checked once already): the memo holds up to ``plan_cache_bytes`` and is dropped with the engine when the rules
+        change.
 
-        :param states: ``[B, N]`` observations (any array-like; checked)
+        :param states: ``[B, N]`` or ``[N]`` observations (NumPy array, list or tensor; checked by :meth:`check_states`)
         """
-        states = self.check_states(states)
+        array = states if type(states) is np.ndarray and states.dtype in _FAST_DTYPES else None
+        if array is None or array.ndim not in (1, 2) or array.shape[-1] != self.n_state_dims:
+            array = self._as_array(states)
+        if array.ndim == 1:
+            array = array.reshape(1, -1)
         cache = self.cache
-        keys = [row.tobytes() for row in states]
+        prefix = array.dtype.char.encode()
+        keys = [prefix + row.tobytes() for row in array]
         missing: dict[bytes, int] = {}
         for i, key in enumerate(keys):
             if key not in cache and key not in missing:
                 missing[key] = i
         if not missing:
             return [cache[key] for key in keys]
-        new_plans = dict(zip(missing, self._make_plans(states[list(missing.values())])))
+        new_plans = dict(zip(missing, self._make_plans(self.check_states(array[list(missing.values())]))))
         # The answer is collected before any eviction: a plan evicted below may still be one asked for here.
         plans = [new_plans[key] if key in new_plans else cache[key] for key in keys]
         for key, plan in new_plans.items():
             cache[key] = plan
             self.cache_bytes += plan.nbytes
-        while self.cache_bytes > self.plan_cache_bytes and len(cache) > 1:
-            self.cache_bytes -= cache.pop(next(iter(cache))).nbytes  # oldest first
+        self._evict()
         return plans
+
+    def plan_of(self, observation: np.ndarray) -> Plan:
+        """
+        :meth:`plans` of one observation, a ``[N]`` or ``[1, N]`` float32/float64 NumPy array (the learning loop's):
+        the same memo and the same plan, with less bookkeeping.
+        """
+        if observation.size != self.n_state_dims or observation.dtype not in _FAST_DTYPES:
+            return self.plans(observation)[0]
+        key = observation.dtype.char.encode() + observation.tobytes()
+        plan = self.cache.get(key)
+        if plan is None:
+            plan = self._make_plans(self.check_states(observation.reshape(1, -1)))[0]
+            self.cache[key] = plan
+            self.cache_bytes += plan.nbytes
+            if self.cache_bytes > self.plan_cache_bytes and len(self.cache) > 1:
+                self._evict()
+        return plan
+
+    def _evict(self) -> None:
+        cache = self.cache
+        while self.cache_bytes > self.plan_cache_bytes and len(cache) > 1:
+            self.cache_bytes -= cache.popitem(last=False)[1].nbytes  # oldest first
+
+    def _as_array(self, states: Any) -> np.ndarray:
+        """Array-likes as a NumPy array of their own float dtype (ints and bools as float64), shape-checked."""
+        if isinstance(states, th.Tensor):
+            states = states.detach().cpu().numpy()
+        array = np.asarray(states)
+        if array.dtype.kind not in "biuf":
+            raise ValueError(f"observations must be real numbers, got an array of {array.dtype}")
+        if array.dtype not in _FAST_DTYPES:
+            array = array.astype(array.dtype if array.dtype.kind == "f" else np.float64)
+        if array.ndim == 0 or array.ndim > 2 or array.shape[-1] != self.n_state_dims:
+            raise ValueError(
+                f"observations must have shape [{self.n_state_dims}] or [batch, {self.n_state_dims}] "
+                f"(the observation space's size), got shape {array.shape}"
+            )
+        return np.ascontiguousarray(array)
 
     def _make_plans(self, states: np.ndarray) -> list[Plan]:
         """Classify each (checked) observation once and build its plan."""
+        if self._fused_grid_plans:
+            return self._compiled_grid_plans(states)
         with th.no_grad():
             plans: list[Plan | None] = [None] * len(states)
             rest = list(range(len(states)))
             if self.grid is not None:
                 coordinates = self.state_coordinates(states)
                 small = np.abs(coordinates).max(axis=1) <= LARGE_COORDINATE
+                if small.all():
+                    self._grid_plans(coordinates, rest, plans)
+                    return plans  # type: ignore[return-value]
                 grid_rows = [i for i in rest if small[i]]
                 rest = [i for i in rest if not small[i]]
                 if grid_rows:
@@ -440,6 +526,38 @@ class FiveEngine:
             if rest:
                 self._dense_plans(states[rest], rest, plans)
         return plans  # type: ignore[return-value]
+
+    def _compiled_grid_plans(self, states: np.ndarray) -> list[Plan]:
+        """The compiled path of a full grid without a window: one kernel call per observation (coordinates, nearest
+        grid point, factored weights); observations whose coordinates are too large go through the dense path."""
+        layout = self.layout
+        assert layout is not None and self._kernel_scalings is not None
+        kinds, scaling_cores, scaling_counts, factors = self._kernel_scalings
+        n_actions, shape = self.n_actions, (len(layout.action_deltas), layout.n_points)
+        tolerance_squared = self.hit_tolerance * self.hit_tolerance
+        half_lam, integer_lam = 0.5 * self.lam, self._integer_lam
+        plans: list[Plan] = []
+        for state in states:
+            if np.abs(state).max() > _LARGE_STATE:
+                plans.append(self._dense_plan_of(state))
+                continue
+            weights = np.empty(shape)
+            hit, point, inverse = kernels.grid_plan(
+                state, kinds, scaling_cores, scaling_counts, factors, layout.core_coordinates, layout.counts,
+                layout.strides, layout.action_deltas, layout.delta_index, half_lam, integer_lam, tolerance_squared, weights,
+            )  # fmt: skip
+            if hit:
+                plans.append(HitPlan(self._all_hit, start=int(point) * n_actions))
+            else:
+                plans.append(FactoredPlan(self._no_hit, weights, layout.delta_index, inverse, int(point) * n_actions, True))
+        return plans
+
+    def _dense_plan_of(self, state: np.ndarray) -> Plan:
+        single: list[Plan | None] = [None]
+        with th.no_grad():
+            self._dense_plans(state.reshape(1, -1), [0], single)
+        assert single[0] is not None
+        return single[0]
 
     def _grid_plans(self, coordinates: np.ndarray, rows: list[int], plans: list[Plan | None]) -> None:
         grid, layout = self.grid, self.layout

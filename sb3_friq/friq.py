@@ -200,6 +200,7 @@ class FRIQ(OffPolicyAlgorithm):
         self._positions_trained = 0
         self._n_updates = 0
         self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
+        self._last_plan: tuple[Any, bytes, np.dtype, Any] | None = None  # see _plan_of
         if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
             check_action_space(self.action_space)
@@ -300,7 +301,28 @@ class FRIQ(OffPolicyAlgorithm):
         Greedy action-core indices, the first maximum on ties (``docs/method.md`` section 5), from the engine's memoised
         plans: the ``s'`` of the last update was just planned by ``train()``, so the choice reuses its weights.
         """
+        if len(observation) == 1:
+            return np.array([int(self._plan_of(observation).q_values(self.policy.q_array).argmax())])
         return self.policy.greedy_indices(observation)
+
+    @property
+    def _discrete_start(self) -> int | None:
+        """The first action of a Discrete action space (buffer actions minus it are core indices), else ``None``."""
+        return int(self.action_space.start) if isinstance(self.action_space, spaces.Discrete) else None
+
+    def _plan_of(self, observation: np.ndarray) -> Any:
+        """
+        The engine's plan of one observation ``[1, N]``, remembering the last one asked for: with one env the ``s'`` of
+        an update is the observation acted on next and the ``s`` of the next update, so it is planned once.
+        """
+        engine = self.policy.engine
+        key = observation.tobytes()
+        last = self._last_plan
+        if last is not None and last[0] is engine and last[1] == key and last[2] == observation.dtype:
+            return last[3]
+        plan = engine.plan_of(observation)
+        self._last_plan = (engine, key, observation.dtype, plan)
+        return plan
 
     def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
@@ -417,9 +439,21 @@ class FRIQ(OffPolicyAlgorithm):
         """
         if self._positions_written == self._positions_trained:
             return  # nothing new since the last update
+        policy = self.policy
+        buffer = self.replay_buffer
+        assert buffer is not None
+        if (
+            self._positions_written - self._positions_trained == 1
+            and buffer.n_envs == 1
+            and self._vec_normalize_env is None
+            and not policy.construct
+            and (buffer.full or buffer.pos > 0)
+        ):
+            self._positions_trained = self._positions_written
+            self._train_one(alpha, (buffer.pos - 1) % buffer.buffer_size)
+            return
         obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
         n = len(rewards)
-        policy = self.policy
         if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
             # Refused before any update (the error names the dimension), whatever the chunking or construction.
             policy.engine.check_states(np.concatenate([obs, next_obs]))
@@ -449,6 +483,31 @@ class FRIQ(OffPolicyAlgorithm):
         self._hit_count += hit_count
         self._stat_count += n
         self._n_updates += n
+
+    def _train_one(self, alpha: float, position: int) -> None:
+        """Update (11) on the one transition at ``position`` of the buffer (one env, ``train_freq=1``): the same
+        arithmetic as the general loop of :meth:`_train_online`, without its batching."""
+        buffer, policy = self.replay_buffer, self.policy
+        assert buffer is not None
+        obs, next_obs = buffer.observations[position], buffer.next_observations[position]
+        if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
+            policy.engine.check_states(np.concatenate([obs, next_obs]))  # raises, naming the dimensions
+        plan = self._plan_of(obs)
+        next_plan = self._plan_of(next_obs)
+        if self._discrete_start is not None:
+            action = int(buffer.actions[position, 0, 0]) - self._discrete_start
+        else:
+            action = int(self._buffer_actions_to_indices(buffer.actions[position])[0])
+        terminated = float(buffer.dones[position, 0]) * (1.0 - float(buffer.timeouts[position, 0]))
+        q = policy.q_array
+        # r + gamma * max_u Q~(s', A_u) - Q~(s, a); truncation bootstraps (docs/method.md section 5).
+        td_error = float(buffer.rewards[position, 0]) + self.gamma * (1.0 - terminated) * float(next_plan.q_values(q).max())
+        td_error -= plan.q_value(q, action)
+        plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
+        self._td_abs_sum += abs(td_error)
+        self._hit_count += bool(plan.hits[action])
+        self._stat_count += 1
+        self._n_updates += 1
 
     def _train_replay(self, gradient_steps: int, batch_size: int, alpha: float) -> None:
         """
@@ -636,7 +695,7 @@ class FRIQ(OffPolicyAlgorithm):
         return model
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "exploration_schedule"]
+        return [*super()._excluded_save_params(), "exploration_schedule", "_last_plan"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy"], []

@@ -29,20 +29,31 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
 NUMBA_ENABLED = _HAVE_NUMBA and os.environ.get("SB3_FRIQ_NUMBA", "1") != "0"
 
 
-def _jit(function):  # type: ignore[no-untyped-def]
+def _jit(function, reassociate: bool = False):  # type: ignore[no-untyped-def]
+    """Compile ``function``; ``reassociate`` lets sums vectorise (the same kernel always gives the same numbers, so the
+    learning loop and :meth:`~sb3_friq.engine.FiveEngine.q_values` still agree bit for bit; NaN tests stay exact)."""
     if not _HAVE_NUMBA:
         return None
-    return numba.njit(cache=True, nogil=True, fastmath=False)(function)
+    fastmath = {"reassoc", "contract"} if reassociate else False
+    return numba.njit(cache=True, nogil=True, fastmath=fastmath)(function)
 
 
 def _shepard_power(ratio: float, half_lam: float, integer_lam: int) -> float:
-    """``ratio ** (lambda / 2)`` for ``0 <= ratio <= 1``: multiplications (and one sqrt for odd lambda) when lambda is
-    an integer, as it is by default (lambda = m, the number of antecedents)."""
+    """``ratio ** (lambda / 2)`` for ``0 <= ratio <= 1``. For integer lambda up to 31 (the default is m, the number of
+    antecedents) by multiplications chosen by the bits of ``lambda // 2`` (loop-invariant, so loops over rules
+    vectorise) and one sqrt for odd lambda; else through exp and log."""
     if integer_lam > 0:
-        result = 1.0
-        for _ in range(integer_lam // 2):
-            result *= ratio
-        if integer_lam % 2 == 1:
+        half = integer_lam // 2
+        r2 = ratio * ratio
+        r4 = r2 * r2
+        result = ratio if half & 1 else 1.0
+        if half & 2:
+            result *= r2
+        if half & 4:
+            result *= r4
+        if half & 8:
+            result *= r4 * r4
+        if integer_lam & 1:
             result *= math.sqrt(ratio)
         return result
     if ratio <= 0.0:
@@ -150,19 +161,36 @@ def _factored_weights(coordinates, core_coordinates, counts, action_deltas, delt
     return inverse, nearest_point
 
 
+def _grid_plan(state, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas, delta_index, half_lam, integer_lam, tolerance_squared, weights):  # type: ignore[no-untyped-def]  # noqa: E501
+    """
+    One observation on a full grid, in one call: vague coordinates (as :func:`_coordinates`), the nearest grid point
+    (as :func:`_nearest_grid_points`) and, without an exact hit, the factored weights (as :func:`_factored_weights`).
+    Returns ``(hit, grid point, inverse normalisers)``; ``weights`` is filled only without a hit.
+    """
+    coordinates = _coordinates_jit(state.reshape(1, -1), kinds, scaling_cores, scaling_counts, factors)
+    points, squared = _nearest_grid_points_jit(coordinates, core_coordinates, counts, strides)
+    if squared[0] <= tolerance_squared:
+        return True, points[0], np.empty(0)
+    inverse, nearest_point = _factored_weights_jit(
+        coordinates[0], core_coordinates, counts, action_deltas, delta_index, half_lam, integer_lam, weights
+    )
+    return False, nearest_point, inverse
+
+
 def _factored_q_values(weights, q, delta_index, inverse, anchor, out):  # type: ignore[no-untyped-def]
     """``Q~(s, A_u)`` (9) of a factored plan, shifted by ``c = q[anchor]``: ``c + sum_k w_k (q_k - c)``, so that equal
     consequents give exactly equal conclusions (exact ties, first maximum)."""
     n_deltas, n_points = weights.shape
     n_actions = delta_index.shape[0]
     c = q[anchor]
-    per_delta = np.zeros((n_deltas, n_actions))
-    for j in range(n_points):
+    per_delta = np.empty((n_deltas, n_actions))
+    for k in range(n_deltas):
+        row = weights[k]
         for v in range(n_actions):
-            d = q[j * n_actions + v] - c
-            if d != 0.0:
-                for k in range(n_deltas):
-                    per_delta[k, v] += weights[k, j] * d
+            s = 0.0
+            for j in range(n_points):
+                s += row[j] * (q[j * n_actions + v] - c)
+            per_delta[k, v] = s
     for u in range(n_actions):
         s = 0.0
         for v in range(n_actions):
@@ -171,14 +199,30 @@ def _factored_q_values(weights, q, delta_index, inverse, anchor, out):  # type: 
     return out
 
 
+def _factored_q_value(weights, q, delta_index, inverse, anchor, action):  # type: ignore[no-untyped-def]
+    """``Q~(s, A_action)`` of a factored plan, the same operations as :func:`_factored_q_values` for that action."""
+    n_points = weights.shape[1]
+    n_actions = delta_index.shape[0]
+    c = q[anchor]
+    s = 0.0
+    for v in range(n_actions):
+        row = weights[delta_index[action, v]]
+        part = 0.0
+        for j in range(n_points):
+            part += row[j] * (q[j * n_actions + v] - c)
+        s += part
+    return c + s * inverse[action]
+
+
 def _factored_add(weights, q, delta_index, inverse, action, step):  # type: ignore[no-untyped-def]
     """Update (11) with a factored plan: ``q[j * U + v] += step * w(s, A_action)`` in place."""
     n_points = weights.shape[1]
     n_actions = delta_index.shape[0]
     scale = step * inverse[action]
-    for j in range(n_points):
-        for v in range(n_actions):
-            q[j * n_actions + v] += scale * weights[delta_index[action, v], j]
+    for v in range(n_actions):
+        row = weights[delta_index[action, v]]
+        for j in range(n_points):
+            q[j * n_actions + v] += scale * row[j]
 
 
 def _dense_weights(state_coordinates, rule_coordinates, action_coordinates, half_lam, integer_lam, tolerance, weights, hits):  # type: ignore[no-untyped-def]
@@ -271,11 +315,13 @@ _shepard_power_jit = _jit(_shepard_power)
 if _shepard_power_jit is None:  # pragma: no cover
     _shepard_power_jit = _shepard_power
 snap_to_cores = _jit(_snap_to_cores)
-coordinates = _jit(_coordinates)
-nearest_grid_points = _jit(_nearest_grid_points)
-factored_weights = _jit(_factored_weights)
-factored_q_values = _jit(_factored_q_values)
+coordinates = _coordinates_jit = _jit(_coordinates)
+nearest_grid_points = _nearest_grid_points_jit = _jit(_nearest_grid_points)
+factored_weights = _factored_weights_jit = _jit(_factored_weights, reassociate=True)
+grid_plan = _jit(_grid_plan, reassociate=True)
+factored_q_values = _jit(_factored_q_values, reassociate=True)
 factored_add = _jit(_factored_add)
-dense_weights = _jit(_dense_weights)
-rows_q_values = _jit(_rows_q_values)
+factored_q_value = _jit(_factored_q_value, reassociate=True)
+dense_weights = _jit(_dense_weights, reassociate=True)
+rows_q_values = _jit(_rows_q_values, reassociate=True)
 rows_add = _jit(_rows_add)

@@ -436,6 +436,11 @@ class FiveRuleBase(BasePolicy):
             raise ValueError(f"action indices must be in [0, {self.n_actions}), got {indices.tolist()}")
         return indices.tolist()
 
+    def set_training_mode(self, mode: bool) -> None:
+        # A rule base has no dropout or batch norm: only the flag (SB3 calls this around every rollout and update,
+        # and torch's recursive Module.train costs more than a FRIQ step on a small rule base).
+        self.training = mode
+
     def greedy_indices(self, obs: PyTorchObs | np.ndarray) -> np.ndarray:
         """Greedy action-core indices, the first maximum on ties (section 5), as the learning loop chooses them."""
         return self.engine.greedy_indices(obs, self._q_array)
