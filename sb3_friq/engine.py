@@ -612,8 +612,22 @@ class FiveEngine:
                     )
 
     def _window_plans(self, coordinates: np.ndarray, rows: list[int], plans: list[Plan | None]) -> None:
-        grid = self.grid
-        assert grid is not None
+        grid, layout = self.grid, self.layout
+        assert grid is not None and layout is not None
+        if self._compiled:
+            width = grid.window_size
+            action_squared = grid.action_squared_distance.cpu().numpy()
+            sizes = np.asarray(grid.window_sizes, dtype=np.int64)
+            half_lam = 0.5 * self.lam
+            for b, i in enumerate(rows):
+                weights = np.empty((self.n_actions, width))
+                rules = np.empty(width, dtype=np.int64)
+                anchor = kernels.window_plan(
+                    coordinates[b], layout.core_coordinates, layout.counts, layout.strides, sizes, action_squared,
+                    half_lam, self._integer_lam, weights, rules,
+                )  # fmt: skip
+                plans[i] = RowsPlan(self._no_hit, weights, rules, int(anchor), compiled=True)
+            return
         tensor = th.from_numpy(coordinates).to(self.device)
         nearest_indices, _ = grid.nearest(tensor)
         rules, squared_distance = grid.window(tensor, nearest_indices)

@@ -527,6 +527,10 @@ class FRIQ(OffPolicyAlgorithm):
             rewards = replay_data.rewards.reshape(-1).cpu().numpy().astype(np.float64).tolist()
             size = len(actions)
             plans = policy.action_weight_plans(np.concatenate([observations, next_observations]))
+            starts = np.fromiter((plan.start for plan in plans), dtype=np.int64, count=len(plans))
+            if policy.plans_use_numpy and starts.min() >= 0:
+                self._replay_hits(starts, actions, rewards, bootstrap, alpha)
+                continue
             steps = []
             for j in range(size):
                 next_q = float(plans[size + j].q_values(q).max())
@@ -546,6 +550,27 @@ class FRIQ(OffPolicyAlgorithm):
                 q.add_(increment / weight_mass.clamp_min(1.0))
             self._stat_count += size
             self._n_updates += 1
+
+    def _replay_hits(
+        self, starts: np.ndarray, actions: list[int], rewards: list[float], bootstrap: list[float], alpha: float
+    ) -> None:
+        """:meth:`_train_replay`'s minibatch when every observation is an exact grid hit (tabular rows), vectorised:
+        each hit rule moves by the mean of its samples' increments (11), as the general path computes it."""
+        policy = self.policy
+        q = policy.q_array
+        size = len(actions)
+        n_actions = policy.n_actions
+        next_q = q[starts[size:, None] + np.arange(n_actions)].max(axis=1)
+        rules = starts[:size] + np.asarray(actions, dtype=np.int64)
+        td_error = np.asarray(rewards) + np.asarray(bootstrap) * next_q - q[rules]
+        unique, inverse = np.unique(rules, return_inverse=True)
+        increments = np.bincount(inverse, weights=alpha * td_error)
+        counts = np.bincount(inverse)
+        q[unique] += increments / np.maximum(counts, 1.0)
+        self._td_abs_sum += float(np.abs(td_error).sum())
+        self._hit_count += size
+        self._stat_count += size
+        self._n_updates += 1
 
     def _construction_updates(
         self,

@@ -177,6 +177,73 @@ def _grid_plan(state, kinds, scaling_cores, scaling_counts, factors, core_coordi
     return False, nearest_point, inverse
 
 
+def _window_plan(coordinates, core_coordinates, counts, strides, window_sizes, action_squared, half_lam, integer_lam, weights, rules):  # type: ignore[no-untyped-def]  # noqa: E501
+    """
+    The neighbourhood window of one observation that hits no rule (as :meth:`sb3_friq.grid.GridIndex.window`): the
+    ``W`` grid points within ``h`` cores of the nearest core per dimension (shifted inwards at the edges), with every
+    action core, and their normalised Shepard weights (9) for every action core, ``weights [U, W * U]``, ``rules
+    [W * U]`` (rule indices). Returns the anchor (the heaviest rule of the first action core).
+    """
+    dims = coordinates.shape[0]
+    n_actions = action_squared.shape[0]
+    first = np.empty(dims, dtype=np.int64)
+    for n in range(dims):
+        x = coordinates[n]
+        row = core_coordinates[n, : counts[n]]
+        right = min(max(np.searchsorted(row, x), 1), counts[n] - 1)
+        index = right - 1 if x - row[right - 1] <= row[right] - x else right
+        half = window_sizes[n] // 2
+        first[n] = min(max(index - half, 0), counts[n] - window_sizes[n])
+    n_points = 1
+    for n in range(dims):
+        n_points *= window_sizes[n]
+    state_squared = np.empty(n_points)
+    offset = np.zeros(dims, dtype=np.int64)
+    nearest = np.inf
+    for w in range(n_points):
+        total = 0.0
+        point = 0
+        for n in range(dims):
+            core = first[n] + offset[n]
+            diff = coordinates[n] - core_coordinates[n, core]
+            total += diff * diff
+            point += core * strides[n]
+        state_squared[w] = total
+        if total < nearest:
+            nearest = total
+        for v in range(n_actions):
+            rules[w * n_actions + v] = point * n_actions + v
+        # Next offset in product order (the last dimension fastest).
+        n = dims - 1
+        while n >= 0:
+            offset[n] += 1
+            if offset[n] < window_sizes[n]:
+                break
+            offset[n] = 0
+            n -= 1
+    anchor = 0
+    for u in range(n_actions):
+        nearest_u = np.inf
+        for v in range(n_actions):
+            candidate = nearest + action_squared[u, v]
+            if candidate < nearest_u:
+                nearest_u = candidate
+        total = 0.0
+        for w in range(n_points):
+            for v in range(n_actions):
+                value = _shepard_power_jit(nearest_u / (state_squared[w] + action_squared[u, v]), half_lam, integer_lam)
+                weights[u, w * n_actions + v] = value
+                total += value
+        inverse = 1.0 / total
+        best = -1.0
+        for i in range(n_points * n_actions):
+            weights[u, i] *= inverse
+            if u == 0 and weights[0, i] > best:
+                best = weights[0, i]
+                anchor = rules[i]
+    return anchor
+
+
 def _factored_q_values(weights, q, delta_index, inverse, anchor, out):  # type: ignore[no-untyped-def]
     """``Q~(s, A_u)`` (9) of a factored plan, shifted by ``c = q[anchor]``: ``c + sum_k w_k (q_k - c)``, so that equal
     consequents give exactly equal conclusions (exact ties, first maximum)."""
@@ -319,6 +386,7 @@ coordinates = _coordinates_jit = _jit(_coordinates)
 nearest_grid_points = _nearest_grid_points_jit = _jit(_nearest_grid_points)
 factored_weights = _factored_weights_jit = _jit(_factored_weights, reassociate=True)
 grid_plan = _jit(_grid_plan, reassociate=True)
+window_plan = _jit(_window_plan, reassociate=True)
 factored_q_values = _jit(_factored_q_values, reassociate=True)
 factored_add = _jit(_factored_add)
 factored_q_value = _jit(_factored_q_value, reassociate=True)

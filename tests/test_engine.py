@@ -288,3 +288,33 @@ def test_takagi_sugeno_plans_equal_membership_products():
     policy.set_rules(policy.rule_points, policy.rule_q * 2)  # new consequents on the same grid are fine
     with pytest.raises(ValueError, match="keeps the full grid"):
         policy.remove_rules([0])
+
+
+def _plain_replay_update(policy, batch, alpha, gamma):
+    """The replay update written plainly with dense weights: every sample's increment (11) from the same q, each rule
+    moving by the weighted sum of increments divided by max(1, its weight mass)."""
+    q = policy.rule_q.clone()
+    actions = policy.action_index_array(batch.actions.numpy(), scaled=False)
+    next_weights, _ = policy.all_action_weights(batch.next_observations.numpy())
+    weights = policy.rule_weights(batch.observations.numpy(), actions)
+    target = batch.rewards.reshape(-1).double() + gamma * (1 - batch.dones.reshape(-1).double()) * (next_weights @ q).amax(1)
+    td_error = target - weights @ q
+    return q + alpha * (td_error @ weights) / weights.sum(0).clamp_min(1.0)
+
+
+@pytest.mark.parametrize("case", ["grid hits", "continuous"])
+def test_replay_minibatch_update_equals_the_plain_update(case):
+    if case == "grid hits":
+        grid = dict(state_cores=[[0, 1, 2, 3]] * 2)
+        model = FRIQ("FiveRuleBase", GridWorld(size=4), replay=True, policy_kwargs=grid, seed=0)
+    else:
+        model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(300)
+    rng = np.random.default_rng(0)
+    model.policy.rule_q.copy_(th.as_tensor(rng.normal(size=model.policy.n_rules)))
+    batch = model.replay_buffer.sample(32)
+    batch = batch._replace(rewards=batch.rewards + th.as_tensor(rng.normal(size=(32, 1)), dtype=th.float32))
+    expected = _plain_replay_update(model.policy, batch, 0.3, model.gamma)
+    model.replay_buffer.sample = lambda *args, **kwargs: batch
+    model._train_replay(1, 32, 0.3)
+    np.testing.assert_allclose(model.policy.rule_q.numpy(), expected.numpy(), rtol=1e-10, atol=1e-12)
