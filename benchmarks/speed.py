@@ -43,11 +43,15 @@ import sb3_friq  # noqa: F401  (registers sb3_friq/CartPolePaper-v0)
 from sb3_friq import FRIQ, FiveRuleBase
 from sb3_friq.envs import CartPolePaperVecEnv
 from sb3_friq.paper import PAPER_ACTION_CORES, paper_policy_kwargs
+from sb3_friq.presets import preset
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cartpole import DQN_ZOO, machine  # RL Zoo's CartPole-v1 DQN settings and the machine line
 
 RESULTS = Path(__file__).resolve().parent / "results"
+PRESET = "FRIQ, preset('CartPole-v1') (2450 rules, continuous: no hits)"
+PRESET_REPLAY = "FRIQ, preset('CartPole-v1'), replay=True"
+PAPER_REPLAY = "FRIQ, paper rule base, two s1 states, replay=True"
 PAPER_ID = "sb3_friq/CartPolePaper-v0"
 # CartPole-v1 bounds used for grids (the velocities are unbounded in the space): the failure limits and the
 # range a random policy visits.
@@ -143,11 +147,16 @@ def part_learn(steps: int, repeats: int) -> list[dict[str, Any]]:
         ("CartPole-v1", "FRIQ, 2268-rule grid"): lambda: FRIQ(
             "FiveRuleBase", "CartPole-v1", seed=0, policy_kwargs=cartpole_2268
         ),
+        ("CartPole-v1", PRESET): lambda: FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **preset("CartPole-v1")),
+        ("CartPole-v1", PRESET_REPLAY): lambda: FRIQ(
+            "FiveRuleBase", "CartPole-v1", seed=0, replay=True, **preset("CartPole-v1")
+        ),
+        (PAPER_ID, PAPER_REPLAY): lambda: FRIQ("FiveRuleBase", paper_env(), seed=0, replay=True, **paper),
     }
     rates: dict[tuple[str, str], list[float]] = {key: [] for key in contenders}
     for _ in range(repeats):  # interleaved: every contender once per round
         for key, make in contenders.items():
-            training_dqn = key[1].startswith("DQN")  # slow: fewer steps
+            training_dqn = key[1].startswith("DQN") or "replay" in key[1]  # slow: fewer steps
             rates[key].append(median_rate(make, steps // 4 if training_dqn else steps, 1))
     medians = {key: statistics.median(values) for key, values in rates.items()}
     return [
@@ -318,6 +327,43 @@ def part_envs(steps: int, repeats: int) -> list[dict[str, Any]]:
     return rows
 
 
+# ---------------------------------------------------------------------------------------------------- part 4
+def part_batched(repeats: int) -> list[dict[str, Any]]:
+    """
+    Per observation, on fresh observations (no memo hit): the batched ``q_values`` of 1,000 observations against the
+    learning loop's way (one plan per observation, then its conclusions), preset('CartPole-v1') and a 10^5-rule grid.
+    """
+    rows = []
+    rng = np.random.default_rng(0)
+    grid_100k = dict(state_cores=grid_cores(CARTPOLE_GRIDS[100_000], CARTPOLE_LOW, CARTPOLE_HIGH))
+    for name, kwargs in (("preset('CartPole-v1')", preset("CartPole-v1")["policy_kwargs"]), ("10^5-rule grid", grid_100k)):
+        model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0, policy_kwargs=kwargs)
+        policy = model.policy
+        count = 1000 if policy.n_rules < 10_000 else 100
+        batched, online = [], []
+        for _ in range(repeats):
+            states = rng.uniform(CARTPOLE_LOW, CARTPOLE_HIGH, (count, 4)).astype(np.float32)
+            policy.engine.cache.clear()
+            started = time.perf_counter()
+            policy.q_values(states)
+            batched.append((time.perf_counter() - started) / count)
+            policy.engine.cache.clear()
+            started = time.perf_counter()
+            for state in states:
+                policy.engine.plan_of(state[None]).q_values(policy.q_array)
+            online.append((time.perf_counter() - started) / count)
+        row = dict(
+            rule_base=name,
+            rules=policy.n_rules,
+            batched_q_values_us_per_obs=1e6 * statistics.median(batched),
+            online_plan_and_q_us_per_obs=1e6 * statistics.median(online),
+        )
+        row["batched_vs_online"] = row["online_plan_and_q_us_per_obs"] / row["batched_q_values_us_per_obs"]
+        rows.append(row)
+        print(row, flush=True)
+    return rows
+
+
 # ---------------------------------------------------------------------------------------------------- report
 def table(rows: list[dict[str, Any]], columns: list[str]) -> str:
     def cell(value: Any) -> str:
@@ -333,7 +379,7 @@ def table(rows: list[dict[str, Any]], columns: list[str]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps and repeats (a few minutes)")
-    parser.add_argument("--parts", nargs="*", type=int, default=[1, 2, 3], help="which parts to run")
+    parser.add_argument("--parts", nargs="*", type=int, default=[1, 2, 3, 4], help="which parts to run")
     args = parser.parse_args()
     th.set_num_threads(1)
     warnings.filterwarnings("ignore", category=UserWarning)
@@ -372,6 +418,17 @@ def main() -> None:
             "## 3. Aggregate env steps/s on the paper cart-pole (two s1 states, 2268 rules), floor: DQN random, no training",
             "",
             table(out["envs"], ["vec_env", "n_envs", "friq_env_steps_per_s", "floor_env_steps_per_s", "vs_floor"]),
+            "",
+        ]
+    if 4 in args.parts:
+        out["batched"] = part_batched(3 if args.quick else 7)
+        report += [
+            "## 4. Batched q_values against the learning loop's plans, per fresh observation (median of repeats)",
+            "",
+            table(
+                out["batched"],
+                ["rule_base", "rules", "batched_q_values_us_per_obs", "online_plan_and_q_us_per_obs", "batched_vs_online"],
+            ),
             "",
         ]
     minutes = (time.perf_counter() - started) / 60

@@ -373,7 +373,8 @@ class FRIQ(OffPolicyAlgorithm):
             indices = self._epsilon_greedy_indices(self._last_obs, self.exploration_rate)  # type: ignore[arg-type]
         action = self.policy.action_from_index(indices)
         if isinstance(self.action_space, spaces.Box):
-            return action, self.policy.scale_action(action)
+            # The buffer's [-1, 1] form of the cores, precomputed with scale_action (the same float32 values).
+            return action, self.policy.stored_action_cores[np.asarray(indices)].reshape(-1, 1)
         return action, action
 
     def _store_transition(self, replay_buffer: ReplayBuffer, *args: Any, **kwargs: Any) -> None:
@@ -494,10 +495,13 @@ class FRIQ(OffPolicyAlgorithm):
             policy.engine.check_states(np.concatenate([obs, next_obs]))  # raises, naming the dimensions
         plan = self._plan_of(obs)
         next_plan = self._plan_of(next_obs)
-        if self._discrete_start is not None:
-            action = int(buffer.actions[position, 0, 0]) - self._discrete_start
-        else:
-            action = int(self._buffer_actions_to_indices(buffer.actions[position])[0])
+        start = self._discrete_start
+        if start is not None:
+            action = int(buffer.actions[position, 0, 0]) - start
+        else:  # a stored core maps back through a dict; other values (a buffer from elsewhere) to the nearest core
+            action = self.policy.stored_action_index.get(float(buffer.actions[position, 0, 0]), -1)
+            if action < 0:
+                action = int(self._buffer_actions_to_indices(buffer.actions[position])[0])
         terminated = float(buffer.dones[position, 0]) * (1.0 - float(buffer.timeouts[position, 0]))
         q = policy.q_array
         # r + gamma * max_u Q~(s', A_u) - Q~(s, a); truncation bootstraps (docs/method.md section 5).

@@ -151,6 +151,9 @@ class FiveRuleBase(BasePolicy):
             # precision, so that a stored core maps back to itself.
             stored = self.scale_action(self._action_core_array.astype(action_space.dtype).reshape(-1, 1))
             self._scaled_action_cores = np.asarray(stored, dtype=np.float64).reshape(-1)
+            #: The cores as stored in the buffer (dtype of the action space) and the index of each stored value.
+            self.stored_action_cores = np.asarray(stored, dtype=action_space.dtype).reshape(-1)
+            self.stored_action_index = {float(v): i for i, v in reversed(list(enumerate(self.stored_action_cores)))}
         rule_points, rule_q = check_rules(rules, self.n_antecedents, self.q_init) if rules is not None else (None, None)
         self.state_cores = make_state_cores(observation_space, state_cores, rule_points)  # type: ignore[arg-type]
         self.cores = (*self.state_cores, self.action_cores)
@@ -439,7 +442,7 @@ class FiveRuleBase(BasePolicy):
     def set_training_mode(self, mode: bool) -> None:
         # A rule base has no dropout or batch norm: only the flag (SB3 calls this around every rollout and update,
         # and torch's recursive Module.train costs more than a FRIQ step on a small rule base).
-        self.training = mode
+        self.__dict__["training"] = mode  # not Module.__setattr__, which looks for parameters and buffers first
 
     def greedy_indices(self, obs: PyTorchObs | np.ndarray) -> np.ndarray:
         """Greedy action-core indices, the first maximum on ties (section 5), as the learning loop chooses them."""
