@@ -538,18 +538,18 @@ class FiveEngine:
         half_lam, integer_lam = 0.5 * self.lam, self._integer_lam
         plans: list[Plan] = []
         for state in states:
-            if np.abs(state).max() > _LARGE_STATE:
-                plans.append(self._dense_plan_of(state))
-                continue
             weights = np.empty(shape)
-            hit, point, inverse = kernels.grid_plan(
+            status, point, inverse = kernels.grid_plan(
                 state, kinds, scaling_cores, scaling_counts, factors, layout.core_coordinates, layout.counts,
-                layout.strides, layout.action_deltas, layout.delta_index, half_lam, integer_lam, tolerance_squared, weights,
+                layout.strides, layout.action_deltas, layout.delta_index, half_lam, integer_lam, tolerance_squared,
+                _LARGE_STATE, weights,
             )  # fmt: skip
-            if hit:
+            if status == 1:
                 plans.append(HitPlan(self._all_hit, start=int(point) * n_actions))
-            else:
+            elif status == 0:
                 plans.append(FactoredPlan(self._no_hit, weights, layout.delta_index, inverse, int(point) * n_actions, True))
+            else:
+                plans.append(self._dense_plan_of(state))
         return plans
 
     def _dense_plan_of(self, state: np.ndarray) -> Plan:

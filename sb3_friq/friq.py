@@ -491,8 +491,8 @@ class FRIQ(OffPolicyAlgorithm):
         buffer, policy = self.replay_buffer, self.policy
         assert buffer is not None
         obs, next_obs = buffer.observations[position], buffer.next_observations[position]
-        if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
-            policy.engine.check_states(np.concatenate([obs, next_obs]))  # raises, naming the dimensions
+        # Planning checks an observation before anything uses it (a memoised plan was checked when it was made), so
+        # a NaN or inf observation raises here, before the update.
         plan = self._plan_of(obs)
         next_plan = self._plan_of(next_obs)
         start = self._discrete_start

@@ -161,20 +161,24 @@ def _factored_weights(coordinates, core_coordinates, counts, action_deltas, delt
     return inverse, nearest_point
 
 
-def _grid_plan(state, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas, delta_index, half_lam, integer_lam, tolerance_squared, weights):  # type: ignore[no-untyped-def]  # noqa: E501
+def _grid_plan(state, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas, delta_index, half_lam, integer_lam, tolerance_squared, largest_state, weights):  # type: ignore[no-untyped-def]  # noqa: E501
     """
     One observation on a full grid, in one call: vague coordinates (as :func:`_coordinates`), the nearest grid point
     (as :func:`_nearest_grid_points`) and, without an exact hit, the factored weights (as :func:`_factored_weights`).
-    Returns ``(hit, grid point, inverse normalisers)``; ``weights`` is filled only without a hit.
+    Returns ``(status, grid point, inverse normalisers)``: status 1 an exact hit, 0 a factored plan in ``weights``,
+    2 a state beyond ``largest_state`` in magnitude (for the dense, rescaled path).
     """
+    for n in range(state.shape[0]):
+        if abs(state[n]) > largest_state:
+            return 2, 0, np.empty(0)
     coordinates = _coordinates_jit(state.reshape(1, -1), kinds, scaling_cores, scaling_counts, factors)
     points, squared = _nearest_grid_points_jit(coordinates, core_coordinates, counts, strides)
     if squared[0] <= tolerance_squared:
-        return True, points[0], np.empty(0)
+        return 1, points[0], np.empty(0)
     inverse, nearest_point = _factored_weights_jit(
         coordinates[0], core_coordinates, counts, action_deltas, delta_index, half_lam, integer_lam, weights
     )
-    return False, nearest_point, inverse
+    return 0, nearest_point, inverse
 
 
 def _window_plan(coordinates, core_coordinates, counts, strides, window_sizes, action_squared, half_lam, integer_lam, weights, rules):  # type: ignore[no-untyped-def]  # noqa: E501
