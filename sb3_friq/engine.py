@@ -478,12 +478,36 @@ class FiveEngine:
         key = observation.dtype.char.encode() + observation.tobytes()
         plan = self.cache.get(key)
         if plan is None:
-            plan = self._make_plans(self.check_states(observation.reshape(1, -1)))[0]
+            plan = self._fused_plan_of(observation) if self._fused_grid_plans else None
+            if plan is None:
+                plan = self._make_plans(self.check_states(observation.reshape(1, -1)))[0]
             self.cache[key] = plan
             self.cache_bytes += plan.nbytes
             if self.cache_bytes > self.plan_cache_bytes and len(self.cache) > 1:
                 self._evict()
         return plan
+
+    def _fused_plan_of(self, observation: np.ndarray) -> Plan | None:
+        """The plan of one raw observation from one kernel call (check, snapping, classification, weights); ``None``
+        when the general path must take it (NaN or inf to be named, huge states)."""
+        layout = self.layout
+        assert layout is not None and self._kernel_scalings is not None
+        dtype = observation.dtype
+        snap = dtype != np.float64
+        rounded = self._rounded_cores.get(dtype) if snap else self._cores
+        if rounded is None:
+            rounded = self._rounded_cores[dtype] = self._cores.astype(dtype).astype(np.float64)
+        weights = np.empty((len(layout.action_deltas), layout.n_points))
+        status, point, inverse = kernels.raw_grid_plan(
+            observation.reshape(-1), snap, rounded, self._cores, self._core_counts, *self._kernel_scalings,
+            layout.core_coordinates, layout.counts, layout.strides, layout.action_deltas, layout.delta_index,
+            0.5 * self.lam, self._integer_lam, self.hit_tolerance * self.hit_tolerance, _LARGE_STATE, weights,
+        )  # fmt: skip
+        if status == 1:
+            return HitPlan(self._all_hit, start=int(point) * self.n_actions)
+        if status == 0:
+            return FactoredPlan(self._no_hit, weights, layout.delta_index, inverse, int(point) * self.n_actions, True)
+        return None
 
     def _evict(self) -> None:
         cache = self.cache

@@ -248,6 +248,29 @@ def _window_plan(coordinates, core_coordinates, counts, strides, window_sizes, a
     return anchor
 
 
+def _raw_grid_plan(raw_state, snap, rounded_cores, cores, core_counts, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas, delta_index, half_lam, integer_lam, tolerance_squared, largest_state, weights):  # type: ignore[no-untyped-def]  # noqa: E501
+    """
+    :func:`_grid_plan` of an observation as the env gave it (float32 or float64): converted to float64, checked
+    (status 3: NaN or inf, for the caller to name), and with ``snap`` each value equal to a core rounded to the
+    observation's dtype becomes that core (as :func:`_snap_to_cores`).
+    """
+    dims = raw_state.shape[0]
+    state = np.empty(dims)
+    for n in range(dims):
+        x = np.float64(raw_state[n])
+        if not np.isfinite(x):
+            return 3, 0, np.empty(0)
+        if snap:
+            k = np.searchsorted(rounded_cores[n, : core_counts[n]], x)
+            if k < core_counts[n] and rounded_cores[n, k] == x:
+                x = cores[n, k]
+        state[n] = x
+    return _grid_plan_jit(
+        state, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas,
+        delta_index, half_lam, integer_lam, tolerance_squared, largest_state, weights,
+    )  # fmt: skip
+
+
 def _factored_q_values(weights, q, delta_index, inverse, anchor, out):  # type: ignore[no-untyped-def]
     """``Q~(s, A_u)`` (9) of a factored plan, shifted by ``c = q[anchor]``: ``c + sum_k w_k (q_k - c)``, so that equal
     consequents give exactly equal conclusions (exact ties, first maximum)."""
@@ -389,7 +412,8 @@ snap_to_cores = _jit(_snap_to_cores)
 coordinates = _coordinates_jit = _jit(_coordinates)
 nearest_grid_points = _nearest_grid_points_jit = _jit(_nearest_grid_points)
 factored_weights = _factored_weights_jit = _jit(_factored_weights, reassociate=True)
-grid_plan = _jit(_grid_plan, reassociate=True)
+grid_plan = _grid_plan_jit = _jit(_grid_plan, reassociate=True)
+raw_grid_plan = _jit(_raw_grid_plan, reassociate=True)
 window_plan = _jit(_window_plan, reassociate=True)
 factored_q_values = _jit(_factored_q_values, reassociate=True)
 factored_add = _jit(_factored_add)

@@ -101,6 +101,15 @@ class EngineInvariants:
         policy.engine.cache.clear()  # rebuilt plans, one observation at a time: the same numbers, bit for bit
         assert np.array_equal(policy.q_values(states).numpy(), planned)
         assert np.array_equal(np.concatenate([policy.q_values(s[None]).numpy() for s in states]), planned)
+        # The learning loop's one-observation path (plan_of), in float64 and float32: the same plans as the batch.
+        for dtype in (np.float64, np.float32):
+            policy.engine.cache.clear()
+            plans = policy.action_weight_plans(states.astype(dtype))
+            batch = np.stack([np.asarray(plan.q_values(policy.q_array)) for plan in plans])
+            policy.engine.cache.clear()
+            plans = [policy.engine.plan_of(s.astype(dtype)[None]) for s in states]
+            single = np.stack([np.asarray(plan.q_values(policy.q_array)) for plan in plans])
+            assert np.array_equal(single, batch)
 
     def test_equal_consequents_tie_exactly_and_the_first_maximum_wins(self, policy):
         policy.rule_q.fill_(20.0)  # an optimistic q_init: every conclusion must be exactly 20, every choice action 0
