@@ -330,6 +330,8 @@ class FRIQ(OffPolicyAlgorithm):
             return self._greedy_indices(observation)
         n = len(observation)
         explore = np.random.rand(n) < epsilon
+        if n == 1:  # one env: the same random draws as below, fewer array calls
+            return np.random.randint(self.policy.n_actions, size=1) if explore[0] else self._greedy_indices(observation)
         if explore.all():
             # No greedy choice needed (e.g. epsilon = 1): skip the inference.
             return np.random.randint(self.policy.n_actions, size=n)
