@@ -524,13 +524,11 @@ class FRIQ(OffPolicyAlgorithm):
         policy = self.policy
         q = policy.q_array
         for _ in range(gradient_steps):
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            actions = self._buffer_actions_to_indices(replay_data.actions).tolist()
-            observations = replay_data.observations.cpu().numpy()
-            next_observations = replay_data.next_observations.cpu().numpy()
-            # ReplayBuffer.sample already turns timeouts into non-terminal dones.
-            bootstrap = (self.gamma * (1.0 - replay_data.dones.reshape(-1).cpu().numpy().astype(np.float64))).tolist()
-            rewards = replay_data.rewards.reshape(-1).cpu().numpy().astype(np.float64).tolist()
+            observations, action_indices, next_observations, rewards_array, dones = self._sample_replay(batch_size)
+            actions = action_indices.tolist()
+            # The sample already turns timeouts into non-terminal dones, as SB3's does.
+            bootstrap = (self.gamma * (1.0 - dones)).tolist()
+            rewards = rewards_array.tolist()
             size = len(actions)
             plans = policy.action_weight_plans(np.concatenate([observations, next_observations]))
             starts = np.fromiter((plan.start for plan in plans), dtype=np.int64, count=len(plans))
@@ -557,6 +555,40 @@ class FRIQ(OffPolicyAlgorithm):
             self._stat_count += size
             self._n_updates += 1
 
+    def _sample_replay(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """
+        A minibatch as NumPy arrays: observations, action-core indices, next observations, rewards (float64) and
+        dones without timeouts (float64). For SB3's plain ``ReplayBuffer`` the draws and the arithmetic are those of
+        ``ReplayBuffer.sample`` (the same transitions from the same random stream) without its torch tensors.
+        """
+        buffer = self.replay_buffer
+        assert buffer is not None
+        env = self._vec_normalize_env
+        if type(buffer) is not ReplayBuffer or buffer.optimize_memory_usage:
+            data = buffer.sample(batch_size, env=env)
+            return (
+                data.observations.cpu().numpy(),
+                self._buffer_actions_to_indices(data.actions),
+                data.next_observations.cpu().numpy(),
+                data.rewards.reshape(-1).cpu().numpy().astype(np.float64),
+                data.dones.reshape(-1).cpu().numpy().astype(np.float64),
+            )
+        upper_bound = buffer.buffer_size if buffer.full else buffer.pos
+        batch_inds = np.random.randint(0, upper_bound, size=batch_size)
+        env_indices = np.random.randint(0, high=buffer.n_envs, size=(len(batch_inds),))
+        observations = buffer._normalize_obs(buffer.observations[batch_inds, env_indices, :], env)
+        next_observations = buffer._normalize_obs(buffer.next_observations[batch_inds, env_indices, :], env)
+        dones = buffer.dones[batch_inds, env_indices] * (1 - buffer.timeouts[batch_inds, env_indices])
+        rewards = buffer._normalize_reward(buffer.rewards[batch_inds, env_indices].reshape(-1, 1), env)
+        actions = buffer.actions[batch_inds, env_indices, :]
+        return (
+            observations,
+            self._buffer_actions_to_indices(actions),
+            next_observations,
+            np.asarray(rewards).reshape(-1).astype(np.float64),
+            np.asarray(dones).reshape(-1).astype(np.float64),
+        )
+
     def _replay_hits(
         self, starts: np.ndarray, actions: list[int], rewards: list[float], bootstrap: list[float], alpha: float
     ) -> None:
@@ -569,10 +601,11 @@ class FRIQ(OffPolicyAlgorithm):
         next_q = q[starts[size:, None] + np.arange(n_actions)].max(axis=1)
         rules = starts[:size] + np.asarray(actions, dtype=np.int64)
         td_error = np.asarray(rewards) + np.asarray(bootstrap) * next_q - q[rules]
-        unique, inverse = np.unique(rules, return_inverse=True)
-        increments = np.bincount(inverse, weights=alpha * td_error)
-        counts = np.bincount(inverse)
-        q[unique] += increments / np.maximum(counts, 1.0)
+        if len(set(rules.tolist())) == size:  # no rule sampled twice: each moves by its own increment
+            q[rules] += alpha * td_error
+        else:
+            unique, inverse = np.unique(rules, return_inverse=True)
+            q[unique] += np.bincount(inverse, weights=alpha * td_error) / np.bincount(inverse)
         self._td_abs_sum += float(np.abs(td_error).sum())
         self._hit_count += size
         self._stat_count += size

@@ -311,6 +311,20 @@ def _plain_replay_update(policy, batch, alpha, gamma):
     return q + alpha * (td_error @ weights) / weights.sum(0).clamp_min(1.0)
 
 
+def test_replay_samples_are_sb3s_samples():
+    model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, learning_starts=50, policy_kwargs=dict(state_cores=3), seed=0)
+    model.learn(200)
+    state = np.random.get_state()
+    ours = model._sample_replay(16)
+    np.random.set_state(state)
+    theirs = model.replay_buffer.sample(16)
+    np.testing.assert_array_equal(ours[0], theirs.observations.numpy())
+    np.testing.assert_array_equal(ours[1], model.policy.action_index_array(theirs.actions.numpy()))
+    np.testing.assert_array_equal(ours[2], theirs.next_observations.numpy())
+    np.testing.assert_array_equal(ours[3], theirs.rewards.reshape(-1).double().numpy())
+    np.testing.assert_array_equal(ours[4], theirs.dones.reshape(-1).double().numpy())
+
+
 @pytest.mark.parametrize("case", ["grid hits", "continuous"])
 def test_replay_minibatch_update_equals_the_plain_update(case):
     if case == "grid hits":
@@ -324,6 +338,13 @@ def test_replay_minibatch_update_equals_the_plain_update(case):
     batch = model.replay_buffer.sample(32)
     batch = batch._replace(rewards=batch.rewards + th.as_tensor(rng.normal(size=(32, 1)), dtype=th.float32))
     expected = _plain_replay_update(model.policy, batch, 0.3, model.gamma)
-    model.replay_buffer.sample = lambda *args, **kwargs: batch
+    arrays = (
+        batch.observations.numpy(),
+        model.policy.action_index_array(batch.actions.numpy(), scaled=False),
+        batch.next_observations.numpy(),
+        batch.rewards.reshape(-1).double().numpy(),
+        batch.dones.reshape(-1).double().numpy(),
+    )
+    model._sample_replay = lambda size: arrays
     model._train_replay(1, 32, 0.3)
     np.testing.assert_allclose(model.policy.rule_q.numpy(), expected.numpy(), rtol=1e-10, atol=1e-12)
