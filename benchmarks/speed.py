@@ -1,5 +1,5 @@
 """
-Speed of FRIQ inside SB3, all in one run with ``torch.set_num_threads(1)`` (issue 6):
+Speed of FRIQ inside SB3, all in one run with ``torch.set_num_threads(1)`` (issues 6 and 11):
 
 1. steps/s of ``learn()`` on ``sb3_friq/CartPolePaper-v0`` with the paper's 2268-rule base and on CartPole-v1 with a
    2268-rule grid, beside the SB3 loop floor (DQN, random actions, no training: ``learning_starts`` above the
@@ -8,7 +8,12 @@ Speed of FRIQ inside SB3, all in one run with ``torch.set_num_threads(1)`` (issu
    CartPole-v1 with 2 actions, and on the paper cart-pole with 21 action cores), exact and with ``neighbourhood``,
    with the neighbourhood's measured error against exact FIVE;
 3. aggregate env steps/s with ``n_envs`` = 1, 8, 32 on the paper cart-pole, as a ``DummyVecEnv`` of gym envs and as
-   the NumPy-vectorised ``CartPolePaperVecEnv``.
+   the NumPy-vectorised ``CartPolePaperVecEnv``;
+4. batched ``q_values`` on fresh (never memoised) observations against the learning loop's one-plan-per-observation
+   path, per observation (issue 11).
+
+Part 1 also runs ``preset("CartPole-v1")`` (continuous observations, no exact hits) and ``replay=True``. Every rate is
+CPU time of this process (``clock``), so that the other work of a shared machine does not land on one contender.
 
 Every figure is a median over interleaved repeats (the machines are shared and noisy: read the ratios).
 
@@ -74,8 +79,14 @@ def paper_env(quantize: str | None = "two_s1", discrete: bool = False) -> gym.En
     return DiscreteCores(env) if discrete else env
 
 
+#: The clock of every rate: this process's CPU time (SB3 and FRIQ run on one thread here), so that other work on the
+#: shared 2-core machine does not count against whichever contender it happened to run beside.
+clock = time.process_time
+
+
 class StepClock(BaseCallback):
-    """Times the steps themselves: from the first step's callback to the last, leaving out learn()'s set-up."""
+    """Times the steps themselves: from the first step's callback to the last, leaving out learn()'s set-up (CPU time
+    of this process, see ``clock``)."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -84,7 +95,7 @@ class StepClock(BaseCallback):
         self.first_timesteps = 0
 
     def _on_step(self) -> bool:
-        now = time.perf_counter()
+        now = clock()
         if self.first is None:
             self.first, self.first_timesteps = now, self.num_timesteps
         self.last = now
@@ -200,7 +211,7 @@ def paper_grid(counts: list[int]) -> dict[str, Any]:
 def q_values_time(policy: FiveRuleBase, obs: np.ndarray, number: int) -> float:
     tensor = th.as_tensor(obs.reshape(1, -1))
     policy.q_values(tensor)
-    return min(timeit.repeat(lambda: policy.q_values(tensor), number=number, repeat=3)) / number
+    return min(timeit.repeat(lambda: policy.q_values(tensor), number=number, repeat=3, timer=clock)) / number
 
 
 def neighbourhood_error(counts: list[int], h: int, lam: float | None, n_states: int = 64) -> dict[str, float]:
@@ -344,14 +355,14 @@ def part_batched(repeats: int) -> list[dict[str, Any]]:
         for _ in range(repeats):
             states = rng.uniform(CARTPOLE_LOW, CARTPOLE_HIGH, (count, 4)).astype(np.float32)
             policy.engine.cache.clear()
-            started = time.perf_counter()
+            started = clock()
             policy.q_values(states)
-            batched.append((time.perf_counter() - started) / count)
+            batched.append((clock() - started) / count)
             policy.engine.cache.clear()
-            started = time.perf_counter()
+            started = clock()
             for state in states:
                 policy.engine.plan_of(state[None]).q_values(policy.q_array)
-            online.append((time.perf_counter() - started) / count)
+            online.append((clock() - started) / count)
         row = dict(
             rule_base=name,
             rules=policy.n_rules,
@@ -379,14 +390,17 @@ def table(rows: list[dict[str, Any]], columns: list[str]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps and repeats (a few minutes)")
+    parser.add_argument("--repeats", type=int, default=None, help="interleaved repeats of part 1 and 3 (default 3, quick 1)")
     parser.add_argument("--parts", nargs="*", type=int, default=[1, 2, 3, 4], help="which parts to run")
     args = parser.parse_args()
     th.set_num_threads(1)
     warnings.filterwarnings("ignore", category=UserWarning)
     steps, repeats = (4000, 1) if args.quick else (20_000, 3)
+    repeats = args.repeats or repeats
     started = time.perf_counter()
     header = (
-        f"`python benchmarks/speed.py{' --quick' if args.quick else ''}` on {date.today().isoformat()}, {machine()}."
+        f"`python benchmarks/speed.py {' '.join(sys.argv[1:])}` on {date.today().isoformat()}, {machine()}; "
+        "rates in CPU time of the benchmark process (the machine is shared)."
     )
     out: dict[str, Any] = {"command": header}
     report = ["# FRIQ speed inside SB3", "", header, ""]
