@@ -576,11 +576,18 @@ class FRIQ(OffPolicyAlgorithm):
         upper_bound = buffer.buffer_size if buffer.full else buffer.pos
         batch_inds = np.random.randint(0, upper_bound, size=batch_size)
         env_indices = np.random.randint(0, high=buffer.n_envs, size=(len(batch_inds),))
-        observations = buffer._normalize_obs(buffer.observations[batch_inds, env_indices, :], env)
-        next_observations = buffer._normalize_obs(buffer.next_observations[batch_inds, env_indices, :], env)
-        dones = buffer.dones[batch_inds, env_indices] * (1 - buffer.timeouts[batch_inds, env_indices])
-        rewards = buffer._normalize_reward(buffer.rewards[batch_inds, env_indices].reshape(-1, 1), env)
-        actions = buffer.actions[batch_inds, env_indices, :]
+        # One flat index into (position, env) instead of two fancy indices: the same elements.
+        rows = batch_inds * buffer.n_envs + env_indices
+        n_obs = buffer.observations.shape[-1]
+        observations = buffer.observations.reshape(-1, n_obs)[rows]
+        next_observations = buffer.next_observations.reshape(-1, n_obs)[rows]
+        dones = buffer.dones.reshape(-1)[rows] * (1 - buffer.timeouts.reshape(-1)[rows])
+        rewards = buffer.rewards.reshape(-1)[rows]
+        actions = buffer.actions.reshape(len(buffer.actions) * buffer.n_envs, -1)[rows]
+        if env is not None:
+            observations = buffer._normalize_obs(observations, env)
+            next_observations = buffer._normalize_obs(next_observations, env)
+            rewards = buffer._normalize_reward(rewards.reshape(-1, 1), env)
         return (
             observations,
             self._buffer_actions_to_indices(actions),
@@ -603,6 +610,9 @@ class FRIQ(OffPolicyAlgorithm):
         td_error = np.asarray(rewards) + np.asarray(bootstrap) * next_q - q[rules]
         if len(set(rules.tolist())) == size:  # no rule sampled twice: each moves by its own increment
             q[rules] += alpha * td_error
+        elif len(q) <= 1 << 16:
+            counts = np.bincount(rules, minlength=len(q))
+            q += np.bincount(rules, weights=alpha * td_error, minlength=len(q)) / np.maximum(counts, 1)
         else:
             unique, inverse = np.unique(rules, return_inverse=True)
             q[unique] += np.bincount(inverse, weights=alpha * td_error) / np.bincount(inverse)
