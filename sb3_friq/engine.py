@@ -768,6 +768,7 @@ class TakagiSugenoEngine(FiveEngine):
         super().__post_init__()
         self.grid = None  # the FIVE exact-hit shortcut does not apply to membership products
         self.layout = None
+        self._fused_grid_plans = False
         cores = (*self.state_cores, tuple(self.action_values.tolist()))
         self._core_tensors = [th.tensor(c, dtype=th.float64, device=self.device) for c in cores]
         self._rule_core_index = th.stack(
