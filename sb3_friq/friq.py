@@ -22,6 +22,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_friq.construction import RulePlaces
 from sb3_friq.persistence import atomic_save, check_model_file
 from sb3_friq.policies import (
+    MAX_MAGNITUDE,
     FiveRuleBase,
     TakagiSugenoRuleBase,
     bounded_dimensions,
@@ -40,6 +41,20 @@ def _check_fraction(name: str, value: float, low_open: bool = False) -> None:
     if not isinstance(value, int | float) or not math.isfinite(value) or value < 0 or value > 1 or (low_open and value == 0):
         interval = "(0, 1]" if low_open else "[0, 1]"
         raise ValueError(f"{name} must be in {interval}, got {value!r}")
+
+
+def _flat_list(values: Any) -> list[Any]:
+    """The values of an array as a flat list of Python scalars (quick for the small arrays of one step)."""
+    if type(values) is np.ndarray and values.ndim == 1:
+        return values.tolist()
+    return np.asarray(values).ravel().tolist()
+
+
+def _finite_sum(values: Any) -> bool:
+    """Whether the sum of an array's values is finite (false for any NaN or inf; rarely for a huge finite sum)."""
+    if type(values) is np.ndarray and values.ndim == 2:
+        return math.isfinite(sum(map(sum, values.tolist())))
+    return math.isfinite(sum(_flat_list(values)))
 
 
 class FRIQ(OffPolicyAlgorithm):
@@ -379,9 +394,69 @@ class FRIQ(OffPolicyAlgorithm):
             return action, self.policy.stored_action_cores[np.asarray(indices)].reshape(-1, 1)
         return action, action
 
-    def _store_transition(self, replay_buffer: ReplayBuffer, *args: Any, **kwargs: Any) -> None:
-        super()._store_transition(replay_buffer, *args, **kwargs)
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        self._check_transition(new_obs, reward, dones, infos)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._positions_written += 1
+
+    def _check_transition(
+        self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
+        """
+        Refuse a step whose reward is not finite (or beyond ``MAX_MAGNITUDE``) or whose observation holds NaN or inf,
+        before it enters the replay buffer, so that no update (online or replay, now or later) ever sees it.
+        """
+        rewards = _flat_list(reward)
+        # The common case in a few microseconds, in plain Python (NumPy reductions cost more on arrays this small):
+        # NaN <= x is False, and a sum is finite only if every term is (a huge finite sum that overflows falls through
+        # to the exact check below).
+        if (
+            all(-MAX_MAGNITUDE <= v <= MAX_MAGNITUDE for v in rewards)
+            and _finite_sum(new_obs)
+            and True not in _flat_list(dones)
+        ):
+            return
+        observations = np.asarray(new_obs, dtype=np.float64).reshape(len(rewards), -1)
+        for env_index, value in enumerate(rewards):
+            if not abs(value) <= MAX_MAGNITUDE:
+                kind = "a non-finite reward" if not math.isfinite(value) else f"a reward beyond +-{MAX_MAGNITUDE:g}"
+                self._refuse_step(f"env {env_index} returned {kind}, {value!r},")
+            candidates = [observations[env_index]]
+            terminal = infos[env_index].get("terminal_observation") if dones[env_index] else None
+            if terminal is not None:  # the s' the buffer stores for a finished episode
+                candidates.append(np.asarray(terminal, dtype=np.float64).reshape(-1))
+            for observation in candidates:
+                bad = np.nonzero(~np.isfinite(observation))[0].tolist()
+                if bad:
+                    self._refuse_step(f"env {env_index} returned an observation with NaN or inf in dimension(s) {bad}")
+
+    def _refuse_step(self, problem: str) -> None:
+        # The env is past the refused step: the next learn() resets it instead of acting on a stale observation.
+        self._last_obs = None  # type: ignore[assignment]
+        self._last_original_obs = None  # type: ignore[assignment]
+        raise ValueError(
+            f"{problem} at timestep {self.num_timesteps}: the step was refused before it reached the replay buffer, so no "
+            "rule was updated. Fix the environment (or wrap it, e.g. to clip its rewards); the env is reset at the next "
+            "learn(), so learn(..., reset_num_timesteps=False) continues from here."
+        )
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, Any]:
+        result = super()._setup_learn(*args, **kwargs)
+        observations = np.asarray(self._last_obs, dtype=np.float64)
+        if not np.isfinite(observations).all():
+            rows = observations.reshape(len(observations), -1)
+            env_index = int(np.nonzero(~np.isfinite(rows).all(axis=1))[0][0])
+            bad = np.nonzero(~np.isfinite(rows[env_index]))[0].tolist()
+            self._refuse_step(f"env {env_index} returned an observation with NaN or inf in dimension(s) {bad} from reset()")
+        return result
 
     def _on_step(self) -> None:
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)

@@ -24,6 +24,7 @@ from sb3_friq.five import Scaling
 from sb3_friq.rule_base_settings import (  # noqa: F401  (re-exported: the public names of version 0.1)
     DEFAULT_BOX_ACTION_CORES,
     DEFAULT_CORES_PER_DIMENSION,
+    MAX_MAGNITUDE,
     UNBOUNDED,
     ScalingSpec,
     bounded_dimensions,
@@ -118,8 +119,8 @@ class FiveRuleBase(BasePolicy):
         self.n_state_dims = int(observation_space.shape[0])
         self.n_antecedents = self.n_state_dims + 1
 
-        if not _is_number(q_init) or not math.isfinite(q_init):
-            raise ValueError(f"q_init must be a finite number, got {q_init!r}")
+        if not _is_number(q_init) or not abs(q_init) <= MAX_MAGNITUDE:
+            raise ValueError(f"q_init must be a finite number within +-{MAX_MAGNITUDE:g}, got {q_init!r}")
         if not _is_number(hit_tolerance) or not (math.isfinite(hit_tolerance) and hit_tolerance >= 0):
             raise ValueError(f"hit_tolerance must be a finite number >= 0, got {hit_tolerance!r}")
         if neighbourhood is not None and (

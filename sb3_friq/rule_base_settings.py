@@ -22,6 +22,9 @@ DEFAULT_CORES_PER_DIMENSION = 5
 DEFAULT_BOX_ACTION_CORES = 11
 #: Bounds at or beyond this magnitude count as unbounded (Gymnasium spaces often use float32 max instead of inf).
 UNBOUNDED = 1e30
+#: The largest magnitude FRIQ accepts for a consequent, ``q_init`` or a reward: far below float64's 1.8e308, so that
+#: discounted sums of rewards and FIVE's arithmetic on them cannot overflow.
+MAX_MAGNITUDE = 1e100
 
 ScalingSpec = str | float | dict[str, Sequence[float]] | tuple[Sequence[float], Sequence[float]]
 
