@@ -20,6 +20,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.construction import RulePlaces
+from sb3_friq.hyperparameters import check_hyperparameters
 from sb3_friq.persistence import atomic_save, check_model_file
 from sb3_friq.policies import (
     MAX_MAGNITUDE,
@@ -35,12 +36,6 @@ SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
 #: Transitions whose FIVE weights the online update computes in one batch.
 _ONLINE_CHUNK = 512
-
-
-def _check_fraction(name: str, value: float, low_open: bool = False) -> None:
-    if not isinstance(value, int | float) or not math.isfinite(value) or value < 0 or value > 1 or (low_open and value == 0):
-        interval = "(0, 1]" if low_open else "[0, 1]"
-        raise ValueError(f"{name} must be in {interval}, got {value!r}")
 
 
 def _flat_list(values: Any) -> list[Any]:
@@ -136,53 +131,29 @@ class FRIQ(OffPolicyAlgorithm):
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
-        if not callable(learning_rate):
-            _check_fraction("learning_rate (alpha)", learning_rate, low_open=True)
-        _check_fraction("gamma", gamma)
-        _check_fraction("exploration_fraction", exploration_fraction)
-        _check_fraction("exploration_initial_eps", exploration_initial_eps)
-        _check_fraction("exploration_final_eps", exploration_final_eps)
-        if not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        if not isinstance(learning_starts, int) or learning_starts < 0:
-            raise ValueError(f"learning_starts must be an integer >= 0, got {learning_starts!r}")
-        if update_style not in ("reference", "gradient"):
-            raise ValueError(f"update_style must be 'reference' or 'gradient', got {update_style!r}")
-        if not (isinstance(update_threshold, int | float) and 0 <= update_threshold < 1):
-            raise ValueError(f"update_threshold must be in [0, 1), got {update_threshold!r}")
-        for name, value in (("qdiff_pos_boundary", qdiff_pos_boundary), ("qdiff_neg_boundary", qdiff_neg_boundary)):
-            if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-                raise ValueError(f"{name} must be a number, got {value!r}")
-        if min_division is not None:
-            divisions = [min_division] if isinstance(min_division, int | float | np.integer | np.floating) else min_division
-            try:
-                valid = all(not isinstance(v, bool) and float(v) > 0 for v in divisions)
-            except (TypeError, ValueError):
-                valid = False
-            if not valid:
-                raise ValueError(
-                    f"min_division must be None, a number > 0 or one number > 0 per antecedent, got {min_division!r}"
-                )
-        boundaries_finite = math.isfinite(qdiff_pos_boundary) and math.isfinite(qdiff_neg_boundary)
-        if not boundaries_finite or qdiff_neg_boundary > qdiff_pos_boundary:
-            raise ValueError(
-                f"need finite qdiff_neg_boundary <= qdiff_pos_boundary, got {qdiff_neg_boundary!r} and {qdiff_pos_boundary!r}"
+        checked = check_hyperparameters(
+            dict(
+                learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,
+                batch_size=batch_size, gamma=gamma, train_freq=train_freq, gradient_steps=gradient_steps, replay=replay,
+                exploration_fraction=exploration_fraction, exploration_initial_eps=exploration_initial_eps,
+                exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
+                qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
+                update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
             )
-        if not (0 <= core_quantiles[0] < core_quantiles[1] <= 1):
-            raise ValueError(f"core_quantiles must be (low, high) with 0 <= low < high <= 1, got {core_quantiles!r}")
+        )  # fmt: skip
         super().__init__(
             policy,
             env,
-            learning_rate,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
+            checked["learning_rate"],
+            buffer_size=checked["buffer_size"],
+            learning_starts=checked["learning_starts"],
+            batch_size=checked["batch_size"],
             tau=1.0,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
+            gamma=checked["gamma"],
+            train_freq=checked["train_freq"],
+            gradient_steps=checked["gradient_steps"],
             policy_kwargs=policy_kwargs,
-            stats_window_size=stats_window_size,
+            stats_window_size=checked["stats_window_size"],
             tensorboard_log=tensorboard_log,
             verbose=verbose,
             device=device,
@@ -192,17 +163,17 @@ class FRIQ(OffPolicyAlgorithm):
             # FRIQ checks its spaces itself, with a ValueError that says what is supported (SB3 would assert).
             supported_action_spaces=None,
         )
-        self.replay = replay
-        self.exploration_fraction = exploration_fraction
-        self.exploration_initial_eps = exploration_initial_eps
-        self.exploration_final_eps = exploration_final_eps
-        self.core_samples = core_samples
-        self.core_quantiles = tuple(core_quantiles)
-        self.qdiff_pos_boundary = float(qdiff_pos_boundary)
-        self.qdiff_neg_boundary = float(qdiff_neg_boundary)
-        self.min_division = min_division
-        self.update_threshold = float(update_threshold)
-        self.update_style = update_style
+        self.replay = checked["replay"]
+        self.exploration_fraction = checked["exploration_fraction"]
+        self.exploration_initial_eps = checked["exploration_initial_eps"]
+        self.exploration_final_eps = checked["exploration_final_eps"]
+        self.core_samples = checked["core_samples"]
+        self.core_quantiles = checked["core_quantiles"]
+        self.qdiff_pos_boundary = checked["qdiff_pos_boundary"]
+        self.qdiff_neg_boundary = checked["qdiff_neg_boundary"]
+        self.min_division = checked["min_division"]
+        self.update_threshold = checked["update_threshold"]
+        self.update_style = checked["update_style"]
         # Construction: the possible places of new rules (saved with the model, refined while learning).
         self.rule_places: RulePlaces | None = None
         self._episodes_logged = 0

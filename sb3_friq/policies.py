@@ -119,7 +119,7 @@ class FiveRuleBase(BasePolicy):
         self.n_state_dims = int(observation_space.shape[0])
         self.n_antecedents = self.n_state_dims + 1
 
-        if not _is_number(q_init) or not abs(q_init) <= MAX_MAGNITUDE:
+        if not _is_number(q_init) or not abs(float(q_init)) <= MAX_MAGNITUDE:
             raise ValueError(f"q_init must be a finite number within +-{MAX_MAGNITUDE:g}, got {q_init!r}")
         if not _is_number(hit_tolerance) or not (math.isfinite(hit_tolerance) and hit_tolerance >= 0):
             raise ValueError(f"hit_tolerance must be a finite number >= 0, got {hit_tolerance!r}")

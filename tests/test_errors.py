@@ -209,3 +209,49 @@ def test_learning_rate_schedule_out_of_range_updates_nothing():
 def test_doubtful_lambda_warns():
     with pytest.warns(UserWarning, match="well below the number of antecedents"):
         FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, lam=1.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(gamma=np.float32(0.99)),
+        dict(learning_rate=np.float64(0.5)),
+        dict(batch_size=np.int64(32), replay=np.bool_(True)),
+        dict(learning_starts=np.int32(5), buffer_size=np.int64(1000), train_freq=np.int64(2), gradient_steps=np.int64(2)),
+        dict(exploration_fraction=np.float32(0.2), exploration_initial_eps=np.float16(1), exploration_final_eps=np.float64(0)),
+        dict(buffer_size=1e5),  # YAML's 1e5 is a float
+        dict(policy_kwargs=dict(state_cores=np.int64(3), q_init=np.float32(20), lam=np.float32(3))),
+    ],
+)
+def test_numpy_scalars_are_accepted_as_python_numbers(kwargs, tmp_path):
+    model = FRIQ("FiveRuleBase", GridWorld(3), **kwargs)
+    for name, value in kwargs.items():
+        if name == "train_freq":
+            assert model.train_freq.frequency == value and type(model.train_freq.frequency) is int
+        elif name != "policy_kwargs":
+            stored = model.lr_schedule(1.0) if name == "learning_rate" else getattr(model, name)
+            assert stored == value and type(stored) in (int, float, bool)
+    model.learn(20)
+    model.save(tmp_path / "model")
+    assert FRIQ.load(tmp_path / "model").gamma == model.gamma
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(batch_size=32.5), "batch_size must be an integer >= 1"),
+        (dict(batch_size=True), "batch_size must be an integer >= 1"),
+        (dict(gamma=np.float32("nan")), r"gamma must be in \[0, 1\]"),
+        (dict(gamma=True), r"gamma must be in \[0, 1\]"),
+        (dict(learning_starts=-1), "learning_starts must be an integer >= 0"),
+        (dict(train_freq=(4, "steps")), "train_freq must be"),
+        (dict(train_freq=0), "train_freq must be an integer >= 1"),
+        (dict(gradient_steps=-2), "gradient_steps must be"),
+        (dict(replay="yes"), "replay must be True or False"),
+        (dict(core_quantiles=(0.5, 0.1)), "core_quantiles"),
+        (dict(qdiff_pos_boundary=-5.0, qdiff_neg_boundary=1.0), "qdiff_neg_boundary <= qdiff_pos_boundary"),
+    ],
+)
+def test_more_hyperparameters_out_of_range(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FRIQ("FiveRuleBase", GridWorld(3), **kwargs)

@@ -1,0 +1,152 @@
+"""
+Validation of FRIQ's hyperparameters, shared by the constructor and ``FRIQ.load`` (whose file bypasses the constructor).
+Every mistake is a ``ValueError`` that names the parameter. NumPy scalars (from Optuna, YAML or NumPy code) are
+accepted wherever a Python number is, and returned as Python numbers, so that saved models store plain JSON.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+
+def is_real(value: Any) -> bool:
+    """A real number (Python or NumPy scalar), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def is_integral(value: Any) -> bool:
+    """An integer (Python or NumPy), or a float with an integral value such as YAML's ``1e5``; not a bool."""
+    if not is_real(value):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return math.isfinite(float(value)) and float(value) == int(value)
+
+
+def _fraction(name: str, value: Any, low_open: bool = False) -> float:
+    interval = "(0, 1]" if low_open else "[0, 1]"
+    if not is_real(value) or not math.isfinite(float(value)) or not 0 <= float(value) <= 1 or (low_open and value == 0):
+        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+    return float(value)
+
+
+def _count(name: str, value: Any, minimum: int) -> int:
+    if not is_integral(value) or int(value) < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _number(name: str, value: Any) -> float:
+    if not is_real(value) or not math.isfinite(float(value)):
+        raise ValueError(f"{name} must be a number, and finite, got {value!r}")
+    return float(value)
+
+
+def _learning_rate(value: Any) -> float | Callable[[float], float]:
+    if callable(value):
+        return value  # a schedule: train() checks each alpha it gives
+    return _fraction("learning_rate (alpha)", value, low_open=True)
+
+
+def _train_freq(value: Any) -> int | tuple[int, str]:
+    if isinstance(value, tuple | list) and len(value) == 2:
+        frequency, unit = value
+        unit = getattr(unit, "value", unit)  # SB3's TrainFreq holds a TrainFrequencyUnit
+        if unit not in ("step", "episode"):
+            raise ValueError(f"train_freq must be an integer >= 1 or (n, 'step' | 'episode'), got {value!r}")
+        return (_count("train_freq", frequency, 1), str(unit))
+    return _count("train_freq", value, 1)
+
+
+def _gradient_steps(value: Any) -> int:
+    if not is_integral(value) or int(value) < -1:
+        raise ValueError(f"gradient_steps must be an integer >= 0, or -1 (one per collected transition), got {value!r}")
+    return int(value)
+
+
+def _replay(value: Any) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"replay must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _update_style(value: Any) -> str:
+    if value not in ("reference", "gradient"):
+        raise ValueError(f"update_style must be 'reference' or 'gradient', got {value!r}")
+    return str(value)
+
+
+def _update_threshold(value: Any) -> float:
+    if not is_real(value) or not 0 <= float(value) < 1:
+        raise ValueError(f"update_threshold must be a number in [0, 1), got {value!r}")
+    return float(value)
+
+
+def _min_division(value: Any) -> float | list[float] | None:
+    if value is None:
+        return None
+    divisions = [value] if is_real(value) else value
+    try:
+        valid = len(divisions) > 0 and all(is_real(v) and float(v) > 0 for v in divisions)
+    except TypeError:
+        valid = False
+    if not valid:
+        raise ValueError(f"min_division must be None, a number > 0 or one number > 0 per antecedent, got {value!r}")
+    return float(value) if is_real(value) else [float(v) for v in divisions]
+
+
+def _core_quantiles(value: Any) -> tuple[float, float]:
+    try:
+        low, high = value
+        valid = is_real(low) and is_real(high) and 0 <= float(low) < float(high) <= 1
+    except (TypeError, ValueError):
+        valid = False
+    if not valid:
+        raise ValueError(f"core_quantiles must be (low, high) with 0 <= low < high <= 1, got {value!r}")
+    return (float(low), float(high))
+
+
+_CHECKS: dict[str, Callable[[Any], Any]] = {
+    "learning_rate": _learning_rate,
+    "gamma": lambda v: _fraction("gamma", v),
+    "exploration_fraction": lambda v: _fraction("exploration_fraction", v),
+    "exploration_initial_eps": lambda v: _fraction("exploration_initial_eps", v),
+    "exploration_final_eps": lambda v: _fraction("exploration_final_eps", v),
+    "buffer_size": lambda v: _count("buffer_size", v, 1),
+    "batch_size": lambda v: _count("batch_size", v, 1),
+    "learning_starts": lambda v: _count("learning_starts", v, 0),
+    "train_freq": _train_freq,
+    "gradient_steps": _gradient_steps,
+    "replay": _replay,
+    "core_samples": lambda v: _count("core_samples", v, 1),
+    "core_quantiles": _core_quantiles,
+    "qdiff_pos_boundary": lambda v: _number("qdiff_pos_boundary", v),
+    "qdiff_neg_boundary": lambda v: _number("qdiff_neg_boundary", v),
+    "min_division": _min_division,
+    "update_threshold": _update_threshold,
+    "update_style": _update_style,
+    "stats_window_size": lambda v: _count("stats_window_size", v, 1),
+}
+
+#: The hyperparameters :func:`check_hyperparameters` knows.
+HYPERPARAMETERS = frozenset(_CHECKS)
+
+
+def check_hyperparameters(values: Mapping[str, Any]) -> dict[str, Any]:
+    """
+    Check FRIQ's hyperparameters and return them as Python values (NumPy scalars become Python numbers).
+
+    :param values: some or all of the names in :data:`HYPERPARAMETERS` (other names are returned unchanged)
+    :return: the checked values, by name
+    :raises ValueError: naming the first parameter out of range, and what it must be
+    """
+    checked = {name: (_CHECKS[name](value) if name in _CHECKS else value) for name, value in values.items()}
+    negative, positive = checked.get("qdiff_neg_boundary"), checked.get("qdiff_pos_boundary")
+    if negative is not None and positive is not None and negative > positive:
+        raise ValueError(f"need qdiff_neg_boundary <= qdiff_pos_boundary, got {negative!r} and {positive!r}")
+    return checked
