@@ -16,7 +16,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.utils import LinearSchedule, is_vectorized_observation
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.construction import RulePlaces
@@ -31,6 +31,7 @@ from sb3_friq.policies import (
     check_observation_space,
     core_counts,
 )
+from sb3_friq.rule_base_settings import check_no_zero_width_bounds
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
@@ -243,6 +244,8 @@ class FRIQ(OffPolicyAlgorithm):
         assert self.env is not None and isinstance(self.observation_space, spaces.Box)
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
         assert counts is not None
+        if not self._normalized_observations():
+            check_no_zero_width_bounds(self.observation_space)
         env: VecEnv = self.env
         rng = np.random.default_rng(self.seed)
         if self.seed is not None:
@@ -345,7 +348,8 @@ class FRIQ(OffPolicyAlgorithm):
         if deterministic or self.exploration_rate <= 0:
             return self.policy.predict(observation, state, episode_start, deterministic=True)
         obs = np.asarray(observation)
-        vectorized = obs.ndim == 2
+        # SB3's own shape check (the deterministic path's, through policy.predict): one observation or a batch.
+        vectorized = is_vectorized_observation(obs, self.observation_space)
         indices = self._epsilon_greedy_indices(obs.reshape(-1, self.policy.n_state_dims), self.exploration_rate)
         actions = self.policy.action_from_index(indices)
         if not vectorized:

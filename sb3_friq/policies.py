@@ -332,6 +332,11 @@ class FiveRuleBase(BasePolicy):
         given = np.asarray(indices.cpu() if isinstance(indices, th.Tensor) else indices)
         if given.dtype == bool:
             raise ValueError("remove_rules takes rule indices, not a boolean mask: pass np.flatnonzero(mask)")
+        whole = np.issubdtype(given.dtype, np.integer) or (
+            np.issubdtype(given.dtype, np.floating) and bool(np.all(np.isfinite(given) & (given == np.round(given))))
+        )
+        if not whole:
+            raise ValueError(f"remove_rules takes integer rule indices (0-based), got {given.tolist()}")
         index = np.unique(given.astype(np.int64).reshape(-1))
         if len(index) and (index.min() < 0 or index.max() >= self.n_rules):
             raise ValueError(f"rule indices must be in [0, {self.n_rules}), got {index.tolist()}")

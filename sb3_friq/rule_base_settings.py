@@ -20,8 +20,9 @@ from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScalin
 DEFAULT_CORES_PER_DIMENSION = 5
 #: Action cores of a 1-D Box action space when none are given (``docs/method.md`` section 2 leaves the count open).
 DEFAULT_BOX_ACTION_CORES = 11
-#: Bounds at or beyond this magnitude count as unbounded (Gymnasium spaces often use float32 max instead of inf).
-UNBOUNDED = 1e30
+#: Bounds at or beyond this magnitude count as unbounded: Gymnasium spaces often use float32 max, 1e30 or the like
+#: instead of inf, and cores spread evenly over such bounds would put all real data into one cell.
+UNBOUNDED = 1e10
 #: The largest magnitude FRIQ accepts for a consequent, ``q_init`` or a reward: far below float64's 1.8e308, so that
 #: discounted sums of rewards and FIVE's arithmetic on them cannot overflow.
 MAX_MAGNITUDE = 1e100
@@ -46,6 +47,15 @@ def check_observation_space(observation_space: spaces.Space) -> spaces.Box:
             f"FRIQ needs a flat (1-D) Box observation space, got shape {observation_space.shape}; "
             "image-shaped or multi-dimensional observations need a wrapper such as gymnasium.wrappers.FlattenObservation."
         )
+    if observation_space.shape[0] == 0:
+        raise ValueError(f"FRIQ needs at least one observation dimension, got the empty space {observation_space}")
+    low, high = observation_space.low.astype(np.float64), observation_space.high.astype(np.float64)
+    if np.any(np.isnan(low) | np.isnan(high)) or np.any(low > high):
+        dims = np.nonzero(np.isnan(low) | np.isnan(high) | (low > high))[0].tolist()
+        raise ValueError(
+            f"the observation space's bounds need low <= high; dimension(s) {dims} have low {low[dims].tolist()}, "
+            f"high {high[dims].tolist()}"
+        )
     return observation_space
 
 
@@ -68,6 +78,12 @@ def check_action_space(action_space: spaces.Space) -> spaces.Discrete | spaces.B
             )
         if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
             raise ValueError(f"FRIQ needs finite bounds on a Box action space, got {action_space}")
+        if not float(action_space.low[0]) < float(action_space.high[0]):
+            raise ValueError(
+                f"FRIQ needs low < high on a Box action space (the action cores lie between them), got low = "
+                f"{float(action_space.low[0])!r} and high = {float(action_space.high[0])!r}: with one possible action "
+                "there is nothing to learn"
+            )
         return action_space
     raise ValueError(f"FRIQ supports Discrete and 1-D Box action spaces, got {action_space}")
 
@@ -80,6 +96,10 @@ def check_cores(cores: Any, name: str) -> tuple[float, ...]:
     :param name: how to name the dimension in errors
     :return: the cores as a tuple of floats
     """
+    if isinstance(cores, str | bytes | dict) or np.ndim(cores) == 0:
+        raise ValueError(f"cores of {name} must be a sequence of numbers, got {cores!r}")
+    if any(isinstance(v, bool | np.bool_) for v in np.asarray(cores, dtype=object).reshape(-1)):
+        raise ValueError(f"cores of {name} must be numbers, not bools, got {cores!r}")
     try:
         values = np.asarray(cores, dtype=np.float64)
     except (TypeError, ValueError) as error:
@@ -106,6 +126,21 @@ def bounded_dimensions(space: spaces.Box) -> np.ndarray:
     return np.isfinite(low) & np.isfinite(high) & (np.abs(low) < UNBOUNDED) & (np.abs(high) < UNBOUNDED)
 
 
+def check_no_zero_width_bounds(space: spaces.Box) -> None:
+    """
+    Refuse bounded dimensions with ``low == high`` before counted cores are spread over the bounds.
+
+    :param space: the observation space
+    """
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    flat = np.nonzero(bounded_dimensions(space) & (low == high))[0].tolist()
+    if flat:
+        raise ValueError(
+            f"observation dimension(s) {flat} have zero-width bounds (low == high = {low[flat].tolist()}): cores cannot be "
+            "spread over them; pass state_cores explicitly, or drop the constant dimension(s) with a wrapper"
+        )
+
+
 def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
     """
     Cores per dimension when ``state_cores`` gives counts (``None``, an int, or one int per dimension);
@@ -114,9 +149,15 @@ def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
     :param state_cores: the ``state_cores`` argument of :class:`FiveRuleBase`
     :param n_dims: number of observation dimensions
     """
+    if isinstance(state_cores, bool | np.bool_) or (
+        isinstance(state_cores, Sequence) and any(isinstance(c, bool | np.bool_) for c in state_cores)
+    ):
+        raise ValueError(
+            f"state_cores takes counts of cores (int >= 2) or sequences of cores, not bools, got state_cores={state_cores!r}"
+        )
     if state_cores is None:
         counts = [DEFAULT_CORES_PER_DIMENSION] * n_dims
-    elif isinstance(state_cores, int | np.integer) and not isinstance(state_cores, bool):
+    elif isinstance(state_cores, int | np.integer):
         counts = [int(state_cores)] * n_dims
     elif isinstance(state_cores, Sequence) and all(isinstance(c, int | np.integer) for c in state_cores):
         if len(state_cores) != n_dims:
@@ -211,9 +252,11 @@ def make_state_cores(
         unbounded = np.nonzero(~bounded_dimensions(space))[0].tolist()
         if unbounded:
             raise ValueError(
-                f"observation dimensions {unbounded} have no finite bounds to spread cores over: pass state_cores "
-                "explicitly (one sequence per dimension), or let FRIQ derive them from data"
+                f"observation dimensions {unbounded} have no finite bounds to spread cores over (bounds at or beyond "
+                f"+-{UNBOUNDED:g} count as unbounded): pass state_cores explicitly (one sequence per dimension), or let "
+                "FRIQ derive them from data"
             )
+        check_no_zero_width_bounds(space)
         return tuple(
             check_cores(np.linspace(low[n], high[n], counts[n]), f"observation dimension {n}") for n in range(n_state_dims)
         )

@@ -255,3 +255,81 @@ def test_numpy_scalars_are_accepted_as_python_numbers(kwargs, tmp_path):
 def test_more_hyperparameters_out_of_range(kwargs, match):
     with pytest.raises(ValueError, match=match):
         FRIQ("FiveRuleBase", GridWorld(3), **kwargs)
+
+
+@pytest.mark.parametrize(
+    "observation_space, action_space, kwargs, match",
+    [
+        (BOX2, spaces.Box(1.0, 1.0, shape=(1,)), dict(state_cores=3), "low < high on a Box action space"),
+        (spaces.Box(-1.0, 1.0, shape=(0,)), spaces.Discrete(2), {}, "at least one observation dimension"),
+        (spaces.Box(np.array([0.0, 1.0]), np.array([1.0, 1.0]), dtype=np.float64), spaces.Discrete(2), {}, "zero-width"),
+        (spaces.Box(-1e29, 1e29, shape=(2,)), spaces.Discrete(2), {}, r"bounds at or beyond \+-1e\+10 count as unbounded"),
+        (BOX2, spaces.Discrete(2), dict(state_cores=True), "not bools"),
+        (BOX2, spaces.Discrete(2), dict(state_cores=[True, 3]), "not bools"),
+        (BOX2, spaces.Discrete(2), dict(state_cores=[[0.0, 1.0], True]), "not bools"),
+        (BOX2, spaces.Discrete(2), dict(state_cores=[[0.0, 1.0], 7.5]), "must be a sequence of numbers"),
+        (BOX2, spaces.Discrete(2), dict(state_cores=3, q_init=1e308), r"q_init must be a finite number within \+-1e\+100"),
+    ],
+)
+def test_degenerate_spaces_and_settings_are_named(observation_space, action_space, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FiveRuleBase(observation_space, action_space, **kwargs)
+
+
+def test_huge_finite_bounds_get_cores_from_data():
+    # Bounds of +-1e29 stand for "unbounded": spread evenly, every observation would fall into the middle cell.
+    env = SpaceEnv(spaces.Box(-1e29, 1e29, shape=(2,)), spaces.Discrete(2))
+    env.observation_space.seed(0)
+    env.step = lambda action: (np.random.default_rng().uniform(-1, 1, 2).astype(np.float32), 0.0, False, False, {})
+    model = FRIQ("FiveRuleBase", env, core_samples=200, seed=0)
+    cores = np.asarray(model.policy.state_cores)
+    assert np.abs(cores).max() <= 1.0 + 1e-6 and cores.shape == (2, 5)
+
+
+def test_zero_width_bounds_are_named_when_cores_come_from_data():
+    space = spaces.Box(np.array([-np.inf, 2.0]), np.array([np.inf, 2.0]), dtype=np.float64)
+    with pytest.raises(ValueError, match=r"dimension\(s\) \[1\] have zero-width bounds"):
+        FRIQ("FiveRuleBase", SpaceEnv(space, spaces.Discrete(2)))
+
+
+def test_stochastic_predict_refuses_a_wrong_observation_size():
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    model.exploration_rate = 0.5
+    for shape in [(8,), (3,), (2, 8)]:
+        with pytest.raises(ValueError, match="Unexpected observation shape"):
+            model.predict(np.zeros(shape, dtype=np.float32))
+    assert model.predict(np.zeros((3, 4), dtype=np.float32))[0].shape == (3,)
+    assert np.ndim(model.predict(np.zeros(4, dtype=np.float32))[0]) == 0
+
+
+def test_remove_rules_refuses_fractional_indices():
+    policy = FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3)
+    q = policy.rule_q.clone()
+    for bad in ([1.7], [np.nan], ["1"]):
+        with pytest.raises(ValueError, match="integer rule indices"):
+            policy.remove_rules(bad)
+    assert policy.n_rules == 18 and th.equal(policy.rule_q, q)
+    policy.remove_rules([1.0])  # an integral float is an index
+    assert policy.n_rules == 17
+
+
+@pytest.mark.parametrize(
+    "action, match",
+    [(-1, "one of the Discrete actions 0..1"), (0.7, "one of the Discrete actions"), (2, "Discrete actions"), ("0", "number")],
+)
+def test_explain_refuses_actions_that_are_not_actions(action, match):
+    policy = FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3)
+    with pytest.raises(ValueError, match=match):
+        policy.explain([0.0, 0.0], action=action)
+
+
+def test_explain_takes_exactly_one_observation_of_the_right_size():
+    policy = FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3)
+    for obs in ([0.0, 0.0, 0.0, 0.0], [[0.0, 0.0], [0.0, 0.0]], [0.0], [0.0, np.nan]):
+        with pytest.raises(ValueError):
+            policy.explain(obs, action=1)
+    box = FiveRuleBase(BOX2, spaces.Box(-1.0, 1.0, shape=(1,)), state_cores=3, action_cores=[-1.0, 0.0, 1.0])
+    for action in (1.5, np.inf):
+        with pytest.raises(ValueError, match="within the action bounds"):
+            box.explain([0.0, 0.0], action=action)
+    assert [row["rule"] for row in box.explain([0.0, 0.0], action=0.0)] == [14]
