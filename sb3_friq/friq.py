@@ -6,7 +6,7 @@ import io
 import math
 import pathlib
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,12 +16,18 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule, is_vectorized_observation
+from stable_baselines3.common.utils import (
+    LinearSchedule,
+    check_for_correct_spaces,
+    get_system_info,
+    is_vectorized_observation,
+)
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.construction import RulePlaces
 from sb3_friq.hyperparameters import check_hyperparameters
-from sb3_friq.persistence import atomic_save, check_model_file
+from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
+from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
 from sb3_friq.policies import (
     MAX_MAGNITUDE,
     FiveRuleBase,
@@ -197,7 +203,8 @@ class FRIQ(OffPolicyAlgorithm):
     # ------------------------------------------------------------------ set-up
     def _setup_model(self) -> None:
         if self.env is not None and self._needs_data_cores():
-            self.policy_kwargs["state_cores"] = self._cores_from_data()
+            # A new dict: the caller's policy_kwargs (often shared between models) must not change.
+            self.policy_kwargs = {**self.policy_kwargs, "state_cores": self._cores_from_data()}
         super()._setup_model()
         construction_defaults = (self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold)
         if not self.policy.construct and (
@@ -769,8 +776,10 @@ class FRIQ(OffPolicyAlgorithm):
         include: Iterable[str] | None = None,
     ) -> None:
         """
-        Save the model (SB3 zip archive). The archive is written to a temporary file and renamed into place,
-        so a failed save never leaves a half-written file nor damages an earlier one at ``path``.
+        Save the model (SB3 zip archive), atomically: the archive is written to a temporary file and renamed into
+        place, so a failed save never leaves a half-written file nor damages an earlier one at ``path``, and leaves no
+        temporary file behind. As ``open(path, "wb")`` would, a write-protected file is refused, a symlink keeps
+        pointing at the (new) file, and a new file's permissions follow the umask.
 
         :param path: where to save (``.zip`` is added when there is no suffix)
         :param exclude: attributes not to save, in addition to the default ones
@@ -789,34 +798,114 @@ class FRIQ(OffPolicyAlgorithm):
         custom_objects: dict[str, Any] | None = None,
         print_system_info: bool = False,
         force_reset: bool = True,
+        trusted: bool = False,
         **kwargs: Any,
     ) -> SelfFRIQ:
         """
-        Load a FRIQ model, after checking that the file exists, is a complete SB3 archive and was saved by FRIQ.
-        Raises ``FileNotFoundError`` or ``ValueError`` naming the problem; SB3's own check of the env's spaces
-        follows.
+        Load a FRIQ model, **without running code from the file** unless ``trusted=True``.
+
+        The file is checked first (it exists, is a complete SB3 archive and was saved by FRIQ); its pickled entries
+        are read by :class:`~sb3_friq.persistence.SafeUnpickler`, which builds only the plain types FRIQ saves
+        (arrays, spaces, SB3's schedules, ...), and its tensors through torch's ``weights_only`` loader. A file that
+        would need anything else (a lambda learning rate, a custom class) is refused with an error that names the
+        entry: replace the entry with ``custom_objects``, or pass ``trusted=True`` (SB3's cloudpickle loading, which
+        can run code) for files you trust. Every entry is then checked (hyperparameters, counters, spaces, the rules
+        as :meth:`FiveRuleBase.load_state_dict` checks them, the construction places), so a damaged or crafted file
+        gives a ``ValueError`` instead of a broken model.
 
         Resuming is exact: NumPy's global generator (exploration and replay sampling) is put back where it
         was at ``save()``; SB3's load would re-seed it from the saved seed anyway. With the same env and
         ``force_reset=False``, training N steps, saving, loading and training M more
         (``reset_num_timesteps=False``) gives the same rule base as N + M steps in one go.
 
-        :param path: the model file
+        :param path: the model file (or an open binary file)
         :param env: environment to attach (its spaces must match the saved ones)
         :param device: torch device (default CPU, like the constructor)
-        :param custom_objects: objects replacing saved ones on load, as in SB3
+        :param custom_objects: objects replacing saved ones on load, as in SB3 (not read from the file)
         :param print_system_info: print the saving and the current system's versions
         :param force_reset: reset the env before training
+        :param trusted: unpickle the file's entries with cloudpickle as SB3 does: it can run code, so only for files you
+            trust; needed for models saved with custom objects
         :param kwargs: attributes to change on the loaded model
         """
-        if not isinstance(path, io.BufferedIOBase):
-            path = check_model_file(path)
-        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if print_system_info:
+            print("== CURRENT SYSTEM INFO ==")
+            get_system_info()
+        source = check_model_file(io.BytesIO(path.read()) if isinstance(path, io.IOBase) else path)
+        name = "the model file" if isinstance(source, io.BytesIO) else repr(str(source))
+        # lr_schedule is rebuilt from learning_rate by _setup_model: never read (a lambda there needs no trust).
+        data, params, pytorch_variables = read_model_file(
+            source, device, custom_objects, trusted, print_system_info, skip={"lr_schedule"}
+        )
+        overridden = set(custom_objects or {}) | set(kwargs)
+        data = check_model_data(cls, data, overridden, name)
+        if isinstance(data.get("policy_kwargs"), dict):
+            data["policy_kwargs"] = {key: value for key, value in data["policy_kwargs"].items() if key != "device"}
+        if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != data.get("policy_kwargs"):
+            raise ValueError(
+                "The specified policy kwargs do not equal the stored policy kwargs. Stored kwargs: "
+                f"{data.get('policy_kwargs')}, specified kwargs: {kwargs['policy_kwargs']}"
+            )
+        if env is not None:
+            env = cls._wrap_env(env, data.get("verbose", 0))
+            check_for_correct_spaces(env, data["observation_space"], data["action_space"])
+            if force_reset:
+                data["_last_obs"] = None  # the env is reset before training (SB3 issue 597)
+            data["n_envs"] = env.num_envs
+        if pytorch_variables:
+            raise ValueError(f"{name} holds PyTorch variables {sorted(pytorch_variables)}, which a FRIQ model has none of")
+        model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)  # type: ignore[call-arg]
+        model.__dict__.update(data)
+        model.__dict__.update(kwargs)
+        try:
+            if model._needs_data_cores():  # never roll out the user's env while loading
+                raise ValueError("the saved state_cores are counts that need data")
+            model._setup_model()
+        except ValueError as error:
+            raise ValueError(f"{name}: the saved settings do not build a rule base: {error}") from error
+        try:
+            model.set_parameters(params, exact_match=True, device=device)
+        except ValueError as error:
+            raise ValueError(f"{name}: {error}") from error
+        check_loaded_model(model, data, overridden, name)
         # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
         rng_state = getattr(model, "_saved_rng_state", None)
         if rng_state is not None:
             np.random.set_state(rng_state)
         return model
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """
+        Replace the rule base by one from ``get_parameters()`` or a model file, all or nothing: everything is checked
+        first (names, shapes, finiteness, distinct points, the fit to the cores; for a file also that it was saved with
+        the same spaces, cores, scaling and labels), so a refused call changes no rule. Reading a file runs no code.
+
+        :param load_path_or_dict: ``{"policy": {"rule_points": [R, m], "rule_q": [R]}}``, or a model file
+        :param exact_match: both entries and nothing else; otherwise a missing entry keeps the current one (same size)
+        :param device: where a file's tensors are read to
+        """
+        if isinstance(load_path_or_dict, Mapping):
+            params = load_path_or_dict
+        else:
+            source = check_model_file(
+                io.BytesIO(load_path_or_dict.read()) if isinstance(load_path_or_dict, io.IOBase) else load_path_or_dict
+            )
+            keys = {"observation_space", "action_space", "policy_kwargs"}
+            data, params, _ = read_model_file(source, device=device, keys=keys)
+            check_same_rule_base(self.policy_kwargs, data, params, self.observation_space, self.action_space)
+        unknown = sorted(str(name) for name in params if name != "policy")
+        if unknown:
+            raise ValueError(f"a FRIQ model's parameters are {{'policy': ...}}; unknown names {unknown}: nothing was changed")
+        if "policy" not in params:
+            if exact_match:
+                raise ValueError("the parameters have no 'policy' entry (the rule base): nothing changed")
+            return
+        self.policy.load_state_dict(params["policy"], strict=exact_match)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "exploration_schedule", "_last_plan"]

@@ -6,9 +6,13 @@ is rebuilt whenever the rules change. Settings are parsed in :mod:`sb3_friq.rule
 
 from __future__ import annotations
 
+import json
 import math
+import pathlib
+import pickle
 import warnings
-from collections.abc import Sequence
+from collections import namedtuple
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,11 +20,13 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.common.utils import get_device
 
 from sb3_friq import engine as five_engine
 from sb3_friq import five
 from sb3_friq.engine import FiveEngine, Plan, TakagiSugenoEngine
 from sb3_friq.five import Scaling
+from sb3_friq.persistence import UnsafeModelError, atomic_save, decode_space, encode_space, plain
 from sb3_friq.rule_base_settings import (  # noqa: F401  (re-exported: the public names of version 0.1)
     DEFAULT_BOX_ACTION_CORES,
     DEFAULT_CORES_PER_DIMENSION,
@@ -33,6 +39,7 @@ from sb3_friq.rule_base_settings import (  # noqa: F401  (re-exported: the publi
     check_labels,
     check_observation_space,
     check_rules,
+    check_rules_fit,
     core_counts,
     make_action_cores,
     make_scalings,
@@ -45,6 +52,42 @@ PLAN_CACHE_BYTES = five_engine.PLAN_CACHE_BYTES
 
 #: Compatibility name of version 0.1: plans are typed now (:mod:`sb3_friq.engine`).
 WeightPlan = Plan
+
+#: Marks a policy file written by :meth:`FiveRuleBase.save` (pickle-free).
+POLICY_FILE_FORMAT = "sb3_friq policy"
+POLICY_FILE_VERSION = 1
+
+#: What :meth:`FiveRuleBase.load_state_dict` returns, as torch's ``load_state_dict`` does.
+IncompatibleKeys = namedtuple("IncompatibleKeys", ["missing_keys", "unexpected_keys"])
+
+
+#: Where a rule base's state dict keeps its settings, in torch's state-dict metadata.
+SETTINGS_KEY = "sb3_friq settings"
+
+
+def settings_differences(saved: Any, current: Mapping[str, Any]) -> list[str]:
+    """
+    The names of the :meth:`FiveRuleBase.settings` in which two rule bases differ (numbers compared to a relative
+    ``1e-9``: cores recomputed from bounds may differ in the last bits between NumPy versions).
+
+    :param saved: settings read from a file (anything: a damaged file differs everywhere)
+    :param current: a rule base's settings
+    """
+    if not isinstance(saved, Mapping):
+        return sorted(current)
+
+    def same(a: Any, b: Any) -> bool:
+        if isinstance(a, bool) or isinstance(b, bool) or a is None or b is None or isinstance(a, str) or isinstance(b, str):
+            return a == b
+        if isinstance(a, int | float) and isinstance(b, int | float):
+            return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+        if isinstance(a, list) and isinstance(b, list):
+            return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+        if isinstance(a, dict) and isinstance(b, dict):
+            return a.keys() == b.keys() and all(same(a[key], b[key]) for key in a)
+        return False
+
+    return sorted(str(key) for key in set(saved) | set(current) if not same(saved.get(key), current.get(key)))
 
 
 def _is_number(value: Any) -> bool:
@@ -161,6 +204,8 @@ class FiveRuleBase(BasePolicy):
         self.scaling = scaling
         self.scalings: tuple[Scaling, ...] = make_scalings(scaling, self.cores)
         self.labels = check_labels(labels, self.cores)
+        if rule_points is not None:
+            rule_points = th.as_tensor(check_rules_fit(rule_points.numpy(), self.cores))
 
         if rule_points is None:
             if self.construct:
@@ -266,14 +311,102 @@ class FiveRuleBase(BasePolicy):
         self._refresh()
         return result
 
-    def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str, *args: Any, **kwargs: Any) -> None:
-        # A rule base that grew or shrank: take the saved size instead of failing on a size mismatch.
-        for name in ("rule_points", "rule_q"):
-            saved = state_dict.get(prefix + name)
-            if saved is not None and saved.shape != getattr(self, name).shape:
-                setattr(self, name, th.empty_like(saved, device=getattr(self, name).device))
-        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
-        self._refresh()
+    #: The entries of the state dict: the rules (``[R, m]`` antecedents, ``[R]`` consequents).
+    STATE_KEYS = ("rule_points", "rule_q")
+
+    def checked_state_dict(self, state_dict: Mapping[str, Any], strict: bool = True) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Validate a state dict (``rule_points`` ``[R, m]``, ``rule_q`` ``[R]``) against this rule base without changing
+        anything: shapes, dtypes, finiteness ("don't care" NaN only in state antecedents), consequents within
+        ``MAX_MAGNITUDE``, distinct points, and the fit to the cores (:func:`check_rules_fit`).
+
+        :param state_dict: what :meth:`state_dict` gives (a rule base that grew or shrank is fine)
+        :param strict: both entries and nothing else; otherwise a missing entry keeps the current one (same size)
+        :return: the rules as float64 CPU tensors
+        :raises ValueError: naming the problem
+        """
+        if not isinstance(state_dict, Mapping):
+            raise ValueError(f"a rule base's state dict is a mapping with {list(self.STATE_KEYS)}, got {type(state_dict)}")
+        unexpected = sorted(str(key) for key in state_dict if key not in self.STATE_KEYS)
+        missing = [key for key in self.STATE_KEYS if key not in state_dict]
+        if strict and (unexpected or missing):
+            raise ValueError(
+                f"a rule base's state dict holds exactly {list(self.STATE_KEYS)}; missing {missing}, unexpected {unexpected}"
+            )
+        values = {}
+        for key in self.STATE_KEYS:
+            value = state_dict.get(key, getattr(self, key))
+            if isinstance(value, th.Tensor):
+                value = value.detach().cpu()
+            array = np.asarray(value)
+            if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+                raise ValueError(f"{key} must hold numbers, got dtype {array.dtype}")
+            values[key] = array.astype(np.float64)
+        points, q = values["rule_points"], values["rule_q"]
+        if points.ndim != 2 or points.shape[1] != self.n_antecedents:
+            raise ValueError(
+                f"rule_points must have shape [R, {self.n_antecedents}] ({self.n_state_dims} state dimensions + the action), "
+                f"got {list(points.shape)}"
+            )
+        if q.shape != (len(points),):
+            raise ValueError(f"rule_q must have one consequent per rule point ({len(points)}), got shape {list(q.shape)}")
+        checked_points, checked_q = check_rules({"points": points, "q": q}, self.n_antecedents, self.q_init)
+        return th.as_tensor(check_rules_fit(checked_points.numpy(), self.cores)), checked_q
+
+    def state_dict(self, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        """The rules, and in the state dict's metadata the rule base's :meth:`settings` (checked when it is loaded)."""
+        result = super().state_dict(*args, **kwargs)
+        prefix = kwargs.get("prefix", args[1] if len(args) > 1 else "")
+        metadata = getattr(result, "_metadata", None)
+        if metadata is not None:
+            metadata.setdefault(prefix[:-1], {})[SETTINGS_KEY] = self.settings()
+        return result
+
+    def _check_saved_settings(self, saved: Any) -> None:
+        if saved is None:
+            return  # a state dict without metadata (sb3_friq 0.1, or built by hand): the other checks apply
+        differ = settings_differences(saved, self.settings())
+        if differ:
+            raise ValueError(
+                f"these rules belong to a rule base with other {', '.join(differ)} than this one: every number would mean "
+                "something else here (load the model they belong to, or move rules deliberately with set_rules)"
+            )
+
+    def load_state_dict(self, state_dict: Mapping[str, Any], strict: bool = True, assign: bool = False) -> Any:
+        """
+        Load rules saved by :meth:`state_dict`, of any size, all or nothing: everything is checked
+        (:meth:`checked_state_dict`) before any rule changes, so a refused state dict leaves the rule base as it was.
+
+        :param state_dict: ``rule_points`` and ``rule_q``
+        :param strict: both entries and nothing else
+        :param assign: unused (the rules are always copied onto the rule base's device)
+        :return: the missing and unexpected keys, as torch's ``load_state_dict`` returns them
+        """
+        metadata = getattr(state_dict, "_metadata", None)
+        self._check_saved_settings(metadata.get("", {}).get(SETTINGS_KEY) if isinstance(metadata, Mapping) else None)
+        points, q = self.checked_state_dict(state_dict, strict)
+        self.set_rules(points, q)
+        missing = [key for key in self.STATE_KEYS if key not in state_dict]
+        unexpected = [str(key) for key in state_dict if key not in self.STATE_KEYS]
+        return IncompatibleKeys(missing, unexpected)
+
+    def _load_from_state_dict(
+        self,
+        state_dict: dict[str, Any],
+        prefix: str,
+        local_metadata: dict[str, Any],
+        strict: bool,
+        missing_keys: list[str],
+        unexpected_keys: list[str],
+        error_msgs: list[str],
+    ) -> None:
+        # The rule base inside another module's state dict: checked as a whole before anything changes, any size.
+        own = {key[len(prefix) :]: value for key, value in state_dict.items() if key.startswith(prefix)}
+        missing_keys.extend(prefix + key for key in self.STATE_KEYS if key not in own)
+        unexpected_keys.extend(prefix + key for key in own if key not in self.STATE_KEYS and "." not in key)
+        self._check_saved_settings(local_metadata.get(SETTINGS_KEY) if isinstance(local_metadata, Mapping) else None)
+        points, q = self.checked_state_dict({key: own[key] for key in self.STATE_KEYS if key in own}, strict=False)
+        self.set_rules(points, q)
 
     # ------------------------------------------------------------------ changing the rules
     def set_rules(self, points: th.Tensor, q: th.Tensor) -> None:
@@ -286,6 +419,7 @@ class FiveRuleBase(BasePolicy):
         checked_points, checked_q = check_rules(
             {"points": th.as_tensor(points).cpu(), "q": th.as_tensor(q).cpu()}, self.n_antecedents, self.q_init
         )
+        checked_points = th.as_tensor(check_rules_fit(checked_points.numpy(), self.cores))
         device = self.rule_q.device
         self.rule_points = checked_points.to(device)
         self.rule_q = checked_q.to(device)
@@ -577,6 +711,86 @@ class FiveRuleBase(BasePolicy):
         matches = np.nonzero(self._action_core_array == number)[0]
         return int(matches[0]) if len(matches) else None
 
+    # ------------------------------------------------------------------ policy files
+    def settings(self) -> dict[str, Any]:
+        """
+        What two rule bases must share for rules to move between them (plain JSON values): the class, the cores, the
+        scaling, lambda, the labels, the hit tolerance, the neighbourhood and construction. FRIQ saves it with every
+        model, and ``set_parameters`` / ``load`` compare it with the rule base they fill.
+        """
+        return plain(
+            dict(
+                policy=type(self).__name__, state_cores=self.state_cores, action_cores=self.action_cores,
+                scaling=self.scaling, lam=self.lam, labels=self.labels, hit_tolerance=self.hit_tolerance,
+                neighbourhood=self.neighbourhood, construct=self.construct,
+            ),
+            "the rule base's settings",
+        )  # fmt: skip
+
+    def save(self, path: str | pathlib.Path) -> None:  # type: ignore[override]
+        """
+        Save the policy alone, pickle-free (:meth:`load` reads it without running code) and atomically (a failed save
+        leaves any earlier file at ``path`` as it was): a torch file of the rules' tensors and the constructor's
+        settings as JSON, the spaces included.
+
+        :param path: the file (no suffix is added)
+        """
+        description = {
+            name: encode_space(value) if name in ("observation_space", "action_space") else plain(value, name)
+            for name, value in self._get_constructor_parameters().items()
+        }
+        payload = {
+            "format": POLICY_FILE_FORMAT,
+            "version": POLICY_FILE_VERSION,
+            "policy": type(self).__name__,
+            "data": json.dumps(description),
+            "state_dict": {key: value.detach().cpu().clone() for key, value in self.state_dict().items()},
+        }
+        atomic_save(path, lambda file: th.save(payload, file), default_suffix=None)
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path, device: th.device | str = "auto", trusted: bool = False) -> FiveRuleBase:  # type: ignore[override]
+        """
+        Load a policy saved by :meth:`save`, without running code: only tensors, numbers and strings are unpickled
+        (torch's ``weights_only``). Files holding other pickled objects (SB3's ``BasePolicy.save`` format, as sb3_friq
+        0.1 wrote it) are refused unless ``trusted=True``.
+
+        :param path: the file
+        :param device: where the rules go
+        :param trusted: also read files with pickled objects (it can run code: only for files you trust)
+        :return: the policy, its rules checked as :meth:`load_state_dict` checks them
+        """
+        try:
+            saved = th.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError as error:
+            if not trusted:
+                raise UnsafeModelError(
+                    f"{str(path)!r} holds pickled Python objects (SB3's policy format, as sb3_friq 0.1 saved it): loading "
+                    "it could run code, so FRIQ does not by default. Pass trusted=True only if you trust the file, then "
+                    "save it again to get the pickle-free format"
+                ) from error
+            saved = th.load(path, map_location="cpu", weights_only=False)
+        except FileNotFoundError:
+            raise
+        except Exception as error:
+            raise ValueError(f"{str(path)!r} is not a policy file saved by {cls.__name__}.save: {error}") from error
+        if not isinstance(saved, dict) or "state_dict" not in saved or "data" not in saved:
+            raise ValueError(f"{str(path)!r} is not a policy file saved by {cls.__name__}.save")
+        if saved.get("format") == POLICY_FILE_FORMAT:
+            if saved.get("policy") != cls.__name__:
+                raise ValueError(f"{str(path)!r} holds a {saved.get('policy')!r} policy: load it with that class's load()")
+            try:
+                data = json.loads(saved["data"])
+                for name in ("observation_space", "action_space"):
+                    data[name] = decode_space(data[name])
+            except (TypeError, KeyError, ValueError) as error:
+                raise ValueError(f"{str(path)!r} has unreadable policy settings: {error}") from error
+        else:
+            data = dict(saved["data"])  # trusted SB3-format file
+        policy = cls(**data)
+        policy.load_state_dict(saved["state_dict"])
+        return policy.to(get_device(device))
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
@@ -592,7 +806,6 @@ class FiveRuleBase(BasePolicy):
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data
-
 
 
 class TakagiSugenoRuleBase(FiveRuleBase):

@@ -336,12 +336,55 @@ def check_rules(rules: dict[str, Any], n_antecedents: int, q_init: float) -> tup
             "rules must have finite consequents, finite actions and finite state antecedents (NaN only for a "
             "'don't care' state antecedent)"
         )
+    if np.any(np.abs(q) > MAX_MAGNITUDE):
+        k = int(np.argmax(np.abs(q) > MAX_MAGNITUDE))
+        raise ValueError(f"rule consequents must lie within +-{MAX_MAGNITUDE:g}; rule {k + 1} has q = {q[k]!r}")
     unique, counts = np.unique(rule_keys(points), axis=0, return_counts=True)
     if np.any(counts > 1):
         duplicate = unique[counts > 1][0]
         duplicate = np.where(np.isinf(duplicate), np.nan, duplicate)
         raise ValueError(f"rules must not repeat a point; duplicated: {duplicate.tolist()}")
     return th.tensor(points), th.tensor(q)
+
+
+def check_rules_fit(points: np.ndarray, cores: Sequence[tuple[float, ...]]) -> np.ndarray:
+    """
+    Check that rules belong to a rule base with these cores: every state antecedent ("don't care" NaN aside) within its
+    dimension's outermost cores, every action antecedent one of the action cores (values within ``1e-9`` of the
+    span are put exactly on the bound or core). Rules from another rule base, a damaged file or a mistyped value fail
+    here instead of giving silently wrong conclusions.
+
+    :param points: ``[R, m]`` float64 antecedents
+    :param cores: the cores of every antecedent (states, then the action)
+    :return: the points, with action values snapped onto their cores
+    :raises ValueError: naming the first rule (1-based) and antecedent that does not fit
+    """
+    points = np.array(points, dtype=np.float64)
+    names = [f"observation dimension {n}" for n in range(len(cores) - 1)] + ["the action"]
+    for n, dim_cores in enumerate(cores[:-1]):
+        low, high = dim_cores[0], dim_cores[-1]
+        tolerance = 1e-9 * (high - low)
+        values = points[:, n]
+        outside = ~np.isnan(values) & ((values < low - tolerance) | (values > high + tolerance))
+        if outside.any():
+            k = int(np.argmax(outside))
+            raise ValueError(
+                f"rule {k + 1} has {names[n]} = {values[k]!r}, outside that dimension's cores [{low!r}, {high!r}]: rules "
+                "must lie within the outermost cores (these rules belong to another rule base, or state_cores must be wider)"
+            )
+        points[:, n] = np.where(np.isnan(values), values, np.clip(values, low, high))
+    action_cores = np.asarray(cores[-1], dtype=np.float64)
+    tolerance = 1e-9 * (action_cores[-1] - action_cores[0])
+    nearest = np.abs(points[:, -1, None] - action_cores[None, :]).argmin(axis=1)
+    off = np.abs(points[:, -1] - action_cores[nearest]) > tolerance
+    if off.any():
+        k = int(np.argmax(off))
+        raise ValueError(
+            f"rule {k + 1} has the action {points[k, -1]!r}, which is not one of the action cores {action_cores.tolist()}: "
+            "every rule's action antecedent must be an action core"
+        )
+    points[:, -1] = action_cores[nearest]
+    return points
 
 
 def check_labels(

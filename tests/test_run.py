@@ -117,3 +117,11 @@ def test_warm_up_backlog_is_learnt_in_order_and_train_without_news_is_a_no_op():
     q = model.policy.rule_q.clone()
     model.train(gradient_steps=1, batch_size=32)
     assert model._n_updates == 1600 and th.equal(model.policy.rule_q, q)
+
+
+def test_the_callers_policy_kwargs_are_not_changed():
+    # Cores placed on data used to be written into the caller's dict, so the next model got the first one's cores.
+    shared = dict(state_cores=3)
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=shared, seed=0)
+    assert shared == dict(state_cores=3)
+    assert isinstance(model.policy_kwargs["state_cores"], list)
