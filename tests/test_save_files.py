@@ -4,10 +4,7 @@ import errno
 import os
 import signal
 import stat
-import subprocess
-import sys
 import tempfile
-import textwrap
 import time
 from pathlib import Path
 
@@ -18,8 +15,6 @@ from sb3_friq import FRIQ, FiveRuleBase
 from sb3_friq.persistence import atomic_save
 from sb3_friq.rule_io import export_rules
 from tests.envs import GridWorld
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -179,34 +174,28 @@ def test_policy_save_is_atomic_on_a_full_disk(model, tmp_path, monkeypatch):
     assert th.equal(FiveRuleBase.load(path).rule_q, model.policy.rule_q)
 
 
-KILLED_WHILE_SAVING = textwrap.dedent(
-    """
-    import sys, time
-    from sb3_friq.persistence import atomic_save
-    def write(file):
-        file.write(b"x" * 100_000)
-        file.flush()
-        print("writing", flush=True)
-        time.sleep(60)
-    atomic_save(sys.argv[1], write)
-    """
-)
-
-
 @pytest.mark.skipif(not hasattr(os, "O_TMPFILE"), reason="unnamed temporary files are Linux's O_TMPFILE")
 def test_a_process_killed_while_saving_leaves_no_temporary_file(tmp_path):
     path = tmp_path / "model.zip"
     path.write_bytes(b"earlier")
-    for _ in range(3):
-        process = subprocess.Popen(
-            [sys.executable, "-c", KILLED_WHILE_SAVING, str(path)],
-            cwd=ROOT,
-            env={**os.environ, "PYTHONPATH": str(ROOT)},
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        assert process.stdout.readline().strip() == "writing"
-        os.kill(process.pid, signal.SIGKILL)
-        process.wait(timeout=30)
-        time.sleep(0.05)
+    for _ in range(5):
+        read, write = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child saves, says so half-way, and waits to be killed
+
+            def slow_write(file, signal_pipe=write):
+                file.write(b"x" * 100_000)
+                file.flush()
+                os.write(signal_pipe, b"writing")
+                time.sleep(60)
+
+            try:
+                atomic_save(path, slow_write)
+            finally:
+                os._exit(1)
+        os.close(write)
+        assert os.read(read, 7) == b"writing"
+        os.close(read)
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
         assert path.read_bytes() == b"earlier" and listing(tmp_path) == ["model.zip"]
