@@ -76,43 +76,127 @@ def export_rules(policy: FiveRuleBase, path: str | pathlib.Path, file_format: st
     atomic_save(path, write)
 
 
+def _number(cell: Any, where: str) -> float:
+    """One antecedent or consequent of a rule file: a number (``None``/empty: NaN, a "don't care")."""
+    if cell is None or cell == "":
+        return math.nan
+    if isinstance(cell, bool) or not isinstance(cell, str | int | float):
+        raise ValueError(f"{where} must be a number, got {cell!r}")
+    try:
+        return float(cell)
+    except ValueError as error:
+        raise ValueError(f"{where} must be a number, got {cell!r}") from error
+
+
+def _check_columns(columns: list[str], where: str) -> None:
+    expected = [f"s{n}" for n in range(len(columns) - 1)] + ["action"]
+    if not columns or columns != expected:
+        raise ValueError(
+            f"{where}: the antecedent columns must be s0, s1, ..., action (as export_rules writes them), got {columns}"
+        )
+
+
+def _read_json(path: pathlib.Path) -> tuple[list[str], list[list[float]], list[float], list[list[str]] | None]:
+    try:
+        document = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path} is not a JSON rule file: {error}") from error
+    if not isinstance(document, dict) or document.get("format") != "sb3_friq rule base":
+        raise ValueError(f"{path} is not a rule file written by sb3_friq.rule_io (no 'format': 'sb3_friq rule base')")
+    if document.get("version") != FORMAT_VERSION:
+        raise ValueError(f"{path} has rule-file version {document.get('version')!r}; this sb3_friq reads {FORMAT_VERSION}")
+    unknown = sorted(set(document) - {"format", "version", "antecedents", "rules"})
+    if unknown:
+        raise ValueError(f"{path} has unknown entries {unknown}")
+    columns, rules = document.get("antecedents"), document.get("rules")
+    if not isinstance(columns, list) or not isinstance(rules, list):
+        raise ValueError(f"{path} needs 'antecedents' (column names) and 'rules' (a list)")
+    _check_columns(columns, str(path))
+    points, q, labels = [], [], []
+    for k, rule in enumerate(rules, start=1):
+        where = f"{path}, rule {k}"
+        if not isinstance(rule, dict) or not {"antecedents", "q"} <= set(rule) <= {"antecedents", "q", "labels"}:
+            raise ValueError(f"{where} must have 'antecedents', 'q' and optionally 'labels', got {rule!r}")
+        values = rule["antecedents"]
+        if not isinstance(values, list) or len(values) != len(columns):
+            raise ValueError(f"{where} needs {len(columns)} antecedents ({', '.join(columns)}), got {values!r}")
+        points.append([_number(v, f"{where}, {c}") for v, c in zip(values, columns)])
+        q.append(_number(rule["q"], f"{where}, q"))
+        labels.append(rule.get("labels"))
+    labelled = [entry is not None for entry in labels]
+    if any(labelled) and not all(labelled):
+        raise ValueError(f"{path}: either every rule has labels or none has")
+    return columns, points, q, labels if all(labelled) and labels else None
+
+
+def _read_csv(path: pathlib.Path) -> tuple[list[str], list[list[float]], list[float], list[list[str]] | None]:
+    try:
+        with path.open(newline="") as file:
+            rows = [row for row in csv.reader(file) if row]
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise ValueError(f"{path} is not a CSV rule file: {error}") from error
+    if not rows:
+        raise ValueError(f"{path} is empty: a rule file starts with the header s0, ..., action, q")
+    header = rows[0]
+    if "q" not in header:
+        raise ValueError(
+            f"{path} has no header: its first line must be s0, ..., action, q (then label_... columns), got {header}"
+        )
+    width = header.index("q")
+    columns = header[:width]
+    _check_columns(columns, str(path))
+    label_columns = header[width + 1 :]
+    if label_columns and label_columns != [f"label_{c}" for c in columns]:
+        raise ValueError(
+            f"{path}: after q the header has {label_columns}; a rule file has no other columns than the labels "
+            f"{[f'label_{c}' for c in columns]}"
+        )
+    points, q, labels = [], [], []
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(f"{path}, line {line}: {len(header)} cells expected (as in the header), got {len(row)}")
+        points.append([_number(cell, f"{path}, line {line}, {c}") for cell, c in zip(row[:width], columns)])
+        q.append(_number(row[width], f"{path}, line {line}, q"))
+        labels.append(row[width + 1 :])
+    return columns, points, q, labels if label_columns else None
+
+
 def read_rules(path: str | pathlib.Path, file_format: str | None = None) -> dict[str, Any]:
     """
-    Read a rule file written by :func:`export_rules`.
+    Read a rule file written by :func:`export_rules`, checking it strictly: the header (CSV) or the document's keys
+    (JSON), one number per antecedent and consequent (empty / ``null``: "don't care"), nothing else.
 
     :param path: ``.csv`` or ``.json`` file
     :param file_format: ``"csv"`` or ``"json"`` to override the suffix
-    :return: ``{"points": [R, m] float64 (NaN: don't care), "q": [R] float64, "antecedents": column names}``
+    :return: ``{"points": [R, m] float64 (NaN: don't care), "q": [R] float64, "antecedents": column names,
+        "labels": one list per rule, or None}``
+    :raises ValueError: naming the line (or rule) and the column of the first problem
     """
     path = pathlib.Path(path)
     chosen = _format(path, file_format)
     if not path.is_file():
         raise FileNotFoundError(f"no rule file at {path}")
-    try:
-        if chosen == "json":
-            document = json.loads(path.read_text())
-            columns = list(document["antecedents"])
-            points = [[math.nan if v is None else float(v) for v in rule["antecedents"]] for rule in document["rules"]]
-            q = [float(rule["q"]) for rule in document["rules"]]
-        else:
-            with path.open(newline="") as file:
-                reader = csv.reader(file)
-                header = next(reader)
-                columns = header[: header.index("q")]
-                width = len(columns)
-                records = [row for row in reader if row]
-            points = [[math.nan if cell == "" else float(cell) for cell in row[:width]] for row in records]
-            q = [float(row[width]) for row in records]
-    except (KeyError, ValueError, TypeError, StopIteration, IndexError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path} is not a rule file written by sb3_friq.rule_io ({error!r})") from error
-    if any(len(point) != len(columns) for point in points):
-        raise ValueError(f"{path} is not a rule file written by sb3_friq.rule_io: rules need {len(columns)} antecedents each")
-    return {"points": np.array(points, dtype=np.float64).reshape(len(q), -1), "q": np.array(q), "antecedents": columns}
+    columns, points, q, labels = _read_json(path) if chosen == "json" else _read_csv(path)
+    if not q:
+        raise ValueError(f"{path} holds no rules (a rule base needs at least one)")
+    q_array = np.array(q, dtype=np.float64)
+    if not np.isfinite(q_array).all():
+        k = int(np.argmax(~np.isfinite(q_array)))
+        raise ValueError(f"{path}: rule {k + 1} has the consequent {q[k]!r}; consequents must be finite")
+    return {
+        "points": np.array(points, dtype=np.float64).reshape(len(q), len(columns)),
+        "q": q_array,
+        "antecedents": columns,
+        "labels": labels,
+    }
 
 
 def import_rules(policy: FiveRuleBase, path: str | pathlib.Path, file_format: str | None = None) -> None:
     """
-    Replace the rules of ``policy`` by those in ``path`` (the cores, scaling and labels stay the policy's).
+    Replace the rules of ``policy`` by those in ``path``, all or nothing (the cores, scaling and labels stay the
+    policy's): the file must have the policy's antecedents, every rule must fit its cores (actions on action cores,
+    states within the outermost cores, see :meth:`FiveRuleBase.set_rules`), and labels in the file must be the
+    policy's names for those values.
 
     :param policy: the rule base to fill; its number of antecedents must match the file
     :param path: ``.csv`` or ``.json`` file
@@ -124,4 +208,16 @@ def import_rules(policy: FiveRuleBase, path: str | pathlib.Path, file_format: st
             f"{path} has rules over {len(rules['antecedents'])} antecedents {rules['antecedents']}, the policy has "
             f"{policy.n_antecedents} ({policy.n_state_dims} state dimensions + the action)"
         )
+    try:
+        policy.checked_state_dict({"rule_points": rules["points"], "rule_q": rules["q"]})
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from error
+    if rules["labels"] is not None and policy.labels is not None:
+        for k, (point, given) in enumerate(zip(rules["points"], rules["labels"]), start=1):
+            expected = policy._antecedent_labels(point)
+            if list(given) != list(expected or []):
+                raise ValueError(
+                    f"{path}: rule {k} is labelled {list(given)}, but this rule base calls those values {expected}: the "
+                    "file belongs to a rule base with other labels or cores"
+                )
     policy.set_rules(th.as_tensor(rules["points"]), th.as_tensor(rules["q"]))
