@@ -49,7 +49,8 @@ class FRIQSampler:
     Optuna sampler of FRIQ hyperparameters for rl_zoo3's ``-optimize`` (registered in
     ``rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER["friq"]``; :meth:`convert` in ``HYPERPARAMS_CONVERTER``).
 
-    Sampled: alpha (constant or linearly decaying to 0), gamma, the exploration schedule, the number of cores
+    Sampled: alpha (constant or linearly decaying to 0), gamma, the exploration schedule (fraction, initial and final
+    epsilon, the final one at most the initial one, so that epsilon never rises), the number of cores
     per state dimension (one count for every dimension, capped so that the grid has at most ``max_rules``
     rules), the Shepard power lambda (as a multiple of the antecedent count), the initial consequent (0 or
     optimistic ``1 / (1 - gamma)``), online updates or replay (with its batch size); for Discrete actions the
@@ -114,6 +115,7 @@ class FRIQSampler:
         trial.suggest_categorical("alpha_schedule", ["constant", "linear"])
         trial.suggest_float("one_minus_gamma", 0.002, 0.2, log=True)
         trial.suggest_float("exploration_fraction", 0.0, 0.5)
+        trial.suggest_float("exploration_initial_eps", 0.0, 1.0)
         trial.suggest_float("exploration_final_eps", 0.0, 0.2)
         trial.suggest_categorical("q_init", ["zero", "optimistic"])
         trial.suggest_int("cores", min(3, self.max_cores()), self.max_cores())
@@ -159,6 +161,12 @@ class FRIQSampler:
             replay=bool(params["replay"]),
             policy_kwargs=policy_kwargs,
         )
+        if "exploration_initial_eps" in params:
+            # The whole schedule comes from the trial (the yml's exploration_initial_eps: 0 with a sampled final epsilon
+            # would make epsilon rise), and it never rises: the final epsilon is at most the initial one.
+            initial = float(params["exploration_initial_eps"])
+            kwargs["exploration_initial_eps"] = initial
+            kwargs["exploration_final_eps"] = min(initial, kwargs["exploration_final_eps"])
         if params["alpha_schedule"] == "linear":
             kwargs["learning_rate"] = f"lin_{alpha!r}" if schedule_as_string else LinearSchedule(alpha, 0.0, 1.0)
         if params["replay"]:

@@ -109,7 +109,9 @@ def test_optimize_adds_trials_to_one_sqlite_study(tmp_path: Path) -> None:
     model = FRIQ.load(tmp_path / "friq" / "MountainCar-v0_3" / "MountainCar-v0.zip")
     params = study.trials[1].params
     assert model.gamma == pytest.approx(1 - params["one_minus_gamma"])
-    assert model.exploration_final_eps == pytest.approx(params["exploration_final_eps"])
+    assert model.exploration_initial_eps == pytest.approx(params["exploration_initial_eps"])
+    final_eps = min(params["exploration_final_eps"], params["exploration_initial_eps"])
+    assert model.exploration_final_eps == pytest.approx(final_eps)
     assert model.policy.n_rules == params["cores"] ** 2 * 3
     alpha = model.lr_schedule(0.5)
     assert alpha == pytest.approx(params["alpha"] * (0.5 if params["alpha_schedule"] == "linear" else 1.0))
@@ -213,6 +215,8 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         assert repr(sampler.convert(trial.params)) == repr(kwargs)
         model = FRIQ("FiveRuleBase", env, seed=0, **kwargs)
         assert 0 < model.gamma < 1
+        # The sampled schedule overrides the yml's (which has exploration_initial_eps: 0 for several envs): never rising.
+        assert "exploration_initial_eps" in kwargs and model.exploration_final_eps <= model.exploration_initial_eps
         assert model.policy.n_rules <= sampler.max_rules
         if env_id is not None:
             assert model.policy.lam == pytest.approx(trial.params["lam_factor"] * (env.observation_space.shape[0] + 1))
@@ -221,6 +225,20 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         seen_replay.add(model.replay)
         study.tell(trial, 0.0)
     assert seen_replay == {False, True}
+
+
+def test_sampled_epsilon_never_rises_over_the_yml_settings() -> None:
+    # MountainCar-v0's yml entry sets exploration_initial_eps: 0; rl_zoo3 puts the sampled values over the entry.
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "MountainCar-v0")["kwargs"]
+    assert entry["exploration_initial_eps"] == 0.0
+    sampler = FRIQSampler("MountainCar-v0")
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3))
+    for _ in range(20):
+        merged = {**entry, **sampler(study.ask())}
+        assert merged["exploration_final_eps"] <= merged["exploration_initial_eps"]
+    # A trial stored before the initial epsilon was sampled converts as it ran (the yml's initial epsilon).
+    old = {key: value for key, value in study.trials[0].params.items() if key != "exploration_initial_eps"}
+    assert "exploration_initial_eps" not in sampler.convert(old)
 
 
 def test_sampler_caps_the_grid() -> None:
