@@ -9,7 +9,7 @@ evaluation during training with a mean of at least 475. Wall time counts learn()
 no training) so that speeds can be read as ratios on a shared, noisy machine.
 
     python benchmarks/cartpole.py            # 5 seeds (about 15 minutes on 2 cores)
-    python benchmarks/cartpole.py --quick    # 2 seeds, 10,000 steps
+    python benchmarks/cartpole.py --quick    # 2 seeds, 10,000 steps: cartpole_quick.* (the full run's files stay)
 """
 
 from __future__ import annotations
@@ -114,6 +114,24 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} with 1 thread, Python {platform.python_version()}"
 
 
+def result_paths(out: Path, quick: bool) -> dict[str, Path]:
+    """
+    Where a run writes: ``cartpole.*`` for the full run (the committed results), ``cartpole_quick.*`` for ``--quick``,
+    as the other benchmarks' quick modes do.
+
+    :param out: the results folder
+    :param quick: the ``--quick`` mode
+    :return: the table, the JSON data, the figure and the evaluation logs' folder
+    """
+    name = "cartpole_quick" if quick else "cartpole"
+    return dict(
+        table=out / f"{name}.md",
+        data=out / f"{name}.json",
+        figure=out / f"{name}_curves.png",
+        evaluations=out / ("eval_quick" if quick else "eval"),
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=5)
@@ -126,6 +144,7 @@ def main() -> None:
         args.seeds, args.steps = 2, 10_000
     th.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
+    paths = result_paths(args.out, args.quick)
     eval_freq = max(1000, args.steps // 10)
 
     floor = loop_floor(min(args.steps, 20_000))
@@ -133,7 +152,7 @@ def main() -> None:
     results = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         for algo in ("FRIQ", "DQN"):
-            result = run(algo, seed, args.steps, eval_freq, args.out / "eval")
+            result = run(algo, seed, args.steps, eval_freq, paths["evaluations"])
             results.append(result)
             print(
                 f"{algo:4s} seed {seed}: final {result['final_mean']:6.1f} +- {result['final_std']:5.1f}, "
@@ -167,8 +186,8 @@ def main() -> None:
         lines.append(f"- {algo}: " + ", ".join(f"{r['final_mean']:.1f}" for r in results if r["algo"] == algo))
     table = "\n".join(lines)
     print("\n" + table)
-    (args.out / "cartpole.md").write_text(table + "\n")
-    (args.out / "cartpole.json").write_text(json.dumps(dict(floor=floor, results=results), indent=1))
+    paths["table"].write_text(table + "\n")
+    paths["data"].write_text(json.dumps(dict(floor=floor, results=results), indent=1))
 
     import matplotlib
 
@@ -187,8 +206,8 @@ def main() -> None:
     ax.set_title("CartPole-v1: FRIQ (preset) vs DQN (RL Zoo settings), min-max band over seeds")
     ax.legend(loc="lower right")
     fig.tight_layout()
-    fig.savefig(args.out / "cartpole_curves.png", dpi=110)
-    print(f"wrote {args.out / 'cartpole.md'} and {args.out / 'cartpole_curves.png'}")
+    fig.savefig(paths["figure"], dpi=110)
+    print(f"wrote {paths['table']}, {paths['data']} and {paths['figure']}")
 
 
 if __name__ == "__main__":
