@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import colorsys
+import importlib.util
+import warnings
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -28,26 +32,46 @@ ACTION_COLOURS = np.array(
 _Q_LOW, _Q_HIGH = np.array([0.27, 0.00, 0.33]), np.array([0.99, 0.91, 0.15])
 
 
+def action_colours(n_actions: int) -> np.ndarray:
+    """
+    One distinct colour per action core: :data:`ACTION_COLOURS` for up to 10 cores, else evenly spaced hues (so
+    that the legend never shows one colour for two actions).
+
+    :param n_actions: the number of action cores
+    :return: ``[n_actions, 3]`` RGB in [0, 1]
+    """
+    if n_actions <= len(ACTION_COLOURS):
+        return ACTION_COLOURS[:n_actions]
+    # Hues from red to purple, not round to red again, so that the first and the last core stay apart.
+    return np.array([colorsys.hsv_to_rgb(0.85 * u / (n_actions - 1), 0.75, 0.9) for u in range(n_actions)])
+
+
 class RuleBaseSliceCallback(BaseCallback):
     """
     Every ``log_freq`` environment steps, log an image of the rule base over two chosen state dimensions, the
-    others held fixed: on the left the greedy action core (``ACTION_COLOURS[u]`` for core ``u``), on the right
+    others held fixed: on the left the greedy action core (:func:`action_colours`), on the right
     ``max_u Q~(s, A_u)`` (dark blue = lowest value of the slice, yellow = highest). The first chosen dimension
-    runs left to right, the second bottom to top. Logged with SB3's :class:`~stable_baselines3.common.logger.Image`
-    under ``tag`` (TensorBoard only), followed by a logger dump as SB3's ``EvalCallback`` does.
-    The last picture is also kept in ``image``, ``greedy`` and ``max_q``.
+    runs left to right, the second bottom to top. With matplotlib installed (the ``plots`` extra) the picture is a
+    figure that explains itself: both axes named and scaled over their ranges, a legend of the action cores (their
+    labels when the rule base has them), a colour bar of max Q, the fixed values of the other dimensions and the
+    step in the title. Logged with SB3's :class:`~stable_baselines3.common.logger.Image` under ``tag``
+    (TensorBoard only), followed by a logger dump as SB3's ``EvalCallback`` does. The last picture is also kept in
+    ``image``; the bare panels (one pixel block per grid point) in ``panels``, their data in ``greedy`` and ``max_q``.
 
     :param dims: the two observation dimensions of the slice, e.g. ``(2, 3)`` for CartPole's pole angle and
         angular velocity
     :param fixed: values of all observation dimensions (those in ``dims`` are ignored); default: the middle
         core of each dimension
     :param ranges: ``((low, high), (low, high))`` of the two dimensions; default: their outermost cores
-    :param resolution: grid points per dimension (the image is ``resolution`` x ``2 * resolution + 1`` pixels
+    :param resolution: grid points per dimension (the panels are ``resolution`` x ``2 * resolution + 1`` pixels
         before magnification)
     :param log_freq: environment steps between pictures (counted over all envs); also one at the end of
         training
-    :param pixels: magnification, each grid point drawn as ``pixels`` x ``pixels`` pixels
+    :param pixels: magnification of the bare panels, each grid point drawn as ``pixels`` x ``pixels`` pixels
     :param tag: the TensorBoard tag
+    :param names: the two dimensions' names on the axes (default: ``"observation dimension <d>"``)
+    :param annotate: log the annotated figure (needs matplotlib; without it the bare panels are logged, with a
+        warning); ``False``: the bare panels
     :param verbose: 0 or 1
     """
 
@@ -60,6 +84,8 @@ class RuleBaseSliceCallback(BaseCallback):
         log_freq: int = 5_000,
         pixels: int = 4,
         tag: str = "rule_base/slice",
+        names: tuple[str, str] | None = None,
+        annotate: bool = True,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
@@ -73,6 +99,17 @@ class RuleBaseSliceCallback(BaseCallback):
             raise ValueError(f"pixels must be an integer >= 1, got {pixels!r}")
         if ranges is not None and any(not (low < high) for low, high in ranges):
             raise ValueError(f"each range must be (low, high) with low < high, got {ranges!r}")
+        if names is not None and (len(names) != 2 or not all(isinstance(name, str) for name in names)):
+            raise ValueError(f"names must be two strings (the slice dimensions' names), got {names!r}")
+        if annotate and importlib.util.find_spec("matplotlib") is None:
+            warnings.warn(
+                "RuleBaseSliceCallback: matplotlib is not installed, so the slice is logged without axes, legend or "
+                "colour scale (pip install matplotlib, or sb3_friq[plots])",
+                stacklevel=2,
+            )
+            annotate = False
+        self.names = names
+        self.annotate = annotate
         self.dims = (int(dims[0]), int(dims[1]))
         self.fixed = None if fixed is None else [float(v) for v in fixed]
         self.ranges = ranges
@@ -82,8 +119,10 @@ class RuleBaseSliceCallback(BaseCallback):
         self.tag = tag
         self._last_logged = 0
         self.image: np.ndarray | None = None
+        self.panels: np.ndarray | None = None
         self.greedy: np.ndarray | None = None
         self.max_q: np.ndarray | None = None
+        self._slice: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def _init_callback(self) -> None:
         n_dims = self.model.policy.n_state_dims
@@ -114,26 +153,123 @@ class RuleBaseSliceCallback(BaseCallback):
 
     def render(self) -> np.ndarray:
         """
-        Compute the slice of the current rule base and draw it.
+        Compute the slice of the current rule base and draw it (:attr:`image`: the annotated figure, or the bare
+        :attr:`panels` without matplotlib or with ``annotate=False``).
 
         :return: the image, ``[H, W, 3]`` float32 in [0, 1]
         """
-        obs, _, _ = self.slice_observations()
+        obs, xs, ys = self.slice_observations()
+        self._slice = (obs, xs, ys)
         with th.no_grad():
             q = self.model.policy.q_values(th.as_tensor(obs)).cpu().numpy()
         shape = (self.resolution, self.resolution)
         # Row 0 of an image is its top: flip so that the second dimension grows upwards.
         self.greedy = q.argmax(axis=1).reshape(shape)[::-1].copy()
         self.max_q = q.max(axis=1).reshape(shape)[::-1].copy()
-        actions = ACTION_COLOURS[self.greedy % len(ACTION_COLOURS)]
+        actions = action_colours(self.model.policy.n_actions)[self.greedy]
         low, high = float(self.max_q.min()), float(self.max_q.max())
         level = (self.max_q - low) / (high - low) if high > low else np.zeros(shape)
         values = _Q_LOW + level[..., None] * (_Q_HIGH - _Q_LOW)
         gap = np.ones((self.resolution, 1, 3))
-        image = np.concatenate([actions, gap, values], axis=1)
-        image = np.repeat(np.repeat(image, self.pixels, axis=0), self.pixels, axis=1)
-        self.image = image.astype(np.float32)
+        panels = np.concatenate([actions, gap, values], axis=1)
+        self.panels = np.repeat(np.repeat(panels, self.pixels, axis=0), self.pixels, axis=1).astype(np.float32)
+        self.image = self._figure_image() if self.annotate else self.panels
         return self.image
+
+    def action_names(self) -> list[str]:
+        """The legend's names of the action cores: their labels if the rule base has them, else their values."""
+        policy = self.model.policy
+        if policy.labels is not None:
+            return list(policy.labels[-1])
+        if hasattr(policy.action_space, "n"):
+            start = int(policy.action_space.start)
+            return [f"action {start + u}" for u in range(policy.n_actions)]
+        return [f"action {value:g}" for value in policy.action_cores]
+
+    def figure(self) -> Any:
+        """
+        The last slice (:meth:`render` first) as a matplotlib figure: the greedy action with a legend of the action
+        cores, max Q with a colour bar, both axes named and scaled, the fixed values and the step in the title.
+
+        :return: a ``matplotlib.figure.Figure`` (not attached to pyplot)
+        """
+        from matplotlib.colors import LinearSegmentedColormap, ListedColormap
+        from matplotlib.figure import Figure
+        from matplotlib.patches import Patch
+
+        if self._slice is None or self.greedy is None or self.max_q is None:
+            self.render()
+        assert self._slice is not None and self.greedy is not None and self.max_q is not None
+        obs, xs, ys = self._slice
+        extent = (float(xs[0]), float(xs[-1]), float(ys[0]), float(ys[-1]))
+        colours = action_colours(self.model.policy.n_actions)
+        columns = min(len(colours), 7)
+        rows = -(-len(colours) // columns)
+        height = 4.4 + 0.2 * rows
+        figure = Figure(figsize=(10.0, height), dpi=80)
+        left, right = figure.subplots(1, 2)
+        left.imshow(
+            self.greedy,
+            cmap=ListedColormap(colours),
+            vmin=-0.5,
+            vmax=len(colours) - 0.5,
+            extent=extent,
+            aspect="auto",
+            interpolation="nearest",
+        )
+        left.set_title("greedy action")
+        shown = sorted(set(np.unique(self.greedy).tolist()))
+        names = self.action_names()
+        figure.legend(
+            handles=[Patch(color=colours[u], label=names[u]) for u in range(len(colours))],
+            title=f"greedy action ({len(shown)} of the {len(colours)} action cores appear)",
+            loc="lower left",
+            bbox_to_anchor=(0.06, 0.0),
+            fontsize="small",
+            title_fontsize="small",
+            ncol=columns,
+            frameon=False,
+        )
+        ramp = LinearSegmentedColormap.from_list("friq_max_q", [_Q_LOW, _Q_HIGH])
+        low, high = float(self.max_q.min()), float(self.max_q.max())
+        if high <= low:  # a flat slice: its one value in the middle of the scale
+            low, high = low - 0.5, high + 0.5
+        picture = right.imshow(
+            self.max_q,
+            cmap=ramp,
+            vmin=low,
+            vmax=high,
+            extent=extent,
+            aspect="auto",
+            interpolation="nearest",
+        )
+        right.set_title("max_u Q~(s, A_u)")
+        figure.colorbar(picture, ax=right, label="max Q")
+        labels = [
+            f"observation dimension {d}" if self.names is None else f"{self.names[i]} (dimension {d})"
+            for i, d in enumerate(self.dims)
+        ]
+        for axes in (left, right):
+            axes.set_xlabel(labels[0])
+            axes.set_ylabel(labels[1])
+        others = [n for n in range(obs.shape[1]) if n not in self.dims]
+        fixed = ", ".join(f"dimension {n} = {obs[0, n]:.3g}" for n in others)
+        title = f"rule base slice at step {self.model.num_timesteps}" + (f"; fixed: {fixed}" if fixed else "")
+        figure.suptitle(title)
+        # In inches: the legend (its title and rows) and the x labels below the panels, both titles above.
+        figure.subplots_adjust(
+            left=0.07, right=0.93, bottom=(0.35 + 0.2 * rows + 0.6) / height, top=1 - 0.75 / height, wspace=0.3
+        )
+        return figure
+
+    def _figure_image(self) -> np.ndarray:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        figure = self.figure()
+        canvas = FigureCanvasAgg(figure)
+        canvas.draw()
+        rgba = np.asarray(canvas.buffer_rgba())
+        return (rgba[..., :3] / 255.0).astype(np.float32)
 
     def _log(self) -> None:
         image = self.render()
