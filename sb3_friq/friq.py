@@ -146,6 +146,7 @@ class FRIQ(OffPolicyAlgorithm):
                 exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
+                seed=seed,
             )
         )  # fmt: skip
         super().__init__(
@@ -164,7 +165,7 @@ class FRIQ(OffPolicyAlgorithm):
             tensorboard_log=tensorboard_log,
             verbose=verbose,
             device=device,
-            seed=seed,
+            seed=checked["seed"],
             sde_support=False,
             support_multi_env=True,
             # FRIQ checks its spaces itself, with a ValueError that says what is supported (SB3 would assert).

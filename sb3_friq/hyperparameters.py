@@ -69,6 +69,14 @@ def _gradient_steps(value: Any) -> int:
     return int(value)
 
 
+def _seed(value: Any) -> int | None:
+    if value is None:
+        return None
+    if not is_integral(value):
+        raise ValueError(f"seed must be None or an integer, got {value!r}")
+    return int(value)
+
+
 def _replay(value: Any) -> bool:
     if not isinstance(value, bool | np.bool_):
         raise ValueError(f"replay must be True or False, got {value!r}")
@@ -131,6 +139,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "update_threshold": _update_threshold,
     "update_style": _update_style,
     "stats_window_size": lambda v: _count("stats_window_size", v, 1),
+    "seed": _seed,
 }
 
 #: The hyperparameters :func:`check_hyperparameters` knows.

@@ -102,9 +102,6 @@ def check_model_data(
             _fail(name, f"{key} is {data[key]!r}")
     if "_td_abs_sum" in data and "_td_abs_sum" not in overridden and not (is_real(data["_td_abs_sum"])):
         _fail(name, f"_td_abs_sum is {data['_td_abs_sum']!r}")
-    for key in ("seed",):
-        if data.get(key) is not None and key not in overridden and not is_integral(data[key]):
-            _fail(name, f"{key} is {data[key]!r}, not an integer")
     for key in ("tensorboard_log",):
         if data.get(key) is not None and key not in overridden and not isinstance(data[key], str):
             _fail(name, f"{key} is {data[key]!r}, not a path")

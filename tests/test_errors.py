@@ -220,6 +220,7 @@ def test_doubtful_lambda_warns():
         dict(learning_starts=np.int32(5), buffer_size=np.int64(1000), train_freq=np.int64(2), gradient_steps=np.int64(2)),
         dict(exploration_fraction=np.float32(0.2), exploration_initial_eps=np.float16(1), exploration_final_eps=np.float64(0)),
         dict(buffer_size=1e5),  # YAML's 1e5 is a float
+        dict(seed=np.int64(3)),  # SB3 (and DQN) refuse a NumPy seed
         dict(policy_kwargs=dict(state_cores=np.int64(3), q_init=np.float32(20), lam=np.float32(3))),
     ],
 )
