@@ -6,7 +6,7 @@ import io
 import math
 import pathlib
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,12 +16,20 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.utils import (
+    LinearSchedule,
+    check_for_correct_spaces,
+    get_system_info,
+    is_vectorized_observation,
+)
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.construction import RulePlaces
-from sb3_friq.persistence import atomic_save, check_model_file
+from sb3_friq.hyperparameters import check_hyperparameters
+from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
+from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
 from sb3_friq.policies import (
+    MAX_MAGNITUDE,
     FiveRuleBase,
     TakagiSugenoRuleBase,
     bounded_dimensions,
@@ -29,6 +37,7 @@ from sb3_friq.policies import (
     check_observation_space,
     core_counts,
 )
+from sb3_friq.rule_base_settings import check_no_zero_width_bounds
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
@@ -36,10 +45,18 @@ SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 _ONLINE_CHUNK = 512
 
 
-def _check_fraction(name: str, value: float, low_open: bool = False) -> None:
-    if not isinstance(value, int | float) or not math.isfinite(value) or value < 0 or value > 1 or (low_open and value == 0):
-        interval = "(0, 1]" if low_open else "[0, 1]"
-        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+def _flat_list(values: Any) -> list[Any]:
+    """The values of an array as a flat list of Python scalars (quick for the small arrays of one step)."""
+    if type(values) is np.ndarray and values.ndim == 1:
+        return values.tolist()
+    return np.asarray(values).ravel().tolist()
+
+
+def _finite_sum(values: Any) -> bool:
+    """Whether the sum of an array's values is finite (false for any NaN or inf; rarely for a huge finite sum)."""
+    if type(values) is np.ndarray and values.ndim == 2:
+        return math.isfinite(sum(map(sum, values.tolist())))
+    return math.isfinite(sum(_flat_list(values)))
 
 
 class FRIQ(OffPolicyAlgorithm):
@@ -121,73 +138,50 @@ class FRIQ(OffPolicyAlgorithm):
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
-        if not callable(learning_rate):
-            _check_fraction("learning_rate (alpha)", learning_rate, low_open=True)
-        _check_fraction("gamma", gamma)
-        _check_fraction("exploration_fraction", exploration_fraction)
-        _check_fraction("exploration_initial_eps", exploration_initial_eps)
-        _check_fraction("exploration_final_eps", exploration_final_eps)
-        if not isinstance(batch_size, int) or batch_size < 1:
-            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        if not isinstance(learning_starts, int) or learning_starts < 0:
-            raise ValueError(f"learning_starts must be an integer >= 0, got {learning_starts!r}")
-        if update_style not in ("reference", "gradient"):
-            raise ValueError(f"update_style must be 'reference' or 'gradient', got {update_style!r}")
-        if not (isinstance(update_threshold, int | float) and 0 <= update_threshold < 1):
-            raise ValueError(f"update_threshold must be in [0, 1), got {update_threshold!r}")
-        for name, value in (("qdiff_pos_boundary", qdiff_pos_boundary), ("qdiff_neg_boundary", qdiff_neg_boundary)):
-            if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-                raise ValueError(f"{name} must be a number, got {value!r}")
-        if min_division is not None:
-            divisions = [min_division] if isinstance(min_division, int | float | np.integer | np.floating) else min_division
-            try:
-                valid = all(not isinstance(v, bool) and float(v) > 0 for v in divisions)
-            except (TypeError, ValueError):
-                valid = False
-            if not valid:
-                raise ValueError(
-                    f"min_division must be None, a number > 0 or one number > 0 per antecedent, got {min_division!r}"
-                )
-        boundaries_finite = math.isfinite(qdiff_pos_boundary) and math.isfinite(qdiff_neg_boundary)
-        if not boundaries_finite or qdiff_neg_boundary > qdiff_pos_boundary:
-            raise ValueError(
-                f"need finite qdiff_neg_boundary <= qdiff_pos_boundary, got {qdiff_neg_boundary!r} and {qdiff_pos_boundary!r}"
+        checked = check_hyperparameters(
+            dict(
+                learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,
+                batch_size=batch_size, gamma=gamma, train_freq=train_freq, gradient_steps=gradient_steps, replay=replay,
+                exploration_fraction=exploration_fraction, exploration_initial_eps=exploration_initial_eps,
+                exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
+                qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
+                update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
+                seed=seed,
             )
-        if not (0 <= core_quantiles[0] < core_quantiles[1] <= 1):
-            raise ValueError(f"core_quantiles must be (low, high) with 0 <= low < high <= 1, got {core_quantiles!r}")
+        )  # fmt: skip
         super().__init__(
             policy,
             env,
-            learning_rate,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
+            checked["learning_rate"],
+            buffer_size=checked["buffer_size"],
+            learning_starts=checked["learning_starts"],
+            batch_size=checked["batch_size"],
             tau=1.0,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
+            gamma=checked["gamma"],
+            train_freq=checked["train_freq"],
+            gradient_steps=checked["gradient_steps"],
             policy_kwargs=policy_kwargs,
-            stats_window_size=stats_window_size,
+            stats_window_size=checked["stats_window_size"],
             tensorboard_log=tensorboard_log,
             verbose=verbose,
             device=device,
-            seed=seed,
+            seed=checked["seed"],
             sde_support=False,
             support_multi_env=True,
             # FRIQ checks its spaces itself, with a ValueError that says what is supported (SB3 would assert).
             supported_action_spaces=None,
         )
-        self.replay = replay
-        self.exploration_fraction = exploration_fraction
-        self.exploration_initial_eps = exploration_initial_eps
-        self.exploration_final_eps = exploration_final_eps
-        self.core_samples = core_samples
-        self.core_quantiles = tuple(core_quantiles)
-        self.qdiff_pos_boundary = float(qdiff_pos_boundary)
-        self.qdiff_neg_boundary = float(qdiff_neg_boundary)
-        self.min_division = min_division
-        self.update_threshold = float(update_threshold)
-        self.update_style = update_style
+        self.replay = checked["replay"]
+        self.exploration_fraction = checked["exploration_fraction"]
+        self.exploration_initial_eps = checked["exploration_initial_eps"]
+        self.exploration_final_eps = checked["exploration_final_eps"]
+        self.core_samples = checked["core_samples"]
+        self.core_quantiles = checked["core_quantiles"]
+        self.qdiff_pos_boundary = checked["qdiff_pos_boundary"]
+        self.qdiff_neg_boundary = checked["qdiff_neg_boundary"]
+        self.min_division = checked["min_division"]
+        self.update_threshold = checked["update_threshold"]
+        self.update_style = checked["update_style"]
         # Construction: the possible places of new rules (saved with the model, refined while learning).
         self.rule_places: RulePlaces | None = None
         self._episodes_logged = 0
@@ -210,7 +204,8 @@ class FRIQ(OffPolicyAlgorithm):
     # ------------------------------------------------------------------ set-up
     def _setup_model(self) -> None:
         if self.env is not None and self._needs_data_cores():
-            self.policy_kwargs["state_cores"] = self._cores_from_data()
+            # A new dict: the caller's policy_kwargs (often shared between models) must not change.
+            self.policy_kwargs = {**self.policy_kwargs, "state_cores": self._cores_from_data()}
         super()._setup_model()
         construction_defaults = (self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold)
         if not self.policy.construct and (
@@ -257,6 +252,8 @@ class FRIQ(OffPolicyAlgorithm):
         assert self.env is not None and isinstance(self.observation_space, spaces.Box)
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
         assert counts is not None
+        if not self._normalized_observations():
+            check_no_zero_width_bounds(self.observation_space)
         env: VecEnv = self.env
         rng = np.random.default_rng(self.seed)
         if self.seed is not None:
@@ -359,7 +356,8 @@ class FRIQ(OffPolicyAlgorithm):
         if deterministic or self.exploration_rate <= 0:
             return self.policy.predict(observation, state, episode_start, deterministic=True)
         obs = np.asarray(observation)
-        vectorized = obs.ndim == 2
+        # SB3's own shape check (the deterministic path's, through policy.predict): one observation or a batch.
+        vectorized = is_vectorized_observation(obs, self.observation_space)
         indices = self._epsilon_greedy_indices(obs.reshape(-1, self.policy.n_state_dims), self.exploration_rate)
         actions = self.policy.action_from_index(indices)
         if not vectorized:
@@ -379,9 +377,69 @@ class FRIQ(OffPolicyAlgorithm):
             return action, self.policy.stored_action_cores[np.asarray(indices)].reshape(-1, 1)
         return action, action
 
-    def _store_transition(self, replay_buffer: ReplayBuffer, *args: Any, **kwargs: Any) -> None:
-        super()._store_transition(replay_buffer, *args, **kwargs)
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        self._check_transition(new_obs, reward, dones, infos)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._positions_written += 1
+
+    def _check_transition(
+        self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
+        """
+        Refuse a step whose reward is not finite (or beyond ``MAX_MAGNITUDE``) or whose observation holds NaN or inf,
+        before it enters the replay buffer, so that no update (online or replay, now or later) ever sees it.
+        """
+        rewards = _flat_list(reward)
+        # The common case in a few microseconds, in plain Python (NumPy reductions cost more on arrays this small):
+        # NaN <= x is False, and a sum is finite only if every term is (a huge finite sum that overflows falls through
+        # to the exact check below).
+        if (
+            all(-MAX_MAGNITUDE <= v <= MAX_MAGNITUDE for v in rewards)
+            and _finite_sum(new_obs)
+            and True not in _flat_list(dones)
+        ):
+            return
+        observations = np.asarray(new_obs, dtype=np.float64).reshape(len(rewards), -1)
+        for env_index, value in enumerate(rewards):
+            if not abs(value) <= MAX_MAGNITUDE:
+                kind = "a non-finite reward" if not math.isfinite(value) else f"a reward beyond +-{MAX_MAGNITUDE:g}"
+                self._refuse_step(f"env {env_index} returned {kind}, {value!r},")
+            candidates = [observations[env_index]]
+            terminal = infos[env_index].get("terminal_observation") if dones[env_index] else None
+            if terminal is not None:  # the s' the buffer stores for a finished episode
+                candidates.append(np.asarray(terminal, dtype=np.float64).reshape(-1))
+            for observation in candidates:
+                bad = np.nonzero(~np.isfinite(observation))[0].tolist()
+                if bad:
+                    self._refuse_step(f"env {env_index} returned an observation with NaN or inf in dimension(s) {bad}")
+
+    def _refuse_step(self, problem: str) -> None:
+        # The env is past the refused step: the next learn() resets it instead of acting on a stale observation.
+        self._last_obs = None  # type: ignore[assignment]
+        self._last_original_obs = None  # type: ignore[assignment]
+        raise ValueError(
+            f"{problem} at timestep {self.num_timesteps}: the step was refused before it reached the replay buffer, so no "
+            "rule was updated. Fix the environment (or wrap it, e.g. to clip its rewards); the env is reset at the next "
+            "learn(), so learn(..., reset_num_timesteps=False) continues from here."
+        )
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, Any]:
+        result = super()._setup_learn(*args, **kwargs)
+        observations = np.asarray(self._last_obs, dtype=np.float64)
+        if not np.isfinite(observations).all():
+            rows = observations.reshape(len(observations), -1)
+            env_index = int(np.nonzero(~np.isfinite(rows).all(axis=1))[0][0])
+            bad = np.nonzero(~np.isfinite(rows[env_index]))[0].tolist()
+            self._refuse_step(f"env {env_index} returned an observation with NaN or inf in dimension(s) {bad} from reset()")
+        return result
 
     def _on_step(self) -> None:
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
@@ -719,8 +777,10 @@ class FRIQ(OffPolicyAlgorithm):
         include: Iterable[str] | None = None,
     ) -> None:
         """
-        Save the model (SB3 zip archive). The archive is written to a temporary file and renamed into place,
-        so a failed save never leaves a half-written file nor damages an earlier one at ``path``.
+        Save the model (SB3 zip archive), atomically: the archive is written to a temporary file and renamed into
+        place, so a failed save never leaves a half-written file nor damages an earlier one at ``path``, and leaves no
+        temporary file behind. As ``open(path, "wb")`` would, a write-protected file is refused, a symlink keeps
+        pointing at the (new) file, and a new file's permissions follow the umask.
 
         :param path: where to save (``.zip`` is added when there is no suffix)
         :param exclude: attributes not to save, in addition to the default ones
@@ -739,34 +799,114 @@ class FRIQ(OffPolicyAlgorithm):
         custom_objects: dict[str, Any] | None = None,
         print_system_info: bool = False,
         force_reset: bool = True,
+        trusted: bool = False,
         **kwargs: Any,
     ) -> SelfFRIQ:
         """
-        Load a FRIQ model, after checking that the file exists, is a complete SB3 archive and was saved by FRIQ.
-        Raises ``FileNotFoundError`` or ``ValueError`` naming the problem; SB3's own check of the env's spaces
-        follows.
+        Load a FRIQ model, **without running code from the file** unless ``trusted=True``.
+
+        The file is checked first (it exists, is a complete SB3 archive and was saved by FRIQ); its pickled entries
+        are read by :class:`~sb3_friq.persistence.SafeUnpickler`, which builds only the plain types FRIQ saves
+        (arrays, spaces, SB3's schedules, ...), and its tensors through torch's ``weights_only`` loader. A file that
+        would need anything else (a lambda learning rate, a custom class) is refused with an error that names the
+        entry: replace the entry with ``custom_objects``, or pass ``trusted=True`` (SB3's cloudpickle loading, which
+        can run code) for files you trust. Every entry is then checked (hyperparameters, counters, spaces, the rules
+        as :meth:`FiveRuleBase.load_state_dict` checks them, the construction places), so a damaged or crafted file
+        gives a ``ValueError`` instead of a broken model.
 
         Resuming is exact: NumPy's global generator (exploration and replay sampling) is put back where it
         was at ``save()``; SB3's load would re-seed it from the saved seed anyway. With the same env and
         ``force_reset=False``, training N steps, saving, loading and training M more
         (``reset_num_timesteps=False``) gives the same rule base as N + M steps in one go.
 
-        :param path: the model file
+        :param path: the model file (or an open binary file)
         :param env: environment to attach (its spaces must match the saved ones)
         :param device: torch device (default CPU, like the constructor)
-        :param custom_objects: objects replacing saved ones on load, as in SB3
+        :param custom_objects: objects replacing saved ones on load, as in SB3 (not read from the file)
         :param print_system_info: print the saving and the current system's versions
         :param force_reset: reset the env before training
+        :param trusted: unpickle the file's entries with cloudpickle as SB3 does: it can run code, so only for files you
+            trust; needed for models saved with custom objects
         :param kwargs: attributes to change on the loaded model
         """
-        if not isinstance(path, io.BufferedIOBase):
-            path = check_model_file(path)
-        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if print_system_info:
+            print("== CURRENT SYSTEM INFO ==")
+            get_system_info()
+        source = check_model_file(io.BytesIO(path.read()) if isinstance(path, io.IOBase) else path)
+        name = "the model file" if isinstance(source, io.BytesIO) else repr(str(source))
+        # lr_schedule is rebuilt from learning_rate by _setup_model: never read (a lambda there needs no trust).
+        data, params, pytorch_variables = read_model_file(
+            source, device, custom_objects, trusted, print_system_info, skip={"lr_schedule"}
+        )
+        overridden = set(custom_objects or {}) | set(kwargs)
+        data = check_model_data(cls, data, overridden, name)
+        if isinstance(data.get("policy_kwargs"), dict):
+            data["policy_kwargs"] = {key: value for key, value in data["policy_kwargs"].items() if key != "device"}
+        if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != data.get("policy_kwargs"):
+            raise ValueError(
+                "The specified policy kwargs do not equal the stored policy kwargs. Stored kwargs: "
+                f"{data.get('policy_kwargs')}, specified kwargs: {kwargs['policy_kwargs']}"
+            )
+        if env is not None:
+            env = cls._wrap_env(env, data.get("verbose", 0))
+            check_for_correct_spaces(env, data["observation_space"], data["action_space"])
+            if force_reset:
+                data["_last_obs"] = None  # the env is reset before training (SB3 issue 597)
+            data["n_envs"] = env.num_envs
+        if pytorch_variables:
+            raise ValueError(f"{name} holds PyTorch variables {sorted(pytorch_variables)}, which a FRIQ model has none of")
+        model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)  # type: ignore[call-arg]
+        model.__dict__.update(data)
+        model.__dict__.update(kwargs)
+        try:
+            if model._needs_data_cores():  # never roll out the user's env while loading
+                raise ValueError("the saved state_cores are counts that need data")
+            model._setup_model()
+        except ValueError as error:
+            raise ValueError(f"{name}: the saved settings do not build a rule base: {error}") from error
+        try:
+            model.set_parameters(params, exact_match=True, device=device)
+        except ValueError as error:
+            raise ValueError(f"{name}: {error}") from error
+        check_loaded_model(model, data, overridden, name)
         # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
         rng_state = getattr(model, "_saved_rng_state", None)
         if rng_state is not None:
             np.random.set_state(rng_state)
         return model
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """
+        Replace the rule base by one from ``get_parameters()`` or a model file, all or nothing: everything is checked
+        first (names, shapes, finiteness, distinct points, the fit to the cores; for a file also that it was saved with
+        the same spaces, cores, scaling and labels), so a refused call changes no rule. Reading a file runs no code.
+
+        :param load_path_or_dict: ``{"policy": {"rule_points": [R, m], "rule_q": [R]}}``, or a model file
+        :param exact_match: both entries and nothing else; otherwise a missing entry keeps the current one (same size)
+        :param device: where a file's tensors are read to
+        """
+        if isinstance(load_path_or_dict, Mapping):
+            params = load_path_or_dict
+        else:
+            source = check_model_file(
+                io.BytesIO(load_path_or_dict.read()) if isinstance(load_path_or_dict, io.IOBase) else load_path_or_dict
+            )
+            keys = {"observation_space", "action_space", "policy_kwargs"}
+            data, params, _ = read_model_file(source, device=device, keys=keys)
+            check_same_rule_base(self.policy_kwargs, data, params, self.observation_space, self.action_space)
+        unknown = sorted(str(name) for name in params if name != "policy")
+        if unknown:
+            raise ValueError(f"a FRIQ model's parameters are {{'policy': ...}}; unknown names {unknown}: nothing was changed")
+        if "policy" not in params:
+            if exact_match:
+                raise ValueError("the parameters have no 'policy' entry (the rule base): nothing changed")
+            return
+        self.policy.load_state_dict(params["policy"], strict=exact_match)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "exploration_schedule", "_last_plan"]
