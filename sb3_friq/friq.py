@@ -62,6 +62,14 @@ class FRIQ(OffPolicyAlgorithm):
         any value except 0, which (as in SB3) disables training
     :param replay: ``False`` (the paper): the update (11) on each new transition, in the order they
         happened (envs in index order within a step). ``True``: minibatches sampled from the replay buffer
+    :param trace_decay: lambda of Watkins's Q(lambda) over the rules, in [0, 1]; 0 (default) is the paper's update (11),
+        bit for bit. With lambda > 0 every env keeps a trace ``e`` over the rules: per transition
+        ``e_k <- gamma * lambda * e_k + w_k(s, a)`` (accumulating; ``e`` is first zeroed if ``a`` was exploratory, i.e.
+        ``Q~(s, a) < max_u Q~(s, A_u)`` when it was chosen, warm-up actions included), then every rule moves by
+        ``alpha * td_error * e_k``, and ``e`` is zeroed after the last transition of an episode (terminated or
+        truncated; a truncated one still bootstraps). On exact hits of a full grid this is tabular Watkins's Q(lambda)
+        step for step. The cost stays ``O(R)`` per transition (three passes over the rules); online only
+        (``replay=False``), not with incremental construction
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -103,6 +111,7 @@ class FRIQ(OffPolicyAlgorithm):
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         replay: bool = False,
+        trace_decay: float = 0.0,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -124,6 +133,11 @@ class FRIQ(OffPolicyAlgorithm):
         if not callable(learning_rate):
             _check_fraction("learning_rate (alpha)", learning_rate, low_open=True)
         _check_fraction("gamma", gamma)
+        _check_fraction("trace_decay", trace_decay)
+        if trace_decay > 0 and replay:
+            raise ValueError(
+                "trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False"
+            )
         _check_fraction("exploration_fraction", exploration_fraction)
         _check_fraction("exploration_initial_eps", exploration_initial_eps)
         _check_fraction("exploration_final_eps", exploration_final_eps)
@@ -178,6 +192,10 @@ class FRIQ(OffPolicyAlgorithm):
             supported_action_spaces=None,
         )
         self.replay = replay
+        self.trace_decay = float(trace_decay)
+        # Q(lambda): one trace over the rules per env, and per replay-buffer slot and env whether its action explored.
+        self._traces: list[Any] | None = None
+        self._explored: np.ndarray | None = None
         self.exploration_fraction = exploration_fraction
         self.exploration_initial_eps = exploration_initial_eps
         self.exploration_final_eps = exploration_final_eps
@@ -220,6 +238,11 @@ class FRIQ(OffPolicyAlgorithm):
                 "qdiff_pos_boundary, qdiff_neg_boundary, min_division, update_threshold and update_style only act with "
                 "policy_kwargs=dict(construct=True); they are ignored here",
                 stacklevel=2,
+            )
+        if self.policy.construct and self.trace_decay > 0:
+            raise ValueError(
+                "trace_decay > 0 (Q(lambda)) cannot be combined with incremental construction (construct=True): an "
+                "inserted rule would have no trace; use trace_decay=0"
             )
         if self.policy.construct and self.rule_places is None:  # load() brings back the saved, refined places
             if self.replay:
@@ -366,9 +389,42 @@ class FRIQ(OffPolicyAlgorithm):
             actions = actions[0]
         return actions, None
 
+    def _traced_sample_indices(self, learning_starts: int, n_envs: int) -> np.ndarray:
+        """
+        :meth:`_sample_action`'s choice with ``trace_decay > 0``: the same epsilon-greedy choice among action cores, which
+        also records, in the replay-buffer slot the transition will take, whether each env's action was exploratory
+        (``Q~(s, a) < max_u Q~(s, A_u)``: a random core that ties with the greedy one is greedy, as in Watkins's
+        Q(lambda)). Warm-up actions count as exploratory.
+        """
+        buffer = self.replay_buffer
+        assert buffer is not None
+        if self._explored is None or self._explored.shape != (buffer.buffer_size, n_envs):
+            self._explored = np.ones((buffer.buffer_size, n_envs), dtype=bool)  # unknown: cut the trace
+        if self.num_timesteps < learning_starts:
+            indices = np.random.randint(self.policy.n_actions, size=n_envs)
+            self._explored[buffer.pos] = True
+            return indices
+        observation = self._last_obs
+        assert isinstance(observation, np.ndarray), "self._last_obs was not set"
+        q = self.policy.q_array
+        if len(observation) == 1:
+            values = self._plan_of(observation).q_values(q)
+            values = (values.cpu().numpy() if isinstance(values, th.Tensor) else np.asarray(values)).reshape(1, -1)
+        else:
+            values = self.policy.engine.q_values(observation, q)
+        indices = values.argmax(axis=1)  # the first maximum on ties, as _greedy_indices
+        if self.exploration_rate > 0:
+            explore = np.random.rand(n_envs) < self.exploration_rate
+            if explore.any():
+                indices = np.where(explore, np.random.randint(self.policy.n_actions, size=n_envs), indices)
+        self._explored[buffer.pos] = values[np.arange(n_envs), indices] < values.max(axis=1)
+        return indices
+
     def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
         # Warm-up and exploration both pick action *cores* (never arbitrary Box values).
-        if self.num_timesteps < learning_starts:
+        if self.trace_decay > 0:
+            indices = self._traced_sample_indices(learning_starts, n_envs)
+        elif self.num_timesteps < learning_starts:
             indices = np.random.randint(self.policy.n_actions, size=n_envs)
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
@@ -442,6 +498,9 @@ class FRIQ(OffPolicyAlgorithm):
         """
         if self._positions_written == self._positions_trained:
             return  # nothing new since the last update
+        if self.trace_decay > 0:
+            self._train_traces(alpha)
+            return
         policy = self.policy
         buffer = self.replay_buffer
         assert buffer is not None
@@ -514,6 +573,65 @@ class FRIQ(OffPolicyAlgorithm):
         self._hit_count += bool(plan.hits[action])
         self._stat_count += 1
         self._n_updates += 1
+
+    def _train_traces(self, alpha: float) -> None:
+        """
+        Watkins's Q(lambda) over the rules (``trace_decay > 0``) on every new transition, oldest first, envs in index
+        order, each env with its own trace (see the class docstring). Three ``O(R)`` passes per transition: decay
+        (or cut) the trace, add ``w(s, a)`` to it with the plan's own update, move every rule by
+        ``alpha * td_error * e``.
+        """
+        policy, buffer = self.policy, self.replay_buffer
+        assert buffer is not None
+        n_envs = buffer.n_envs
+        valid = buffer.buffer_size if buffer.full else buffer.pos
+        count = min(self._positions_written - self._positions_trained, valid)
+        positions = (buffer.pos - count + np.arange(count)) % buffer.buffer_size
+        obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
+        if not (np.isfinite(obs).all() and np.isfinite(next_obs).all()):
+            policy.engine.check_states(np.concatenate([obs, next_obs]))  # raises, naming the dimensions
+        if self._explored is None or self._explored.shape != (buffer.buffer_size, n_envs):
+            self._explored = np.ones((buffer.buffer_size, n_envs), dtype=bool)
+        explored = self._explored[positions].reshape(-1).tolist()
+        episode_ends = buffer.dones[positions].reshape(-1).tolist()  # terminated or truncated
+        q = policy.q_array
+        if self._traces is None or len(self._traces) != n_envs or self._traces[0].shape != q.shape:
+            # New run, new env, or a rule base that changed size (reduction): start from empty traces.
+            self._traces = [np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q) for _ in range(n_envs)]
+        traces = self._traces
+        decay = self.gamma * self.trace_decay
+        actions = action_indices.tolist()
+        reward_list = rewards.tolist()
+        bootstrap = (self.gamma * (1.0 - terminated)).tolist()
+        n = len(reward_list)
+        single = n == 1 and self._vec_normalize_env is None
+        td_abs_sum, hit_count = 0.0, 0
+        for start in range(0, n, _ONLINE_CHUNK):
+            stop = min(start + _ONLINE_CHUNK, n)
+            size = stop - start
+            if single:  # one env, one new transition: s was planned when the action was chosen (memo)
+                plans = [self._plan_of(obs), self._plan_of(next_obs)]
+            else:
+                plans = policy.action_weight_plans(np.concatenate([obs[start:stop], next_obs[start:stop]]))
+            for j in range(size):
+                i, plan, action = start + j, plans[j], actions[start + j]
+                trace = traces[i % n_envs]
+                if explored[i]:
+                    trace[:] = 0.0  # Watkins: an exploratory action cuts the trace of the greedy policy
+                else:
+                    trace *= decay
+                plan.add(trace, action, 1.0)  # e += w(s, a)
+                next_q = float(plans[size + j].q_values(q).max())
+                td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)
+                q += (alpha * td_error) * trace
+                if episode_ends[i]:
+                    trace[:] = 0.0  # the next transition of this env belongs to a new episode
+                td_abs_sum += abs(td_error)
+                hit_count += bool(plan.hits[action])
+        self._td_abs_sum += td_abs_sum
+        self._hit_count += hit_count
+        self._stat_count += n
+        self._n_updates += n
 
     def _train_replay(self, gradient_steps: int, batch_size: int, alpha: float) -> None:
         """
@@ -682,6 +800,8 @@ class FRIQ(OffPolicyAlgorithm):
                 self.logger.record("train/td_error", self._td_abs_sum / self._stat_count)
                 self.logger.record("train/exact_hit_rate", self._hit_count / self._stat_count)
                 self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
+            if self._traces is not None:  # Q(lambda): the largest trace mass (sum of e_k) over the envs
+                self.logger.record("train/trace_norm", max(float(trace.sum()) for trace in self._traces))
             self.logger.record("train/q_histogram", q.detach().cpu(), exclude=("stdout", "log", "json", "csv"))
         # Rule-base size and changes (construction inserts rules, reduction removes them).
         if self._episode_num < self._episodes_logged:  # learn(reset_num_timesteps=True) restarted the episode count
@@ -703,6 +823,8 @@ class FRIQ(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfFRIQ:
+        if reset_num_timesteps or self._last_obs is None:
+            self._traces = None  # the env is reset: every episode starts with empty traces
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

@@ -1,0 +1,146 @@
+"""Watkins's Q(lambda) over the rules (``trace_decay``): tabular Q(lambda) on exact hits, and the paper's update at 0."""
+
+import numpy as np
+import pytest
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_friq import FRIQ
+from tests.envs import GridWorld
+
+SIZE, MAX_STEPS = 4, 20
+
+
+class RecordAllActions(BaseCallback):
+    """The action of every env at every step."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.actions: list[list[int]] = []
+
+    def _on_step(self) -> bool:
+        self.actions.append([int(a) for a in np.asarray(self.locals["actions"]).reshape(-1)])
+        return True
+
+
+def tabular_watkins_q_lambda(
+    actions: list[list[int]], alpha: float, gamma: float, lam: float, n_envs: int
+) -> tuple[np.ndarray, list[bool], int, int]:
+    """
+    Textbook Watkins's Q(lambda) with accumulating traces on GridWorld, written independently of FRIQ, replaying the
+    actions FRIQ took. An action is exploratory when its value is below the state's maximum at the time it was chosen
+    (before the updates of its step); the trace is then cut before it is incremented. Every env has its own trace,
+    zeroed at the end of each episode (termination or truncation; truncation still bootstraps).
+
+    :return: the table, the exploratory flags (step by step, env by env), terminations and truncations
+    """
+    envs = [TimeLimit(GridWorld(SIZE), max_episode_steps=MAX_STEPS) for _ in range(n_envs)]
+    q = np.zeros((SIZE, SIZE, 4))
+    traces = [np.zeros_like(q) for _ in range(n_envs)]
+    states = [env.reset()[0] for env in envs]
+    flags, terminations, truncations = [], 0, 0
+    for step_actions in actions:
+        cells = [(int(s[0]), int(s[1])) for s in states]
+        explored = [q[x, y, a] < q[x, y].max() for (x, y), a in zip(cells, step_actions, strict=True)]
+        flags += explored
+        for k, env in enumerate(envs):
+            (x, y), a = cells[k], step_actions[k]
+            next_state, reward, terminated, truncated, _ = env.step(a)
+            nx, ny = int(next_state[0]), int(next_state[1])
+            if explored[k]:
+                traces[k][:] = 0.0
+            else:
+                traces[k] *= gamma * lam
+            traces[k][x, y, a] += 1.0
+            delta = reward + (0.0 if terminated else gamma * q[nx, ny].max()) - q[x, y, a]
+            q += (alpha * delta) * traces[k]
+            if terminated or truncated:
+                traces[k][:] = 0.0
+                terminations += terminated
+                truncations += truncated and not terminated
+                states[k] = env.reset()[0]
+            else:
+                states[k] = next_state
+    return q, flags, terminations, truncations
+
+
+@pytest.mark.parametrize("lam", [0.5, 1.0])
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_exact_hits_reproduce_tabular_watkins_q_lambda(lam, n_envs):
+    steps, alpha, gamma = 400, 0.5, 0.9
+    env = DummyVecEnv([lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=MAX_STEPS)] * n_envs)
+    model = FRIQ(
+        "FiveRuleBase",
+        env,
+        learning_rate=alpha,
+        gamma=gamma,
+        trace_decay=lam,
+        exploration_initial_eps=0.3,
+        exploration_final_eps=0.3,
+        policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2, q_init=0.0),
+        seed=0,
+    )
+    recorder = RecordAllActions()
+    model.learn(steps * n_envs, callback=recorder)
+    q_table, flags, terminations, truncations = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, lam, n_envs)
+
+    np.testing.assert_allclose(model.policy.rule_q.numpy(), q_table.reshape(-1), rtol=0, atol=1e-12)
+    assert model._explored is not None
+    assert model._explored[: len(recorder.actions)].reshape(-1).tolist() == flags
+    assert model._hit_count == model._stat_count  # every update was an exact hit
+    # The run exercised what the traces do: cuts, several episodes ending both ways, and traces over several rules.
+    assert 0 < sum(flags) < len(flags) / 2 and terminations > 2 and truncations > 0
+    one_step, _, _, _ = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, 0.0, n_envs)
+    assert not np.allclose(one_step, q_table)
+
+
+def test_trace_decay_zero_is_the_paper_update_bit_for_bit():
+    def rules(**kwargs):
+        model = FRIQ("FiveRuleBase", "CartPole-v1", exploration_fraction=0.5, seed=3, **kwargs)
+        model.learn(600)
+        return model.policy.rule_q.numpy().copy()
+
+    np.testing.assert_array_equal(rules(), rules(trace_decay=0.0))
+    assert not np.array_equal(rules(), rules(trace_decay=0.7))
+
+
+def test_traces_without_decay_equal_update_11_on_interpolated_plans():
+    # gamma = 0: every trace is w(s, a) alone, so Q(lambda) is the update (11), here off the cores (interpolation).
+    def rules(**kwargs):
+        model = FRIQ("FiveRuleBase", "CartPole-v1", gamma=0.0, exploration_fraction=0.5, seed=1, **kwargs)
+        model.learn(500)
+        return model.policy.rule_q.numpy().copy(), model._hit_count
+
+    plain, hits = rules()
+    traced, _ = rules(trace_decay=0.9)
+    assert hits < 50  # mostly interpolated
+    np.testing.assert_allclose(traced, plain, rtol=0, atol=1e-12)
+
+
+def test_traces_with_several_envs_and_train_freq():
+    env = make_vec_env("CartPole-v1", n_envs=2, seed=0)
+    model = FRIQ("FiveRuleBase", env, trace_decay=0.8, train_freq=4, learning_starts=50, seed=0)
+    model.learn(400)
+    assert model._traces is not None and len(model._traces) == 2
+    assert np.isfinite(model.policy.rule_q.numpy()).all()
+
+
+def test_trace_decay_is_refused_where_it_cannot_act():
+    with pytest.raises(ValueError, match="trace_decay"):
+        FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=1.5)
+    with pytest.raises(ValueError, match="replay=False"):
+        FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=0.5, replay=True)
+    with pytest.raises(ValueError, match="construct"):
+        FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=0.5, policy_kwargs=dict(construct=True))
+
+
+def test_traces_survive_save_and_load(tmp_path):
+    model = FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=0.9, seed=0)
+    model.learn(300)
+    model.save(tmp_path / "friq")
+    loaded = FRIQ.load(tmp_path / "friq", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    assert loaded.trace_decay == 0.9
+    loaded.learn(200)
+    assert np.isfinite(loaded.policy.rule_q.numpy()).all()
