@@ -57,6 +57,15 @@ SETTINGS: dict[str, dict[str, Any]] = {
         learning_rate=decay(0.3), gamma=0.95, policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=20.0, state_cores=CORES_5577)
     ),
     "preset": preset("CartPole-v1"),  # cores 5577, gamma 0.95, alpha 0.5 -> 0
+    # Issue 12: candidate package defaults, each added to the previous one, written out as explicit arguments so that
+    # they mean the same before and after the defaults change. Tuned on seeds 100-102 only.
+    "old-defaults": dict(learning_rate=0.3, policy_kwargs=dict(scaling="ruspini", q_init=0.0)),
+    "cand-action100": dict(learning_rate=0.3, policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)),
+    "cand-action100+qopt": dict(learning_rate=0.3, policy_kwargs=dict(scaling={"action": 100.0}, q_init=100.0)),
+    "cand-action100+qopt+decay0.5": dict(
+        learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=100.0)
+    ),
+    "cand-action100+decay0.5": dict(learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)),
 }
 
 
