@@ -6,6 +6,8 @@ Each run: FRIQ for 50,000 steps, an evaluation every 5,000 steps (10 determinist
 
     python benchmarks/cartpole_sweep.py --settings preset --seeds 0 1 2 3 4 5 6 7
     python benchmarks/cartpole_sweep.py --list
+
+"defaults" is whatever the package defaults are when it runs; "old-defaults" pins the defaults before issue 12.
 """
 
 from __future__ import annotations
@@ -66,6 +68,9 @@ SETTINGS: dict[str, dict[str, Any]] = {
         learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=100.0)
     ),
     "cand-action100+decay0.5": dict(learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)),
+    # Issue 12, a first look at Watkins's Q(lambda) with the documented settings (seeds 100-102 only).
+    "preset+trace0.5": dict(preset("CartPole-v1"), trace_decay=0.5),
+    "preset+trace0.8": dict(preset("CartPole-v1"), trace_decay=0.8),
 }
 
 
