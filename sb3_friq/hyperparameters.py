@@ -125,6 +125,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "exploration_fraction": lambda v: _fraction("exploration_fraction", v),
     "exploration_initial_eps": lambda v: _fraction("exploration_initial_eps", v),
     "exploration_final_eps": lambda v: _fraction("exploration_final_eps", v),
+    "trace_decay": lambda v: _fraction("trace_decay", v),
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),
@@ -158,4 +159,6 @@ def check_hyperparameters(values: Mapping[str, Any]) -> dict[str, Any]:
     negative, positive = checked.get("qdiff_neg_boundary"), checked.get("qdiff_pos_boundary")
     if negative is not None and positive is not None and negative > positive:
         raise ValueError(f"need qdiff_neg_boundary <= qdiff_pos_boundary, got {negative!r} and {positive!r}")
+    if checked.get("trace_decay", 0.0) > 0 and checked.get("replay"):
+        raise ValueError("trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False")
     return checked
