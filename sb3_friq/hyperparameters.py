@@ -160,5 +160,7 @@ def check_hyperparameters(values: Mapping[str, Any]) -> dict[str, Any]:
     if negative is not None and positive is not None and negative > positive:
         raise ValueError(f"need qdiff_neg_boundary <= qdiff_pos_boundary, got {negative!r} and {positive!r}")
     if checked.get("trace_decay", 0.0) > 0 and checked.get("replay"):
-        raise ValueError("trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False")
+        raise ValueError(
+            "trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False"
+        )
     return checked

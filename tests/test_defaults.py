@@ -39,8 +39,8 @@ def test_defaults_do_not_leak_into_the_callers_dict_and_survive_load(tmp_path):
 
 
 def test_a_model_saved_without_the_default_loads_as_it_was_saved(tmp_path):
-    model = FRIQ("FiveRuleBase", GridWorld(3))
-    del model.policy_kwargs["scaling"]  # as a model saved before the default existed
+    model = FRIQ("FiveRuleBase", GridWorld(3), policy_kwargs=dict(scaling="ruspini"))
+    del model.policy_kwargs["scaling"]  # as a model saved before the default existed: Ruspini, and no scaling saved
     model.save(tmp_path / "m")
     loaded = FRIQ.load(tmp_path / "m")
     assert "scaling" not in loaded.policy_kwargs and loaded.policy.scaling == "ruspini"
