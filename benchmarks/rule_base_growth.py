@@ -6,7 +6,7 @@ Rule bases that grow and shrink (issue 4): incremental construction from the 2^m
    1000-step episode, with the reference boundaries (Qdiff > +1 or < -200) and with the best boundaries found
    here (the settings tried are listed in the output); then reduce the rule base with ``sb3_friq.reduction``,
    every candidate validated by a greedy 1000-step episode.
-2. MountainCar-v0 and Acrobot-v1 with the documented settings of ``benchmarks/hyperparams/friq.yml``: construction
+2. MountainCar-v0 and Acrobot-v1 with the documented settings of ``sb3_friq/hyperparams/friq.yml``: construction
    from the corners against the full grid over the same cores, same budget, final greedy evaluation over 20 episodes.
 
     python benchmarks/rule_base_growth.py            # about 10 minutes on 2 cores
@@ -36,7 +36,7 @@ from sb3_friq import FRIQ
 from sb3_friq.paper import paper_policy_kwargs
 from sb3_friq.reduction import DEFAULT_STRATEGIES as REDUCTION_DEFAULTS
 from sb3_friq.reduction import KMEANS, MIN_Q, GreedyValidator, reduce_rule_base
-from sb3_friq.zoo import read_hyperparams
+from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cartpole import machine  # the machine line of every benchmark
@@ -49,11 +49,11 @@ GREEDY = dict(exploration_initial_eps=0.0, exploration_final_eps=0.0)
 CARTPOLE_SETTINGS = [
     (pos, neg, threshold) for pos, neg in ((1.0, -200.0), (5.0, -2000.0)) for threshold in (0.05, 0.01, 0.1, 0.2, 0.3)
 ]
-# MountainCar-v0 and Acrobot-v1: the documented settings of benchmarks/hyperparams/friq.yml (cores, alpha, gamma,
+# MountainCar-v0 and Acrobot-v1: the documented settings of sb3_friq/hyperparams/friq.yml (cores, alpha, gamma,
 # optimistic q_init = 0 for -1-per-step rewards, greedy), construction with boundaries scaled to these rewards
 # (a Qdiff of -1 per step at most: the reference's -4 for mountain car would never insert) and a minimum division
 # of a quarter of the core spacing (places refine between the cores).
-HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams" / "friq.yml"
+HYPERPARAMS = DEFAULT_CONF_FILE
 OTHER_ENVS: dict[str, dict[str, Any]] = {
     "MountainCar-v0": dict(qdiff_pos_boundary=0.5, qdiff_neg_boundary=-0.25),
     "Acrobot-v1": dict(qdiff_pos_boundary=0.5, qdiff_neg_boundary=-0.25),

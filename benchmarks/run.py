@@ -1,7 +1,7 @@
 """
 FRIQ against the strongest SB3 baseline per environment, same protocol, in one run (issue 5).
 
-FRIQ takes its settings from benchmarks/hyperparams/friq.yml (the file `python -m sb3_friq.zoo train` uses);
+FRIQ takes its settings from sb3_friq/hyperparams/friq.yml (the file `python -m sb3_friq.zoo train` uses);
 the baselines take the RL Zoo's tuned settings, read at run time from the yml files installed with rl_zoo3:
 DQN for the discrete-action tasks, SAC for Pendulum-v1 and MountainCarContinuous-v0. Both algorithms get the
 env's step budget (the issue's target budget), an evaluation every budget / 10 steps over 20 deterministic
@@ -253,7 +253,7 @@ def main() -> None:
     header = [
         f"Commands: {'; '.join(sorted(commands))}; machine: {machine()}.",
         f"Protocol: each env's step budget for both algorithms ({'; '.join(sorted(protocols))}; EvalCallback); "
-        "final = the evaluation at the end of training. FRIQ settings: benchmarks/hyperparams/friq.yml; baselines: "
+        "final = the evaluation at the end of training. FRIQ settings: sb3_friq/hyperparams/friq.yml; baselines: "
         "rl_zoo3's installed dqn.yml / sac.yml.",
     ]
     if not args.report_only:

@@ -8,8 +8,9 @@ RL Zoo (rl_zoo3) integration: FRIQ registered in rl_zoo3's own tables, then rl_z
 
 What the wrapper adds to rl_zoo3's defaults (any of them given on the command line wins):
 
-- ``--algo friq`` without ``--conf-file``: ``benchmarks/hyperparams/friq.yml`` of this source tree (rl_zoo3
-  would look for ``hyperparams/friq.yml`` inside its own package, which has none);
+- ``--algo friq`` without ``--conf-file``: ``sb3_friq/hyperparams/friq.yml``, shipped inside this package
+  (:data:`DEFAULT_CONF_FILE`; rl_zoo3 would look for ``hyperparams/friq.yml`` inside its own package, which has
+  none);
 - ``--algo friq``: ``--device cpu`` (FIVE on these sizes is fastest there) and ``--num-threads 1``;
 - ``-optimize`` without ``--storage``: ``sqlite:///<log folder>/<algo>_optuna.db``, and without
   ``--study-name``: ``<algo>_<env>``, so that running the same command again, or in several processes at once,
@@ -36,8 +37,9 @@ from gymnasium import spaces
 
 from sb3_friq.friq import FRIQ
 
-#: The hyperparameter file of this source tree (rl_zoo3 format); the default ``--conf-file`` for ``--algo friq``.
-DEFAULT_CONF_FILE = Path(__file__).resolve().parent.parent / "benchmarks" / "hyperparams" / "friq.yml"
+#: The package's hyperparameter file (rl_zoo3 format, package data: installed with the wheel); the default
+#: ``--conf-file`` for ``--algo friq``.
+DEFAULT_CONF_FILE = Path(__file__).resolve().parent / "hyperparams" / "friq.yml"
 #: Upper bound on the rule count of a sampled full grid (a trial never builds more rules than this).
 DEFAULT_MAX_RULES = 50_000
 

@@ -9,6 +9,7 @@ import numpy as np
 import optuna
 import pytest
 
+import sb3_friq
 from sb3_friq import FRIQ
 from sb3_friq.presets import preset
 from sb3_friq.zoo import DEFAULT_CONF_FILE, FRIQSampler, main, read_hyperparams, register, with_defaults
@@ -53,7 +54,7 @@ def test_train_writes_evaluations_and_a_model_that_enjoy_loads(tmp_path: Path, c
     assert list(evaluations["timesteps"]) == [100, 200, 300]
     assert evaluations["results"].shape == (3, 2)
     model = FRIQ.load(run_dir / "CartPole-v1.zip")
-    # The settings came from benchmarks/hyperparams/friq.yml (the wrapper's default --conf-file).
+    # The settings came from sb3_friq/hyperparams/friq.yml (the wrapper's default --conf-file).
     assert model.num_timesteps == 300
     assert model.gamma == 0.95 and model.policy.n_rules == 2450 and model.policy.q_init == 20.0
     assert (run_dir / "CartPole-v1" / "config.yml").exists()
@@ -149,6 +150,12 @@ def test_defaults_are_put_first_so_the_user_wins() -> None:
         with_defaults("plot", [])
     with pytest.raises(SystemExit):
         main([])
+
+
+def test_default_conf_file_is_package_data() -> None:
+    # Inside the package (so that an installed wheel has it), not in the source tree's benchmarks/.
+    assert DEFAULT_CONF_FILE.is_file()
+    assert DEFAULT_CONF_FILE.parent.parent == Path(sb3_friq.__file__).resolve().parent
 
 
 def test_missing_conf_file_is_a_clear_error(tmp_path: Path) -> None:

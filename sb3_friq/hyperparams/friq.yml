@@ -1,4 +1,4 @@
-# FRIQ hyperparameters in rl_zoo3 format, for
+# FRIQ hyperparameters in rl_zoo3 format, shipped inside the package (sb3_friq/hyperparams/friq.yml), for
 #   python -m sb3_friq.zoo train --algo friq --env <id>        (this file is the default --conf-file)
 # and for benchmarks/run.py. Keys go to sb3_friq.FRIQ; policy_kwargs strings are evaluated by rl_zoo3 (they may
 # use LinearSchedule, paper_policy_kwargs and np, see sb3_friq/zoo.py); "lin_0.5" is alpha decaying linearly
