@@ -99,12 +99,27 @@ class CartPolePaperEnv(gym.Env):
         self.steps = 0
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """
+        Put the cart-pole back in its initial state (the start is deterministic; ``seed`` only seeds ``np_random``).
+
+        :param seed: seed of the environment's random generator
+        :param options: unused
+        :return: the (quantised) first observation and an empty info dict
+        """
         super().reset(seed=seed)
         self.state = self.initial_state.copy()
         self.steps = 0
         return quantize(self.state, self.quantize), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """
+        One explicit Euler step of 0.02 s with the force ``10 N * action`` (docs/method.md section 7).
+
+        :param action: a number in [-1, 1] (clipped), or an array holding one
+        :return: ``(observation, reward, terminated, truncated, info)``: terminated on failure (``|x| > 4`` or
+            ``|theta| > 45`` degrees), truncated after 1000 steps without failure; ``info["state"]`` is the
+            unquantised state, and at the end of an episode ``info["is_success"]`` says whether it lasted 1000 steps
+        """
         value = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
         x, x_dot, theta, theta_dot = self.state
         force = FORCE_PER_ACTION * value
