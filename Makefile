@@ -3,8 +3,9 @@ VENV   ?= .venv
 PYTHON ?= python3
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+DOCS_STAMP := $(VENV)/.docs-installed
 
-.PHONY: train test lint bench clean
+.PHONY: train test lint docs bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,6 +20,15 @@ train: $(STAMP)
 test: $(STAMP)
 	$(PY) -m ruff check sb3_friq tests benchmarks scripts
 	$(PY) -m pytest -q
+
+# The documentation site (Sphinx, MyST, Read the Docs theme) into docs/_build/html; warnings are errors.
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install -q -e ".[tests,plots,zoo,docs]"
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	$(PY) -m sphinx -W --keep-going -E -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 lint: $(STAMP)
 	$(PY) -m ruff check sb3_friq tests benchmarks scripts
@@ -35,4 +45,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/rule_base_growth.py
 
 clean:
-	rm -rf runs logs friq_cartpole.zip friq_cartpole_curve.png .pytest_cache
+	rm -rf runs logs friq_cartpole.zip friq_cartpole_curve.png .pytest_cache docs/_build
