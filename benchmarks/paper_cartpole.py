@@ -1,5 +1,5 @@
 """
-The FRIQ paper's experiment on its cart-pole (spec section 7), with its 2268-rule base and parameters.
+The FRIQ paper's experiment on its cart-pole (docs/method.md section 7), with its 2268-rule base and parameters.
 
 Variant (a): x quantised to two s1 states {-1, 1}; variant (b): three s1 states {-1, 0, 1} with the same 2268
 rules, so that every observation with s1 = 0 is answered by interpolation between the s1 = -1 and s1 = +1 rules.

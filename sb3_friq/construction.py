@@ -1,5 +1,5 @@
 """
-Incremental construction of a rule base during learning (spec section 6, after the authors' FRIRL framework).
+Incremental construction of a rule base during learning (docs/method.md section 6, after the authors' FRIRL framework).
 
 Learning starts from the ``2^m`` corner rules. After each transition FRIQ computes
 ``Qdiff = alpha * (target - Q~(s, a))``; a large ``Qdiff`` inserts a rule at the observed point (snapped to the
@@ -36,7 +36,7 @@ def corner_points(cores: Sequence[Sequence[float]]) -> np.ndarray:
 class RulePlaces:
     """
     Where construction may put rules: per antecedent dimension a sorted list of "possible places", starting as
-    that dimension's cores and refined as rules are inserted (spec section 6).
+    that dimension's cores and refined as rules are inserted (docs/method.md section 6).
 
     An observed value between two neighbouring places ``p_i < p_i+1`` in the middle half of their interval, when
     half their spacing is at least the dimension's minimum division, makes the midpoint a new place and snaps to
@@ -82,7 +82,7 @@ class RulePlaces:
 
 class StopOnRuleBaseConvergence(BaseCallback):
     """
-    Stop ``learn()`` once the rule base has converged (the reference's test, spec section 6): two consecutive
+    Stop ``learn()`` once the rule base has converged (the reference's test, docs/method.md section 6): two consecutive
     episodes alike in rule count, steps and reward, that reward at least ``good_reward``, and no rule's consequent
     moved by more than ``q_tolerance`` during the last episode. Meant for greedy learning (epsilon 0) with one env
     wrapped in a ``Monitor`` (``make_vec_env`` and FRIQ's own wrapping do that).

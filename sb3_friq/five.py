@@ -1,14 +1,14 @@
 """
 FIVE: Fuzzy rule Interpolation based on the Vague Environment, in pure torch and batched.
 
-Everything here follows ``FRIQ_SPEC.md`` sections 3-5 and the paper's equations (6), (8)-(11).
+Everything here follows ``docs/method.md`` sections 3-5 and the paper's equations (6), (8)-(11).
 No Stable-Baselines3 import: this module is the mathematics only, so that it can be tested and
 reused (policies, reduction, tools) on its own.
 
 Conventions:
 
 * a rule base has ``R`` rules over ``m`` antecedent dimensions (state dimensions plus the action);
-* ``coordinates`` are points mapped into the vague environment (``v_n(x)`` of spec section 3);
+* ``coordinates`` are points mapped into the vague environment (``v_n(x)`` of docs/method.md section 3);
 * distances are passed around *squared* because the squared distance of a full-grid rule base
   factors into a state part and an action part (the policy uses that); only the Shepard weights
   take the square root, implicitly, through the power ``lambda / 2``.
@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import torch as th
 
-#: Two points are an *exact hit* (spec section 4) when their scaled distance, in vague-environment
+#: Two points are an *exact hit* (docs/method.md section 4) when their scaled distance, in vague-environment
 #: units, is at most this. With Ruspini scaling one unit is the spacing of neighbouring cores, so 1e-9 is far
 #: below any meaningful difference and far above float64 rounding. It is below float32 resolution, though: a
 #: float32 observation hits a core only if the core is exactly representable in float32 (0, 1, 0.5, 0.25 ...),
@@ -56,7 +56,7 @@ class _CachedTensors:
 @dataclass(frozen=True)
 class RuspiniScaling(_CachedTensors):
     """
-    Scaling derived from a triangular Ruspini partition (spec section 3, item 1).
+    Scaling derived from a triangular Ruspini partition (docs/method.md section 3, item 1).
 
     On ``[c_i, c_i+1]`` the scaling is the membership slope ``1 / (c_i+1 - c_i)`` so ``v(c_i) = i``;
     outside the outermost cores the outermost segment's slope continues (linear extrapolation).
@@ -77,7 +77,7 @@ class RuspiniScaling(_CachedTensors):
 @dataclass(frozen=True)
 class ConstantScaling:
     """
-    Constant scaling factor ("steepness") ``k``: ``v(x) = k * x`` (spec section 3, item 2).
+    Constant scaling factor ("steepness") ``k``: ``v(x) = k * x`` (docs/method.md section 3, item 2).
 
     :param factor: the factor, > 0
     """
@@ -91,7 +91,7 @@ class ConstantScaling:
 @dataclass(frozen=True)
 class PiecewiseLinearScaling(_CachedTensors):
     """
-    Piecewise-linear scaling function through points ``(x_j, s_j)`` (spec section 3, item 3).
+    Piecewise-linear scaling function through points ``(x_j, s_j)`` (docs/method.md section 3, item 3).
 
     ``v`` is the exact integral of the scaling function from ``x_0``: quadratic inside a segment
     (trapezoid rule is exact there) and linear with the end slope outside the end points.
@@ -124,7 +124,7 @@ Scaling = RuspiniScaling | ConstantScaling | PiecewiseLinearScaling
 
 def vague_coordinates(points: th.Tensor, scalings: Sequence[Scaling]) -> th.Tensor:
     """
-    Map points into the vague environment, one scaling function per dimension (spec section 3).
+    Map points into the vague environment, one scaling function per dimension (docs/method.md section 3).
 
     When every dimension has a constant factor, or every one a Ruspini scaling, all dimensions are mapped
     together (a handful of tensor operations instead of a handful per dimension); the result is the same, element
@@ -178,7 +178,7 @@ def squared_scaled_distance(point_coordinates: th.Tensor, rule_coordinates: th.T
     rule gives exactly 0 and exact hits are not lost to cancellation.
 
     :param point_coordinates: ``[B, m]``
-    :param rule_coordinates: ``[R, m]``; NaN marks a "don't care" antecedent (spec section 6, antecedent
+    :param rule_coordinates: ``[R, m]``; NaN marks a "don't care" antecedent (docs/method.md section 6, antecedent
         redundancy) when ``dont_care`` is set
     :param dont_care: a rule's NaN coordinate adds 0 to its distance (the rule matches any value there)
     :return: ``[B, R]``
@@ -220,7 +220,7 @@ def rescaled_squared_distance(point_coordinates: th.Tensor, rule_coordinates: th
 
 def exact_hits(squared_distance: th.Tensor, hit_tolerance: float | th.Tensor = HIT_TOLERANCE) -> th.Tensor:
     """
-    Which rules the point hits exactly: scaled distance at most ``hit_tolerance`` (spec section 4).
+    Which rules the point hits exactly: scaled distance at most ``hit_tolerance`` (docs/method.md section 4).
 
     :param squared_distance: ``[..., R]`` squared scaled distances
     :param hit_tolerance: tolerance on the (unsquared) distance, vague-environment units; a tensor
@@ -251,7 +251,7 @@ def shepard_weights_and_hits(
     squared_distance: th.Tensor, lam: float, hit_tolerance: float | th.Tensor = HIT_TOLERANCE
 ) -> tuple[th.Tensor, th.Tensor]:
     """
-    :func:`shepard_weights` and, per point, whether it hit a rule exactly (spec section 4).
+    :func:`shepard_weights` and, per point, whether it hit a rule exactly (docs/method.md section 4).
 
     Points with a hit take the cheap path (no logarithms); only the others go through the softmax.
 

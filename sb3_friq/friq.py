@@ -67,7 +67,7 @@ class FRIQ(OffPolicyAlgorithm):
     :param exploration_final_eps: final epsilon
     :param core_samples: random steps used to place the cores of unbounded observation dimensions
     :param core_quantiles: lowest and highest quantile of those samples that the outer cores sit on
-    :param qdiff_pos_boundary: incremental construction (``policy_kwargs=dict(construct=True)``, spec section 6):
+    :param qdiff_pos_boundary: incremental construction (``policy_kwargs=dict(construct=True)``, docs/method.md section 6):
         ``Qdiff = alpha * td_error`` above this inserts a rule at the observed point (reference +1)
     :param qdiff_neg_boundary: ... or below this (reference -200 for cart-pole, -4 mountain car)
     :param min_division: construction: per antecedent dimension (states, then the action; or one number for all)

@@ -3,7 +3,7 @@ Full-grid rule bases: exact hits in O(actions) and neighbourhood windows, in pur
 
 A *full grid* rule base has one rule at every combination of the cores, in ``itertools.product`` order (first
 state dimension slowest, the action fastest), so rule ``j * U + u`` sits on state grid point ``j`` and action core
-``u``. Two facts of FIVE (spec sections 3-4) then save almost all of the work of (8)-(9):
+``u``. Two facts of FIVE (docs/method.md sections 3-4) then save almost all of the work of (8)-(9):
 
 * an observation whose vague coordinates are within the hit tolerance of a grid point hits exactly one rule per
   action core, and the conclusion of (9) is that rule's consequent: ``Q~(s, A_u) = q[j * U + u]``, found from the
@@ -98,7 +98,7 @@ class GridIndex:
 
     def hit_starts(self, state_coordinates: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
-        Exact hits (spec section 4): for each observation, the index of the rule at ``(its grid point, A_1)``,
+        Exact hits (docs/method.md section 4): for each observation, the index of the rule at ``(its grid point, A_1)``,
         so that its rules for the action cores are ``start .. start + U - 1``; ``-1`` when it hits no rule.
 
         :param state_coordinates: ``[B, N]`` vague coordinates

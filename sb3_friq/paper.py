@@ -1,4 +1,4 @@
-"""The rule base and settings of the FRIQ paper's cart-pole experiment (spec section 7)."""
+"""The rule base and settings of the FRIQ paper's cart-pole experiment (docs/method.md section 7)."""
 
 from __future__ import annotations
 

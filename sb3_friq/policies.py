@@ -79,9 +79,9 @@ class FiveRuleBase(BasePolicy):
     :param rules: an explicit (sparse) rule base ``{"points": [[...] * m] * R, "q": [...] * R}`` in original
         units instead of the full grid (``q`` optional, default ``q_init``)
     :param labels: optional linguistic labels, one list per dimension with one label per core
-    :param hit_tolerance: exact-hit tolerance in vague-environment units (spec section 4)
+    :param hit_tolerance: exact-hit tolerance in vague-environment units (docs/method.md section 4)
     :param construct: start from the ``2^m`` corner rules (smallest and largest core of every dimension) and let
-        FRIQ insert rules during learning (incremental construction, spec section 6; see
+        FRIQ insert rules during learning (incremental construction, docs/method.md section 6; see
         :mod:`sb3_friq.construction`); the cores are then the places where rules may go
     :param neighbourhood: ``None`` (default): exact FIVE over every rule. An int ``h >= 1``, full grids only: the
         conclusions and weights (every path: :meth:`q_values`, ``predict``, the updates, ``explain``) use only the

@@ -1,5 +1,5 @@
 """
-Reduction of FIVE rule bases (``FRIQ_SPEC.md`` section 6, "Reduction").
+Reduction of FIVE rule bases (``docs/method.md`` section 6, "Reduction").
 
 A learned rule base usually holds many rules that the greedy policy does not need. The strategies here propose
 changes to the rule base (remove rules, merge similar rules, replace an antecedent by "don't care", cluster the

@@ -1,4 +1,4 @@
-"""Properties of the FIVE mathematics (spec sections 3-5)."""
+"""Properties of the FIVE mathematics (docs/method.md sections 3-5)."""
 
 import math
 
@@ -13,7 +13,7 @@ from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScalin
 
 
 def plain_five(point: np.ndarray, rules: np.ndarray, q: np.ndarray, lam: float, tol: float = five.HIT_TOLERANCE) -> float:
-    """Spec section 4 written as a plain loop, in numpy."""
+    """docs/method.md section 4 written as a plain loop, in numpy."""
     distances = [math.sqrt(sum((p - r) ** 2 for p, r in zip(point, rule))) for rule in rules]
     hits = [k for k, d in enumerate(distances) if d <= tol]
     if hits:

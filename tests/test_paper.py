@@ -1,4 +1,4 @@
-"""The paper's cart-pole, its 2268-rule base, its experiment's claims (spec sections 2, 5, 7), and FQ-learning."""
+"""The paper's cart-pole, its 2268-rule base, its experiment's claims (docs/method.md sections 2, 5, 7), and FQ-learning."""
 
 import math
 

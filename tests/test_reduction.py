@@ -1,4 +1,4 @@
-"""Reduction of rule bases (spec section 6): strategies keep only validated candidates, and restore exactly otherwise."""
+"""Reduction of rule bases (docs/method.md section 6): strategies keep only validated candidates, restore exactly otherwise."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The cart-pole of the FRIQ paper (after José Antonio Martín H.'s discrete SARSA cart-pole), spec section 7."""
+"""The cart-pole of the FRIQ paper (after José Antonio Martín H.'s discrete SARSA cart-pole), docs/method.md section 7."""
 
 from __future__ import annotations
 
@@ -33,13 +33,13 @@ def _sign(value: float) -> float:
 
 def quantize(state: np.ndarray, mode: str | None) -> np.ndarray:
     """
-    The observation the agent sees (spec section 7).
+    The observation the agent sees (docs/method.md section 7).
 
     - ``None``: the raw state ``(x, x_dot, theta, theta_dot)``;
     - ``"two_s1"`` / ``"three_s1"``: the reference framework's quantisation, ``x_dot -> round`` clipped to
       [-1, 1], ``theta -> floor(theta / 3 deg) * 3 deg`` clipped to +-12 deg, ``theta_dot -> sign``; ``x`` is
       snapped to {-1, 1} (``x >= 0 -> 1``) for two s1 states, and to {-1, 0, 1} by rounding (``|x| < 0.5 -> 0``)
-      for three. The spec gives ``sign(x)`` for the framework, but ``x`` is exactly 0 only at the start of an
+      for three. docs/method.md section 7 gives ``sign(x)`` for the framework, but ``x`` is exactly 0 only at the start of an
       episode, so three s1 states need a band around 0: rounding, as for ``x_dot``, is the reading used here;
     - ``"martin"``: Martín's original, ``x``, ``x_dot`` and ``theta_dot`` by sign, ``theta`` to the nearest
       3-degree core, clipped to +-12 deg.
@@ -92,7 +92,7 @@ class CartPolePaperEnv(gym.Env):
         self.initial_state = np.array(start, dtype=np.float64)
         self.quantize = quantize
         high = np.array([2 * X_LIMIT, np.inf, 2 * THETA_LIMIT, np.inf])
-        # float64 so that quantised observations equal the rule cores exactly (exact hits of spec section 5).
+        # float64 so that quantised observations equal the rule cores exactly (exact hits of docs/method.md section 5).
         self.observation_space = spaces.Box(-high, high, dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.state = self.initial_state.copy()
