@@ -112,16 +112,17 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path: Path) -> None:
     assert f"Version: {sb3_friq.__version__}\n" in metadata
     assert "License-Expression: MIT" in metadata and "Classifier: Typing :: Typed" in metadata
 
-    # A fresh environment that sees this one's packages after its own (no torch download).
+    # A fresh environment with the wheel installed, which then sees this one's packages after its own (no torch
+    # download). The .pth file comes after the install, so that pip never sees this environment's sb3_friq.
     prefix = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(prefix)
     python = _venv_python(prefix)
+    pip_install = [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index"]
+    _run([*pip_install, str(wheel)], tmp_path, env)
     purelib = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
     inner_site = Path(_run([str(python), "-c", purelib], tmp_path, env).strip())
     outer_sites = [path for path in site.getsitepackages() if Path(path).is_dir()]
     (inner_site / "zz_outer_site_packages.pth").write_text("".join(f"{path}\n" for path in outer_sites))
-    pip_install = [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index"]
-    _run([*pip_install, str(wheel)], tmp_path, env)
 
     work = tmp_path / "elsewhere"
     work.mkdir()
