@@ -127,7 +127,7 @@ def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
 
 
 def build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Scaling:
-    """Turn one dimension's scaling specification into a scaling function (spec section 3)."""
+    """Turn one dimension's scaling specification into a scaling function (docs/method.md section 3)."""
     if isinstance(spec, str):
         if spec == "ruspini":
             return RuspiniScaling(cores)

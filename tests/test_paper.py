@@ -22,7 +22,7 @@ from sb3_friq.paper import (
 
 
 def hand_step(state, action):
-    """One explicit Euler step of the classic cart-pole written out from the spec, and the paper's reward."""
+    """One explicit Euler step of the classic cart-pole written out from docs/method.md section 7, and the paper's reward."""
     x, x_dot, theta, theta_dot = state
     force = 10.0 * action
     total_mass, pole_mass_length = 1.1, 0.05
