@@ -44,11 +44,6 @@ SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 #: Transitions whose FIVE weights the online update computes in one batch.
 _ONLINE_CHUNK = 512
 
-#: Default constant scaling factor of the action antecedent for Discrete action spaces (see FRIQ's docstring).
-DISCRETE_ACTION_SCALING = 100.0
-
-#: Default alpha: 0.5 decaying linearly to 0 over training (see FRIQ's docstring).
-DEFAULT_LEARNING_RATE = LinearSchedule(0.5, 0.0, 1.0)
 
 
 def _flat_list(values: Any) -> list[Any]:
@@ -72,29 +67,17 @@ class FRIQ(OffPolicyAlgorithm):
     Q-learning (2) with a FIVE rule base as the action-value function: every transition moves each rule's
     consequent by ``alpha * (r + gamma * max_u Q~(s', A_u) - Q~(s, a))`` times its normalised weight (11).
 
-    Defaults chosen on CartPole-v1 (issue 12; ``benchmarks/cartpole_sweep.py``, tuning seeds 100-102, 50,000 steps,
-    final evaluation over 20 deterministic episodes; the evaluation seeds 0-4 are in ``benchmarks/RESULTS.md``):
-
-    - alpha decays linearly from 0.5 to 0 over training (``DEFAULT_LEARNING_RATE``), so that the rule base settles;
-      the earlier default, a constant 0.3, is still one argument away (``learning_rate=0.3``);
-    - FIVE rule bases (full grids built by FRIQ) over a Discrete action space get a constant scaling factor of
-      ``DISCRETE_ACTION_SCALING = 100`` on the action antecedent (``scaling={"action": 100.0}``) unless ``scaling``
-      is given: a rule of another action then weighs ``(d / 100)^lam`` relative to one of the chosen action's at
-      scaled state distance ``d`` (a few units), so discrete actions do not interpolate into each other.
-
-    Final returns on the tuning seeds 100, 101, 102: constant alpha 0.3 with Ruspini action scaling (the earlier
-    defaults) 218 / 182 / 194; with the action factor 152 / 301 / 356; with the action factor and alpha 0.5 -> 0
-    (the defaults) 216 / 372 / 310. Optimistic ``q_init = r_max / (1 - gamma) = 100`` was measured too and not
-    adopted: it learns fastest at first (evaluations of 400-500 within 15,000 steps) and then collapses (final
-    93 / 123 / 460 with constant alpha, 110 / 159 / 90 with alpha 0.5 -> 0). The issue's goal for no arguments
-    (>= 475 on 4 of 5 seeds) is not met: on the evaluation seeds 0-4 these defaults learn faster (mean evaluation
-    during training 294 against 195) but end at 443 / 206 / 206 / 497 / 193 (mean 309; the earlier defaults 321),
-    after late flips of the greedy policy; ``sb3_friq.presets.preset("CartPole-v1")`` gets >= 475 on most seeds.
+    Candidate defaults measured on CartPole-v1 and not adopted (issue 12; ``benchmarks/cartpole_sweep.py``, tuning
+    seeds 100-102, evaluation seeds 0-4, 50,000 steps, final evaluation over 20 deterministic episodes; details in
+    ``benchmarks/RESULTS.md``): alpha decaying linearly from 0.5 to 0 with a constant action scaling factor of 100 for
+    Discrete actions raised the final return on the tuning seeds (216 / 372 / 310 against 218 / 182 / 194) and the
+    mean evaluation during training on the evaluation seeds (294 against 195), but not the final return there
+    (443 / 206 / 206 / 497 / 193, mean 309, against 242 / 410 / 500 / 229 / 226, mean 321): the defaults stay alpha
+    0.3 and Ruspini scaling. Optimistic ``q_init = 1 / (1 - gamma)`` learnt fastest at first and then collapsed.
 
     :param policy: ``"FiveRuleBase"`` or a policy class
     :param env: the environment (Box observations; Discrete or 1-D Box actions)
-    :param learning_rate: alpha of (11), in (0, 1]; a float or a schedule of the remaining progress (default: 0.5
-        decaying linearly to 0, see above)
+    :param learning_rate: alpha of (11), in (0, 1]; a float or a schedule of the remaining progress
     :param buffer_size: replay buffer size (the online mode only reads the newest transitions from it)
     :param learning_starts: steps of random action cores before learning starts
     :param batch_size: minibatch size, with ``replay=True`` only
@@ -146,7 +129,7 @@ class FRIQ(OffPolicyAlgorithm):
         self,
         policy: str | type[FiveRuleBase],
         env: GymEnv | str | None,
-        learning_rate: float | Schedule = DEFAULT_LEARNING_RATE,
+        learning_rate: float | Schedule = 0.3,
         buffer_size: int = 100_000,
         learning_starts: int = 0,
         batch_size: int = 32,
@@ -234,9 +217,6 @@ class FRIQ(OffPolicyAlgorithm):
         self._n_updates = 0
         self._td_abs_sum, self._hit_count, self._stat_count = 0.0, 0, 0
         self._last_plan: tuple[Any, bytes, np.dtype, Any] | None = None  # see _plan_of
-        # The env-derived defaults of the rule base are filled in once, at construction (not by load(): a saved
-        # model brings back the policy_kwargs it was built with).
-        self._derive_defaults = _init_setup_model
         if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
             check_action_space(self.action_space)
@@ -247,9 +227,6 @@ class FRIQ(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         # A copy: the cores placed on data and the derived defaults must not leak into a dict the caller reuses.
         self.policy_kwargs = dict(self.policy_kwargs)
-        if self._derive_defaults:
-            self._fill_rule_base_defaults()
-            self._derive_defaults = False
         if self.env is not None and self._needs_data_cores():
             # A new dict: the caller's policy_kwargs (often shared between models) must not change.
             self.policy_kwargs = {**self.policy_kwargs, "state_cores": self._cores_from_data()}
@@ -282,24 +259,6 @@ class FRIQ(OffPolicyAlgorithm):
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
-
-    def _fill_rule_base_defaults(self) -> None:
-        """
-        Defaults of the rule base that depend on the env, put into ``policy_kwargs`` (so saved with the model) where
-        the user gave none: FIVE with a Discrete action space gets the constant scaling factor
-        ``DISCRETE_ACTION_SCALING`` on the action antecedent, so that one action's rules do not interpolate into
-        another's (the class docstring gives the measurement).
-        """
-        kwargs = self.policy_kwargs
-        if (
-            isinstance(self.action_space, spaces.Discrete)
-            and isinstance(self.policy_class, type)
-            and issubclass(self.policy_class, FiveRuleBase)
-            and not issubclass(self.policy_class, TakagiSugenoRuleBase)
-            and "scaling" not in kwargs
-            and kwargs.get("rules") is None
-        ):
-            kwargs["scaling"] = {"action": DISCRETE_ACTION_SCALING}
 
     def _needs_data_cores(self) -> bool:
         assert isinstance(self.observation_space, spaces.Box)

@@ -94,7 +94,8 @@ CHAINS = chains()
 
 def test_the_readme_has_tested_blocks() -> None:
     readme = [block for chain in CHAINS for block in chain.blocks if block.path.name == "README.md"]
-    assert len(readme) >= 5
+    examples = [block for chain in CHAINS for block in chain.blocks if block.path.name == "examples.md"]
+    assert len(readme) >= 1 and len(examples) >= 5  # README keeps the quick start; the examples moved to the docs
 
 
 def test_markers_are_found(tmp_path: Path) -> None:
