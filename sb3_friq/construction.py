@@ -5,7 +5,7 @@ Learning starts from the ``2^m`` corner rules. After each transition FRIQ comput
 ``Qdiff = alpha * (target - Q~(s, a))``; a large ``Qdiff`` inserts a rule at the observed point (snapped to the
 "possible places" of each dimension, see :class:`RulePlaces`) with ``q = Q~(s, a) + Qdiff``; otherwise the rules
 whose weight exceeds a threshold are updated. :class:`StopOnRuleBaseConvergence` stops learning once the rule base
-has settled. The update itself lives in :meth:`sb3_friq.FRIQ.train`.
+has settled. The update itself is :func:`construction_updates`, which ``FRIQ.train`` calls.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_friq.policies import rule_keys
@@ -127,3 +128,61 @@ class StopOnRuleBaseConvergence(BaseCallback):
                 print(f"StopOnRuleBaseConvergence: converged after {len(self.episodes)} episodes, {record[0]} rules")
             return False
         return True
+
+
+def construction_updates(
+model: Any,
+    obs: np.ndarray,
+    actions: list[int],
+    next_obs: np.ndarray,
+    rewards: list[float],
+    bootstrap: list[float],
+    alpha: float,
+) -> tuple[float, int]:
+    """
+    Incremental construction (``docs/method.md`` section 6), transition by transition: insert a rule where
+    ``Qdiff = alpha * (target - Q~(s, a))`` leaves ``[qdiff_neg_boundary, qdiff_pos_boundary]`` and no rule
+    sits at the snapped point, with ``q = Q~(s, a) + Qdiff``; else update the rules weighing more than
+    ``update_threshold``.
+
+    :param model: the :class:`~sb3_friq.FRIQ` model (its policy, places and construction settings)
+    :param obs: ``[T, N]`` observations, oldest first
+    :param actions: the ``T`` action-core indices
+    :param next_obs: ``[T, N]`` next observations
+    :param rewards: the ``T`` rewards
+    :param bootstrap: per transition ``gamma * (1 - terminated)``
+    :param alpha: the learning rate
+    :return: the sum of ``|td_error|`` and the number of exact hits
+    """
+    policy, places = model.policy, model.rule_places
+    assert places is not None
+    td_abs_sum, hit_count = 0.0, 0
+    for i, action in enumerate(actions):
+        # Re-planned per transition: an insertion changes every weight (the memo keeps repeated observations cheap).
+        plan, next_plan = policy.action_weight_plans(np.stack([obs[i], next_obs[i]]))
+        q = policy.q_array
+        q_sa = plan.q_value(q, action)
+        td_error = rewards[i] + bootstrap[i] * float(next_plan.q_values(q).max()) - q_sa
+        q_diff = alpha * td_error
+        td_abs_sum += abs(td_error)
+        hit_count += bool(plan.hits[action])
+        if q_diff > model.qdiff_pos_boundary or q_diff < model.qdiff_neg_boundary:
+            point = places.snap([*obs[i].tolist(), policy.action_cores[action]])
+            if not policy.has_rule(point):
+                policy.insert_rules(point, q_sa + q_diff)
+                continue
+        indices, weights = plan.action_weights(action)
+        if not isinstance(weights, np.ndarray):  # torch plans (GPU)
+            weights = weights.cpu().numpy()
+            indices = None if indices is None else indices.cpu().numpy()
+        selected = np.nonzero(weights > model.update_threshold)[0]
+        rules = selected if indices is None else indices[selected]
+        q_np = policy.rule_q.cpu().numpy() if not policy.plans_use_numpy else q
+        if model.update_style == "reference":
+            q_np[rules] = q_sa + q_diff * weights[selected]
+        else:
+            q_np[rules] += q_diff * weights[selected]
+        if not policy.plans_use_numpy:
+            policy.rule_q.copy_(th.as_tensor(q_np))
+    return td_abs_sum, hit_count
+

@@ -24,7 +24,7 @@ from stable_baselines3.common.utils import (
 )
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_friq.construction import RulePlaces
+from sb3_friq.construction import RulePlaces, construction_updates
 from sb3_friq.hyperparameters import check_hyperparameters
 from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
 from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
@@ -588,7 +588,7 @@ class FRIQ(OffPolicyAlgorithm):
         reward_list = rewards.tolist()
         bootstrap = (self.gamma * (1.0 - terminated)).tolist()
         if policy.construct:
-            td_abs_sum, hit_count = self._construction_updates(obs, actions, next_obs, reward_list, bootstrap, alpha)
+            td_abs_sum, hit_count = construction_updates(self, obs, actions, next_obs, reward_list, bootstrap, alpha)
         else:
             td_abs_sum, hit_count = 0.0, 0
             # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then each update
@@ -802,55 +802,6 @@ class FRIQ(OffPolicyAlgorithm):
         self._hit_count += size
         self._stat_count += size
         self._n_updates += 1
-
-    def _construction_updates(
-        self,
-        obs: np.ndarray,
-        actions: list[int],
-        next_obs: np.ndarray,
-        rewards: list[float],
-        bootstrap: list[float],
-        alpha: float,
-    ) -> tuple[float, int]:
-        """
-        Incremental construction (``docs/method.md`` section 6), transition by transition: insert a rule where
-        ``Qdiff = alpha * (target - Q~(s, a))`` leaves ``[qdiff_neg_boundary, qdiff_pos_boundary]`` and no rule
-        sits at the snapped point, with ``q = Q~(s, a) + Qdiff``; else update the rules weighing more than
-        ``update_threshold``.
-
-        :return: the sum of ``|td_error|`` and the number of exact hits
-        """
-        policy, places = self.policy, self.rule_places
-        assert places is not None
-        td_abs_sum, hit_count = 0.0, 0
-        for i, action in enumerate(actions):
-            # Re-planned per transition: an insertion changes every weight (the memo keeps repeated observations cheap).
-            plan, next_plan = policy.action_weight_plans(np.stack([obs[i], next_obs[i]]))
-            q = policy.q_array
-            q_sa = plan.q_value(q, action)
-            td_error = rewards[i] + bootstrap[i] * float(next_plan.q_values(q).max()) - q_sa
-            q_diff = alpha * td_error
-            td_abs_sum += abs(td_error)
-            hit_count += bool(plan.hits[action])
-            if q_diff > self.qdiff_pos_boundary or q_diff < self.qdiff_neg_boundary:
-                point = places.snap([*obs[i].tolist(), policy.action_cores[action]])
-                if not policy.has_rule(point):
-                    policy.insert_rules(point, q_sa + q_diff)
-                    continue
-            indices, weights = plan.action_weights(action)
-            if not isinstance(weights, np.ndarray):  # torch plans (GPU)
-                weights = weights.cpu().numpy()
-                indices = None if indices is None else indices.cpu().numpy()
-            selected = np.nonzero(weights > self.update_threshold)[0]
-            rules = selected if indices is None else indices[selected]
-            q_np = policy.rule_q.cpu().numpy() if not policy.plans_use_numpy else q
-            if self.update_style == "reference":
-                q_np[rules] = q_sa + q_diff * weights[selected]
-            else:
-                q_np[rules] += q_diff * weights[selected]
-            if not policy.plans_use_numpy:
-                policy.rule_q.copy_(th.as_tensor(q_np))
-        return td_abs_sum, hit_count
 
     # ------------------------------------------------------------------ logging
     def dump_logs(self) -> None:
