@@ -131,7 +131,7 @@ def test_plans_follow_the_rules_and_the_consequents():
     np.testing.assert_allclose(planned_q(model, obs), fresh + 1.0, rtol=1e-12)
     # New rule points: the memoised weights must be dropped.
     points = model.policy.rule_points.clone()
-    points[:, 0] *= 2.0
+    points[:, 0] *= 0.5  # moved inwards: rules must stay within the outermost cores
     model.policy.set_rules(points, model.policy.rule_q)
     moved = model.policy.q_values(th.as_tensor(obs)).numpy()
     assert not np.allclose(moved, fresh + 1.0)
