@@ -315,7 +315,7 @@ class FiveEngine:
         self._rule_coordinates_np = self.rule_coordinates.cpu().numpy()
         self._action_coordinates_np = self.action_coordinates.cpu().numpy()
         lam = self.lam
-        self._integer_lam = int(lam) if float(lam).is_integer() and 0 < lam <= 64 else 0
+        self._integer_lam = int(lam) if float(lam).is_integer() and 0 < lam <= 31 else 0  # see kernels._shepard_power
         hits = th.ones(self.n_actions, dtype=th.bool, device=self.device)
         self._all_hit = hits if self.backend == "torch" else hits.cpu().numpy()
         self._no_hit = ~self._all_hit

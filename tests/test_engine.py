@@ -204,6 +204,18 @@ class TestFactoredUnevenActionCores(EngineInvariants):
         return np.random.default_rng(3).uniform(-2, 2, (10, 2))
 
 
+class TestFactoredLargeLambda(EngineInvariants):
+    """A Shepard power above the kernels' multiplication range (integer lambda up to 31): exp/log powers."""
+
+    plan_type = FactoredPlan
+
+    def make_policy(self) -> FiveRuleBase:
+        return _grid_policy(lam=40.0)
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(9).uniform(-2.0, 2.0, (8, 3))
+
+
 class TestNeighbourhoodWindow(EngineInvariants):
     """The online window path, with a window that covers the whole grid (then exact)."""
 
