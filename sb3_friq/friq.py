@@ -45,7 +45,6 @@ SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 _ONLINE_CHUNK = 512
 
 
-
 def _flat_list(values: Any) -> list[Any]:
     """The values of an array as a flat list of Python scalars (quick for the small arrays of one step)."""
     if type(values) is np.ndarray and values.ndim == 1:
