@@ -41,7 +41,8 @@ class RulePlaces:
 
     An observed value between two neighbouring places ``p_i < p_i+1`` in the middle half of their interval, when
     half their spacing is at least the dimension's minimum division, makes the midpoint a new place and snaps to
-    it; any other value snaps to the nearer place (values outside the outermost places to the outermost place).
+    it; any other value snaps to the nearer place, exactly halfway to the upper one (values outside the outermost places
+    to the outermost place).
 
     :param cores: per antecedent dimension, its cores (the initial places)
     :param min_division: per dimension, the smallest spacing refinement may create (``inf``: never refine)
@@ -77,18 +78,18 @@ class RulePlaces:
                 places.insert(right, middle)
                 snapped.append(middle)
             else:
-                snapped.append(low if value - low <= high - value else high)
+                snapped.append(low if value - low < high - value else high)  # halfway: the upper place
         return np.array(snapped, dtype=np.float64)
 
 
 class StopOnRuleBaseConvergence(BaseCallback):
     """
     Stop ``learn()`` once the rule base has converged (the reference's test, docs/method.md section 6): two consecutive
-    episodes alike in rule count, steps and reward, that reward at least ``good_reward``, and no rule's consequent
-    moved by more than ``q_tolerance`` during the last episode. Meant for greedy learning (epsilon 0) with one env
+    episodes alike in rule count, steps and reward, that reward strictly above ``good_reward``, and no rule's consequent
+    moved by ``q_tolerance`` or more during the last episode. Meant for greedy learning (epsilon 0) with one env
     wrapped in a ``Monitor`` (``make_vec_env`` and FRIQ's own wrapping do that).
 
-    :param good_reward: smallest episode reward that counts as good
+    :param good_reward: an episode reward must be strictly above this to count as good
     :param q_tolerance: largest change of a rule's consequent over the episode (reference 250)
     :param verbose: 1 prints when it stops
     """
@@ -122,7 +123,7 @@ class StopOnRuleBaseConvergence(BaseCallback):
         self.episodes.append(record)
         # The update of this step's transition is still to come (train() follows the step); it does not change the
         # episode just finished, so comparing here is the reference's end-of-episode test.
-        if previous == record and record[2] >= self.good_reward and moved <= self.q_tolerance:
+        if previous == record and record[2] > self.good_reward and moved < self.q_tolerance:
             self.converged_at = len(self.episodes)
             if self.verbose >= 1:
                 print(f"StopOnRuleBaseConvergence: converged after {len(self.episodes)} episodes, {record[0]} rules")
@@ -131,7 +132,7 @@ class StopOnRuleBaseConvergence(BaseCallback):
 
 
 def construction_updates(
-model: Any,
+    model: Any,
     obs: np.ndarray,
     actions: list[int],
     next_obs: np.ndarray,
@@ -186,3 +187,70 @@ model: Any,
             policy.rule_q.copy_(th.as_tensor(q_np))
     return td_abs_sum, hit_count
 
+
+
+def reference_construction_update(
+    model: Any, obs: np.ndarray, action: int, next_obs: np.ndarray, reward: float, alpha: float, episode_over: bool
+) -> tuple[float, bool]:
+    """
+    One transition of the authors' FRIRL construction loop (``construction="reference"``; ``docs/method.md`` section 6),
+    which differs from :func:`construction_updates` in four ways:
+
+    1. the greedy action ``a'`` at ``s'`` (first maximum) is chosen on the rule base *before* the update, the target is
+       ``r + gamma Q~(s', a')``, and that ``a'`` is the action executed next (kept in ``model._reference_next_action``
+       unless the episode is over);
+    2. every step bootstraps, the failure step too (the reference's failure observation is an ordinary point);
+    3. after an insertion the newest rule is left out of the updates (the weighted ones and the exact hit) until an
+       insertion attempt finds a rule already at its snapped point;
+    4. an inserted rule's consequent is ``Q~(snapped point, a) + Qdiff``, with ``Qdiff`` computed at the observation.
+
+    :param model: the :class:`~sb3_friq.FRIQ` model
+    :param obs: ``[N]`` the observation acted on
+    :param action: its action-core index
+    :param next_obs: ``[N]`` the next observation (the last one of the episode when it ended)
+    :param reward: the reward
+    :param alpha: the learning rate
+    :param episode_over: the episode ended (terminated or truncated): no next action is kept
+    :return: ``|td_error|`` and whether ``(s, a)`` hit a rule exactly
+    """
+    policy, places = model.policy, model.rule_places
+    assert places is not None
+    plan, next_plan = policy.action_weight_plans(np.stack([obs, next_obs]))
+    q = policy.q_array
+    next_values = np.asarray(next_plan.q_values(q) if policy.plans_use_numpy else next_plan.q_values(q).cpu().numpy())
+    next_action = int(next_values.argmax())  # the first maximum
+    q_sa = float(plan.q_value(q, action))
+    td_error = reward + model.gamma * float(next_values[next_action]) - q_sa
+    q_diff = alpha * td_error
+    model._reference_next_action = None if episode_over else next_action
+    hit = bool(plan.hits[action])
+    if q_diff > model.qdiff_pos_boundary or q_diff < model.qdiff_neg_boundary:
+        point = places.snap([*obs.tolist(), policy.action_cores[action]])
+        if not policy.has_rule(point):
+            snapped_plan = policy.action_weight_plans(point[None, :-1])[0]
+            policy.insert_rules(point, float(snapped_plan.q_value(policy.q_array, action)) + q_diff)
+            model._reference_skipped_rule = tuple(point.tolist())
+            return abs(td_error), hit
+        model._reference_skipped_rule = None
+    indices, weights = plan.action_weights(action)
+    if not isinstance(weights, np.ndarray):  # torch plans (GPU)
+        weights = weights.cpu().numpy()
+        indices = None if indices is None else indices.cpu().numpy()
+    selected = np.nonzero(weights > model.update_threshold)[0]
+    rules = selected if indices is None else indices[selected]
+    values = q_sa + q_diff * weights[selected]
+    if model._reference_skipped_rule is not None:
+        skipped = _rule_index(policy, model._reference_skipped_rule)
+        keep = rules != skipped
+        rules, values = rules[keep], values[keep]
+    if policy.plans_use_numpy:
+        q[rules] = values
+    else:
+        policy.rule_q[th.as_tensor(rules, device=policy.rule_q.device)] = th.as_tensor(values, device=policy.rule_q.device)
+    return abs(td_error), hit
+
+
+def _rule_index(policy: Any, point: tuple[float, ...]) -> int:
+    """The index of the rule at ``point`` (-1 when none is there, e.g. after a reduction)."""
+    matches = np.nonzero((rule_keys(policy.rule_points.cpu().numpy()) == rule_keys(np.asarray(point))).all(axis=1))[0]
+    return int(matches[0]) if len(matches) else -1

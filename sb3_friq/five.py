@@ -119,7 +119,40 @@ class PiecewiseLinearScaling(_CachedTensors):
         return th.where(x < xs[0], below, th.where(x > xs[-1], above, inside))
 
 
-Scaling = RuspiniScaling | ConstantScaling | PiecewiseLinearScaling
+@dataclass(frozen=True)
+class UniverseScaling:
+    """
+    A constant factor on a fixed universe grid: ``v(x) = k * u(x)``, where ``u(x)`` is the point of the grid
+    ``low + i (high - low) / (n - 1)``, ``i = 0 .. n - 1``, nearest to ``x`` (halfway: the upper point; beyond the ends:
+    the end point). This is the authors' FRIRL "fixres" vague environment (docs/method.md section 6): every coordinate of
+    a rule and of an observation is snapped to the universe before distances are taken, so distances are multiples of
+    the grid step and points closer than half a step coincide (an exact hit).
+
+    :param factor: the factor ``k``, > 0
+    :param low: the first grid point
+    :param high: the last grid point, > ``low``
+    :param points: the number of grid points ``n``, >= 2
+    """
+
+    factor: float
+    low: float
+    high: float
+    points: int
+
+    @property
+    def step(self) -> float:
+        return (self.high - self.low) / (self.points - 1)
+
+    def snap(self, x: th.Tensor) -> th.Tensor:
+        """The universe point nearest to each value of ``x`` (same shape)."""
+        index = th.floor((x - self.low) / self.step + 0.5).clamp(0, self.points - 1)
+        return self.low + index * self.step
+
+    def coordinates(self, x: th.Tensor) -> th.Tensor:
+        return self.snap(x) * self.factor
+
+
+Scaling = RuspiniScaling | ConstantScaling | PiecewiseLinearScaling | UniverseScaling
 
 
 def vague_coordinates(points: th.Tensor, scalings: Sequence[Scaling]) -> th.Tensor:

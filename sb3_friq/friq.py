@@ -24,7 +24,7 @@ from stable_baselines3.common.utils import (
 )
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_friq.construction import RulePlaces, construction_updates
+from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
 from sb3_friq.hyperparameters import check_hyperparameters
 from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
 from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
@@ -108,6 +108,11 @@ class FRIQ(OffPolicyAlgorithm):
     :param update_threshold: construction: only rules whose normalised weight exceeds this are updated (0.05)
     :param update_style: construction: ``"reference"`` sets ``q_k = Q~(s, a) + Qdiff * w_k`` (the tabular update
         on an exact hit), ``"gradient"`` adds ``Qdiff * w_k`` as (11) does
+    :param construction: construction: ``"sb3"`` (default) runs it in SB3's loop (the action chosen after the update,
+        terminal steps not bootstrapped); ``"reference"`` runs the authors' FRIRL loop
+        (:func:`~sb3_friq.construction.reference_construction_update`): the next greedy action chosen before the update
+        and then executed, every step bootstrapped, the newest rule left out of updates until an insertion attempt finds
+        an existing rule, an inserted rule's q read at the snapped point. One env, ``train_freq=1``
     :param stats_window_size: episodes averaged in the rollout logs
     :param tensorboard_log: TensorBoard log directory (None: no logging)
     :param policy_kwargs: arguments of the policy (``state_cores``, ``action_cores``, ``scaling``, ``lam``...)
@@ -147,6 +152,7 @@ class FRIQ(OffPolicyAlgorithm):
         min_division: float | Sequence[float] | None = None,
         update_threshold: float = 0.05,
         update_style: str = "reference",
+        construction: str = "sb3",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -163,7 +169,7 @@ class FRIQ(OffPolicyAlgorithm):
                 exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
-                seed=seed, trace_decay=trace_decay,
+                seed=seed, trace_decay=trace_decay, construction=construction,
             )
         )  # fmt: skip
         super().__init__(
@@ -203,6 +209,12 @@ class FRIQ(OffPolicyAlgorithm):
         self.min_division = checked["min_division"]
         self.update_threshold = checked["update_threshold"]
         self.update_style = checked["update_style"]
+        self.construction = checked["construction"]
+        # construction="reference": the greedy action chosen at s' before the last update (executed next), and the point
+        # of the newest rule, left out of updates (see reference_construction_update).
+        self._reference_next_action: int | None = None
+        self._reference_skipped_rule: tuple[float, ...] | None = None
+        self._last_dones = np.zeros(1, dtype=bool)
         # Construction: the possible places of new rules (saved with the model, refined while learning).
         self.rule_places: RulePlaces | None = None
         self._episodes_logged = 0
@@ -232,10 +244,11 @@ class FRIQ(OffPolicyAlgorithm):
         super()._setup_model()
         construction_defaults = (self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold)
         if not self.policy.construct and (
-            construction_defaults != (1.0, -200.0, None, 0.05) or self.update_style != "reference"
+            construction_defaults != (1.0, -200.0, None, 0.05) or self.update_style != "reference" or self.construction != "sb3"
         ):
             warnings.warn(
-                "qdiff_pos_boundary, qdiff_neg_boundary, min_division, update_threshold and update_style only act with "
+                "qdiff_pos_boundary, qdiff_neg_boundary, min_division, update_threshold, update_style and construction only "
+                "act with "
                 "policy_kwargs=dict(construct=True); they are ignored here",
                 stacklevel=2,
             )
@@ -244,6 +257,20 @@ class FRIQ(OffPolicyAlgorithm):
                 "trace_decay > 0 (Q(lambda)) cannot be combined with incremental construction (construct=True): an "
                 "inserted rule would have no trace; use trace_decay=0"
             )
+        if self.policy.construct and self.construction == "reference":
+            if (
+                self.n_envs != 1
+                or self.train_freq.frequency != 1
+                or self.train_freq.unit.value != "step"
+                or self.learning_starts != 0
+            ):
+                raise ValueError(
+                    "construction='reference' follows one env step by step: it needs one env, train_freq=1 and "
+                    f"learning_starts=0, got {self.n_envs} envs, train_freq={self.train_freq} and "
+                    f"learning_starts={self.learning_starts}"
+                )
+            if self.update_style != "reference":
+                raise ValueError("construction='reference' sets q_k = Q~(s, a) + Qdiff * w_k: use update_style='reference'")
         if self.policy.construct and self.rule_places is None:  # load() brings back the saved, refined places
             if self.replay:
                 raise ValueError("incremental construction (construct=True) is an online method: use replay=False")
@@ -429,6 +456,12 @@ class FRIQ(OffPolicyAlgorithm):
             indices = self._traced_sample_indices(learning_starts, n_envs)
         elif self.num_timesteps < learning_starts:
             indices = np.random.randint(self.policy.n_actions, size=n_envs)
+        elif self._reference_next_action is not None:
+            # construction="reference": the action chosen at this observation before the last update (section 6).
+            indices = np.array([self._reference_next_action])
+            self._reference_next_action = None
+            if self.exploration_rate > 0 and np.random.rand() < self.exploration_rate:
+                indices = np.random.randint(self.policy.n_actions, size=1)
         else:
             assert self._last_obs is not None, "self._last_obs was not set"
             indices = self._epsilon_greedy_indices(self._last_obs, self.exploration_rate)  # type: ignore[arg-type]
@@ -449,6 +482,7 @@ class FRIQ(OffPolicyAlgorithm):
     ) -> None:
         self._check_transition(new_obs, reward, dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        self._last_dones = np.asarray(dones, dtype=bool).copy()  # (SB3's off-policy loop keeps no such record)
         self._positions_written += 1
 
     def _check_transition(
@@ -494,6 +528,7 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, Any]:
         result = super()._setup_learn(*args, **kwargs)
+        self._reference_next_action = None  # chosen for an observation that may be gone (the env was reset)
         observations = np.asarray(self._last_obs, dtype=np.float64)
         if not np.isfinite(observations).all():
             rows = observations.reshape(len(observations), -1)
@@ -586,7 +621,12 @@ class FRIQ(OffPolicyAlgorithm):
         actions = action_indices.tolist()
         reward_list = rewards.tolist()
         bootstrap = (self.gamma * (1.0 - terminated)).tolist()
-        if policy.construct:
+        if policy.construct and self.construction == "reference":
+            td_error_abs, hit = reference_construction_update(
+                self, obs[-1], actions[-1], next_obs[-1], reward_list[-1], alpha, bool(self._last_dones[0])
+            )
+            td_abs_sum, hit_count = td_error_abs, int(hit)
+        elif policy.construct:
             td_abs_sum, hit_count = construction_updates(self, obs, actions, next_obs, reward_list, bootstrap, alpha)
         else:
             td_abs_sum, hit_count = 0.0, 0

@@ -89,6 +89,12 @@ def _update_style(value: Any) -> str:
     return str(value)
 
 
+def _construction(value: Any) -> str:
+    if value not in ("sb3", "reference"):
+        raise ValueError(f"construction must be 'sb3' (SB3's loop) or 'reference' (the FRIRL loop), got {value!r}")
+    return str(value)
+
+
 def _update_threshold(value: Any) -> float:
     if not is_real(value) or not 0 <= float(value) < 1:
         raise ValueError(f"update_threshold must be a number in [0, 1), got {value!r}")
@@ -139,6 +145,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "min_division": _min_division,
     "update_threshold": _update_threshold,
     "update_style": _update_style,
+    "construction": _construction,
     "stats_window_size": lambda v: _count("stats_window_size", v, 1),
     "seed": _seed,
 }

@@ -14,7 +14,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScaling, Scaling
+from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScaling, Scaling, UniverseScaling
 
 #: Cores per state dimension when only bounds are known.
 DEFAULT_CORES_PER_DIMENSION = 5
@@ -27,7 +27,7 @@ UNBOUNDED = 1e10
 #: discounted sums of rewards and FIVE's arithmetic on them cannot overflow.
 MAX_MAGNITUDE = 1e100
 
-ScalingSpec = str | float | dict[str, Sequence[float]] | tuple[Sequence[float], Sequence[float]]
+ScalingSpec = str | float | dict[str, Any] | tuple[Sequence[float], Sequence[float]]
 
 
 def check_observation_space(observation_space: spaces.Space) -> spaces.Box:
@@ -183,6 +183,8 @@ def build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Sca
         if not (math.isfinite(factor) and factor > 0):
             raise ValueError(f"scaling factor of {name} must be finite and > 0, got {spec!r}")
         return ConstantScaling(factor)
+    if isinstance(spec, dict) and "universe" in spec:
+        return _universe_scaling(spec, name)
     if isinstance(spec, dict):
         if set(spec) != {"points", "values"}:
             raise ValueError(f"piecewise scaling of {name} needs exactly the keys 'points' and 'values', got {sorted(spec)}")
@@ -198,6 +200,28 @@ def build_scaling(spec: ScalingSpec, cores: tuple[float, ...], name: str) -> Sca
     if not (np.all(np.isfinite(ss)) and np.all(ss >= 0) and np.any(ss > 0)):
         raise ValueError(f"piecewise scaling values of {name} must be finite, >= 0 and not all 0, got {ss.tolist()}")
     return PiecewiseLinearScaling(xs, tuple(float(s) for s in ss))
+
+
+def _universe_scaling(spec: dict[str, Any], name: str) -> UniverseScaling:
+    """``{"factor": k, "universe": (low, high, n)}``: a constant factor on a fixed universe grid (FRIRL's "fixres")."""
+    if set(spec) - {"factor", "universe"}:
+        raise ValueError(f"universe scaling of {name} takes the keys 'factor' and 'universe', got {sorted(spec)}")
+    factor = spec.get("factor", 1.0)
+    if isinstance(factor, bool) or not isinstance(factor, int | float | np.floating | np.integer):
+        raise ValueError(f"universe scaling factor of {name} must be a number > 0, got {factor!r}")
+    universe = spec["universe"]
+    if not (isinstance(universe, tuple | list) and len(universe) == 3):
+        raise ValueError(f"universe of {name} must be (low, high, number of points), got {universe!r}")
+    low, high, count = universe
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 2:
+        raise ValueError(f"universe of {name} needs an integer number of points >= 2, got {count!r}")
+    if not all(isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool) for v in (low, high)):
+        raise ValueError(f"universe of {name} needs numeric ends, got {universe!r}")
+    if not (math.isfinite(float(low)) and math.isfinite(float(high)) and float(low) < float(high)):
+        raise ValueError(f"universe of {name} needs finite ends with low < high, got {universe!r}")
+    if not (math.isfinite(float(factor)) and float(factor) > 0):
+        raise ValueError(f"universe scaling factor of {name} must be finite and > 0, got {factor!r}")
+    return UniverseScaling(float(factor), float(low), float(high), int(count))
 
 
 def rule_keys(points: np.ndarray) -> np.ndarray:

@@ -74,11 +74,20 @@ class CartPolePaperEnv(gym.Env):
 
     :param initial_state: ``"framework"`` = (1, 0, 0, 0) or ``"martin"`` = (0, 0, 0, 0.01), or 4 numbers
     :param quantize: ``None``, ``"two_s1"``, ``"three_s1"`` or ``"martin"`` (see :func:`quantize`)
+    :param raw_first_observation: the first observation of an episode is the raw start state, not its quantisation (as
+        the authors' FRIRL framework does; the same for the framework's start (1, 0, 0, 0))
+    :param action_dtype: ``np.float32`` (default) or ``np.float64`` (the FRIRL framework's forces are float64 sums)
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
-    def __init__(self, initial_state: str | tuple[float, ...] = "framework", quantize: str | None = None) -> None:
+    def __init__(
+        self,
+        initial_state: str | tuple[float, ...] = "framework",
+        quantize: str | None = None,
+        raw_first_observation: bool = False,
+        action_dtype: type = np.float32,
+    ) -> None:
         if isinstance(initial_state, str):
             if initial_state not in INITIAL_STATES:
                 raise ValueError(f"initial_state must be one of {sorted(INITIAL_STATES)} or 4 numbers, got {initial_state!r}")
@@ -89,12 +98,15 @@ class CartPolePaperEnv(gym.Env):
                 raise ValueError(f"initial_state needs 4 finite numbers (x, x_dot, theta, theta_dot), got {initial_state!r}")
         if quantize not in QUANTIZERS:
             raise ValueError(f"quantize must be one of {QUANTIZERS}, got {quantize!r}")
+        if np.dtype(action_dtype) not in (np.dtype(np.float32), np.dtype(np.float64)):
+            raise ValueError(f"action_dtype must be np.float32 or np.float64, got {action_dtype!r}")
         self.initial_state = np.array(start, dtype=np.float64)
         self.quantize = quantize
+        self.raw_first_observation = bool(raw_first_observation)
         high = np.array([2 * X_LIMIT, np.inf, 2 * THETA_LIMIT, np.inf])
         # float64 so that quantised observations equal the rule cores exactly (exact hits of docs/method.md section 5).
         self.observation_space = spaces.Box(-high, high, dtype=np.float64)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=action_dtype)
         self.state = self.initial_state.copy()
         self.steps = 0
 
@@ -109,7 +121,7 @@ class CartPolePaperEnv(gym.Env):
         super().reset(seed=seed)
         self.state = self.initial_state.copy()
         self.steps = 0
-        return quantize(self.state, self.quantize), {}
+        return quantize(self.state, None if self.raw_first_observation else self.quantize), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         """
