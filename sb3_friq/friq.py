@@ -215,6 +215,7 @@ class FRIQ(OffPolicyAlgorithm):
         self._reference_next_action: int | None = None
         self._reference_skipped_rule: tuple[float, ...] | None = None
         self._last_dones = np.zeros(1, dtype=bool)
+        self._last_exact_reward: float | None = None
         # Construction: the possible places of new rules (saved with the model, refined while learning).
         self.rule_places: RulePlaces | None = None
         self._episodes_logged = 0
@@ -483,6 +484,8 @@ class FRIQ(OffPolicyAlgorithm):
         self._check_transition(new_obs, reward, dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._last_dones = np.asarray(dones, dtype=bool).copy()  # (SB3's off-policy loop keeps no such record)
+        # construction="reference" learns from the float64 reward where sb3_friq.wrappers.ExactRewardInfo passes it on.
+        self._last_exact_reward = infos[0].get("exact_reward") if infos else None
         self._positions_written += 1
 
     def _check_transition(
@@ -623,7 +626,9 @@ class FRIQ(OffPolicyAlgorithm):
         bootstrap = (self.gamma * (1.0 - terminated)).tolist()
         if policy.construct and self.construction == "reference":
             td_error_abs, hit = reference_construction_update(
-                self, obs[-1], actions[-1], next_obs[-1], reward_list[-1], alpha, bool(self._last_dones[0])
+                self, obs[-1], actions[-1], next_obs[-1],
+                reward_list[-1] if self._last_exact_reward is None else float(self._last_exact_reward), alpha,
+                bool(self._last_dones[0]),
             )
             td_abs_sum, hit_count = td_error_abs, int(hit)
         elif policy.construct:

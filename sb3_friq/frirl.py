@@ -23,6 +23,7 @@ from sb3_friq.construction import StopOnRuleBaseConvergence
 from sb3_friq.envs import cartpole_paper
 from sb3_friq.envs.frirl import FrirlAcrobotEnv, FrirlMountainCarEnv
 from sb3_friq.friq import FRIQ
+from sb3_friq.wrappers import ExactRewardInfo
 
 TASKS = ("cartpole", "mountaincar", "acrobot")
 MAX_EPISODES = 1000
@@ -149,7 +150,7 @@ def run_reference(
         friq_kwargs["learning_rate"] = overrides.pop("alpha")
     policy_kwargs = dict(friq_kwargs["policy_kwargs"], **overrides.pop("policy_kwargs", {}), construct=True)
     friq_kwargs.update(overrides, policy_kwargs=policy_kwargs)
-    model = FRIQ("FiveRuleBase", settings["env"], seed=0, **friq_kwargs)
+    model = FRIQ("FiveRuleBase", ExactRewardInfo(settings["env"]), seed=0, **friq_kwargs)
     stop = StopOnRuleBaseConvergence(settings["good_reward"], settings["q_tolerance"])
     recorder = _RuleCountRecorder(max_episodes)
     start = time.perf_counter()

@@ -48,3 +48,19 @@ class CosSinToAngle(gym.ObservationWrapper):
             for i in self._order
         ]
         return np.asarray(values, dtype=np.float32)
+
+
+class ExactRewardInfo(gym.Wrapper):
+    """
+    Put each step's reward, as the float64 the env returned, into ``info["exact_reward"]``. SB3's vectorised envs and
+    replay buffer keep rewards as float32; ``FRIQ(construction="reference")`` learns from this float64 value when it is
+    there, as the authors' FRIRL framework (float64 throughout) does. ``sb3_friq.frirl.run_reference`` wraps its envs
+    with it.
+
+    :param env: the environment
+    """
+
+    def step(self, action: object) -> tuple[object, float, bool, bool, dict]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info, exact_reward=float(reward))
+        return observation, reward, terminated, truncated, info
