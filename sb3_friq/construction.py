@@ -188,7 +188,6 @@ def construction_updates(
     return td_abs_sum, hit_count
 
 
-
 def reference_construction_update(
     model: Any, obs: np.ndarray, action: int, next_obs: np.ndarray, reward: float, alpha: float, episode_over: bool
 ) -> tuple[float, bool]:

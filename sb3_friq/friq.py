@@ -243,10 +243,11 @@ class FRIQ(OffPolicyAlgorithm):
             # A new dict: the caller's policy_kwargs (often shared between models) must not change.
             self.policy_kwargs = {**self.policy_kwargs, "state_cores": self._cores_from_data()}
         super()._setup_model()
-        construction_defaults = (self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold)
-        if not self.policy.construct and (
-            construction_defaults != (1.0, -200.0, None, 0.05) or self.update_style != "reference" or self.construction != "sb3"
-        ):
+        construction_defaults = (
+            self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold, self.update_style,
+            self.construction,
+        )  # fmt: skip
+        if not self.policy.construct and construction_defaults != (1.0, -200.0, None, 0.05, "reference", "sb3"):
             warnings.warn(
                 "qdiff_pos_boundary, qdiff_neg_boundary, min_division, update_threshold, update_style and construction only "
                 "act with "
@@ -626,8 +627,12 @@ class FRIQ(OffPolicyAlgorithm):
         bootstrap = (self.gamma * (1.0 - terminated)).tolist()
         if policy.construct and self.construction == "reference":
             td_error_abs, hit = reference_construction_update(
-                self, obs[-1], actions[-1], next_obs[-1],
-                reward_list[-1] if self._last_exact_reward is None else float(self._last_exact_reward), alpha,
+                self,
+                obs[-1],
+                actions[-1],
+                next_obs[-1],
+                reward_list[-1] if self._last_exact_reward is None else float(self._last_exact_reward),
+                alpha,
                 bool(self._last_dones[0]),
             )
             td_abs_sum, hit_count = td_error_abs, int(hit)
@@ -1032,7 +1037,10 @@ class FRIQ(OffPolicyAlgorithm):
         self.policy.load_state_dict(params["policy"], strict=exact_match)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "exploration_schedule", "_last_plan"]
+        # The last step's done flags, exact reward and chosen next action belong to the env's current step (load() does
+        # not bring the env back): transient.
+        transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action"]
+        return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy"], []

@@ -1,6 +1,6 @@
 """
 The authors' FRIRL construction runs (``docs/method.md`` section 6): their three tasks with their settings, learnt from
-the ``2^m`` corner rules with ``construction="reference"`` until their stop rule.
+the ``2^m`` corner rules with ``construction="reference"`` until their stop rule::
 
     from sb3_friq.frirl import run_reference
     result = run_reference("mountaincar")              # the published run

@@ -300,3 +300,14 @@ def test_run_reference_checks_its_arguments():
         run_reference("pendulum")
     with pytest.raises(ValueError, match="x0 is the cart-pole's start"):
         run_reference("acrobot", x0=0.5)
+
+
+def test_reference_mode_survives_save_and_load(tmp_path):
+    model = toy_model()
+    model.learn(60)
+    model.save(tmp_path / "toy")
+    loaded = FRIQ.load(tmp_path / "toy", env=ExactRewardInfo(ToyCart()))
+    assert loaded.construction == "reference"
+    assert loaded._reference_skipped_rule == model._reference_skipped_rule
+    assert loaded._reference_next_action is None  # transient: chosen for the old env's observation
+    np.testing.assert_array_equal(loaded.policy.rule_q.numpy(), model.policy.rule_q.numpy())

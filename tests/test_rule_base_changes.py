@@ -104,7 +104,8 @@ def test_places_snap_and_refine():
     assert places.snap([0.45, 0.9]).tolist() == [0.5, 0.0]  # middle half of [0, 1]: a new place; 0.9 is nearer 0
     assert places.places[0] == [0.0, 0.5, 1.0]
     assert places.snap([0.3, 2.2]).tolist() == [0.25, 2.0]  # refined again (0.25 >= 0.2); [0, 4] -> 2
-    assert places.snap([0.2, 1.0]).tolist() == [0.25, 0.0]  # [0, 0.25]: half spacing 0.125 < 0.2, nearer place
+    # [0, 0.25]: half spacing 0.125 < 0.2, nearer place; 1.0 is halfway in [0, 2]: the upper place (section 6)
+    assert places.snap([0.2, 1.0]).tolist() == [0.25, 2.0]
     assert places.snap([-3.0, 9.0]).tolist() == [0.0, 4.0]
     with pytest.raises(ValueError, match="min_division"):
         RulePlaces([[0.0, 1.0]], [0.0])

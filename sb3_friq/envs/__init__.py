@@ -12,7 +12,8 @@ FRIRL_ACROBOT_ID = "sb3_friq/FRIRLAcrobot-v0"
 
 
 def register_envs() -> None:
-    """Register ``sb3_friq/CartPolePaper-v0``, ``sb3_friq/FRIRLMountainCar-v0`` and ``sb3_friq/FRIRLAcrobot-v0`` (idempotent)."""
+    """Register ``sb3_friq/CartPolePaper-v0``, ``sb3_friq/FRIRLMountainCar-v0`` and ``sb3_friq/FRIRLAcrobot-v0``
+    (idempotent)."""
     if PAPER_CARTPOLE_ID not in gym.registry:
         # The env truncates at its 1000-step success limit itself (and says so in info["is_success"]).
         gym.register(id=PAPER_CARTPOLE_ID, entry_point="sb3_friq.envs.cartpole_paper:CartPolePaperEnv")
@@ -24,5 +25,14 @@ def register_envs() -> None:
 
 
 __all__ = [
-    "FRIRL_ACROBOT_ID", "FRIRL_MOUNTAIN_CAR_ID", "PAPER_CARTPOLE_ID", "CartPolePaperEnv", "FrirlAcrobotEnv",
-    "FrirlMountainCarEnv", "CartPolePaperVecEnv", "quantize", "quantize_batch", "register_envs"]
+    "FRIRL_ACROBOT_ID",
+    "FRIRL_MOUNTAIN_CAR_ID",
+    "PAPER_CARTPOLE_ID",
+    "CartPolePaperEnv",
+    "CartPolePaperVecEnv",
+    "FrirlAcrobotEnv",
+    "FrirlMountainCarEnv",
+    "quantize",
+    "quantize_batch",
+    "register_envs",
+]
