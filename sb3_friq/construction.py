@@ -214,7 +214,9 @@ def reference_construction_update(
     """
     policy, places = model.policy, model.rule_places
     assert places is not None
-    plan, next_plan = policy.action_weight_plans(np.stack([obs, next_obs]))
+    pair = np.empty((2, len(obs)), dtype=np.float64)  # one call plans both (cheaper than np.stack)
+    pair[0], pair[1] = obs, next_obs
+    plan, next_plan = policy.action_weight_plans(pair)
     q = policy.q_array
     next_values = np.asarray(next_plan.q_values(q) if policy.plans_use_numpy else next_plan.q_values(q).cpu().numpy())
     next_action = int(next_values.argmax())  # the first maximum
@@ -229,6 +231,7 @@ def reference_construction_update(
             snapped_plan = policy.action_weight_plans(point[None, :-1])[0]
             policy.insert_rules(point, float(snapped_plan.q_value(policy.q_array, action)) + q_diff)
             model._reference_skipped_rule = tuple(point.tolist())
+            model._reference_skipped_index = policy.n_rules - 1  # insert_rules appends
             return abs(td_error), hit
         model._reference_skipped_rule = None
     indices, weights = plan.action_weights(action)
@@ -239,7 +242,7 @@ def reference_construction_update(
     rules = selected if indices is None else indices[selected]
     values = q_sa + q_diff * weights[selected]
     if model._reference_skipped_rule is not None:
-        skipped = _rule_index(policy, model._reference_skipped_rule)
+        skipped = _rule_index(policy, model._reference_skipped_rule, model._reference_skipped_index)
         keep = rules != skipped
         rules, values = rules[keep], values[keep]
     if policy.plans_use_numpy:
@@ -249,7 +252,10 @@ def reference_construction_update(
     return abs(td_error), hit
 
 
-def _rule_index(policy: Any, point: tuple[float, ...]) -> int:
-    """The index of the rule at ``point`` (-1 when none is there, e.g. after a reduction)."""
+def _rule_index(policy: Any, point: tuple[float, ...], guess: int = -1) -> int:
+    """The index of the rule at ``point`` (-1 when none is there, e.g. after a reduction); ``guess`` is tried first."""
+    points = policy.rule_points
+    if 0 <= guess < len(points) and tuple(points[guess].tolist()) == point:
+        return guess
     matches = np.nonzero((rule_keys(policy.rule_points.cpu().numpy()) == rule_keys(np.asarray(point))).all(axis=1))[0]
     return int(matches[0]) if len(matches) else -1

@@ -214,6 +214,7 @@ class FRIQ(OffPolicyAlgorithm):
         # of the newest rule, left out of updates (see reference_construction_update).
         self._reference_next_action: int | None = None
         self._reference_skipped_rule: tuple[float, ...] | None = None
+        self._reference_skipped_index = -1  # where that rule was inserted (checked before use)
         self._last_dones = np.zeros(1, dtype=bool)
         self._last_exact_reward: float | None = None
         # Construction: the possible places of new rules (saved with the model, refined while learning).
@@ -615,6 +616,22 @@ class FRIQ(OffPolicyAlgorithm):
         ):
             self._positions_trained = self._positions_written
             self._train_one(alpha, (buffer.pos - 1) % buffer.buffer_size)
+            return
+        n_new = self._positions_written - self._positions_trained
+        if policy.construct and self.construction == "reference" and n_new == 1 and self._vec_normalize_env is None:
+            # The FRIRL loop, one transition per step (one env, train_freq=1): read it straight from the buffer.
+            self._positions_trained = self._positions_written
+            position = (buffer.pos - 1) % buffer.buffer_size
+            action = int(self._buffer_actions_to_indices(buffer.actions[position])[0])
+            reward = float(buffer.rewards[position, 0]) if self._last_exact_reward is None else float(self._last_exact_reward)
+            td_error_abs, hit = reference_construction_update(
+                self, buffer.observations[position, 0], action, buffer.next_observations[position, 0], reward, alpha,
+                bool(self._last_dones[0]),
+            )  # fmt: skip
+            self._td_abs_sum += td_error_abs
+            self._hit_count += int(hit)
+            self._stat_count += 1
+            self._n_updates += 1
             return
         obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
         n = len(rewards)
