@@ -35,7 +35,7 @@ import numpy as np
 import torch as th
 
 from sb3_friq import five, kernels
-from sb3_friq.five import ConstantScaling, RuspiniScaling, Scaling
+from sb3_friq.five import ConstantScaling, RuspiniScaling, Scaling, UniverseScaling
 from sb3_friq.grid import GridIndex
 
 #: Beyond this magnitude of vague coordinates squared distances could overflow float64: use the rescaled path.
@@ -341,10 +341,11 @@ class FiveEngine:
         )
 
     def _kernel_scaling_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """Per state dimension: kind (0 Ruspini, 1 constant), padded cores, counts, factors; ``None`` if another
-        scaling (piecewise-linear) needs the torch path for coordinates."""
+        """Per state dimension: kind (0 Ruspini, 1 constant, 2 universe: first point and step in place of the cores,
+        the number of points as the count), padded cores, counts, factors; ``None`` if another scaling (piecewise-linear)
+        needs the torch path for coordinates."""
         state_scalings = self.scalings[:-1]
-        if not all(isinstance(s, RuspiniScaling | ConstantScaling) for s in state_scalings):
+        if not all(isinstance(s, RuspiniScaling | ConstantScaling | UniverseScaling) for s in state_scalings):
             return None
         width = max([len(s.cores) for s in state_scalings if isinstance(s, RuspiniScaling)] or [2])
         cores = np.full((self.n_state_dims, width), np.inf)
@@ -355,6 +356,9 @@ class FiveEngine:
             if isinstance(s, RuspiniScaling):
                 cores[n, : len(s.cores)] = s.cores
                 counts[n] = len(s.cores)
+            elif isinstance(s, UniverseScaling):
+                kinds[n], factors[n], counts[n] = 2, s.factor, s.points
+                cores[n, :2] = s.low, s.step
             else:
                 kinds[n], factors[n] = 1, s.factor
         return kinds, cores, counts, factors
@@ -364,6 +368,11 @@ class FiveEngine:
         assert self._kernel_scalings is not None
         kinds, cores, counts, factors = self._kernel_scalings
         for n in range(self.n_state_dims):
+            if kinds[n] == 2:  # bounded by the universe
+                last = float(cores[n, 0] + (counts[n] - 1) * cores[n, 1])
+                if not abs(float(factors[n])) * max(abs(float(cores[n, 0])), abs(last)) < LARGE_COORDINATE:
+                    return False
+                continue
             if kinds[n] == 1:
                 slope = abs(float(factors[n]))
             else:

@@ -77,7 +77,9 @@ def _snap_to_cores(states, rounded_cores, cores, counts):  # type: ignore[no-unt
 
 def _coordinates(states, kinds, cores, counts, factors):  # type: ignore[no-untyped-def]
     """Vague coordinates (``docs/method.md`` section 3) of ``[B, N]`` states: kind 0 Ruspini (``v(c_i) = i``, outer
-    segments extrapolated), kind 1 a constant factor. Same operations as :class:`sb3_friq.five.RuspiniScaling`."""
+    segments extrapolated), kind 1 a constant factor, kind 2 a factor on a universe grid (``cores[n, 0]`` its first point,
+    ``cores[n, 1]`` its step, ``counts[n]`` its points). Same operations as :class:`sb3_friq.five.RuspiniScaling` and
+    :class:`sb3_friq.five.UniverseScaling`."""
     batch, dims = states.shape
     out = np.empty((batch, dims))
     for b in range(batch):
@@ -85,6 +87,9 @@ def _coordinates(states, kinds, cores, counts, factors):  # type: ignore[no-unty
             x = states[b, n]
             if kinds[n] == 1:
                 out[b, n] = x * factors[n]
+            elif kinds[n] == 2:
+                index = min(max(np.floor((x - cores[n, 0]) / cores[n, 1] + 0.5), 0.0), counts[n] - 1.0)
+                out[b, n] = (cores[n, 0] + index * cores[n, 1]) * factors[n]
             else:
                 right = np.searchsorted(cores[n, : counts[n]], x)
                 right = min(max(right, 1), counts[n] - 1)

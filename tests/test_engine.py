@@ -249,6 +249,44 @@ class TestDenseSparseRules(EngineInvariants):
         return states
 
 
+class TestUniverseScalingGrid(EngineInvariants):
+    """A full grid in a vague environment with universe snapping (FRIRL's "fixres"): observations near the cores snap
+    onto them (hits), others between them (factored or dense plans)."""
+
+    plan_type = object  # hits and misses both
+
+    def make_policy(self) -> FiveRuleBase:
+        universes = [{"factor": f, "universe": (-3.0, 3.0, 61)} for f in (1.0, 2.0, 0.5)] + [
+            {"factor": 3.0, "universe": (-1, 3, 5)}
+        ]
+        return _grid_policy(scaling=universes)
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        states = np.random.default_rng(10).uniform(-2.0, 2.0, (10, 3))
+        states[0] = [1.02, -0.49, 0.51]  # within half a universe step (0.05) of a grid point
+        return states
+
+
+class TestUniverseScalingSparse(EngineInvariants):
+    """A sparse rule base (construction-like) with universe snapping: dense plans."""
+
+    def make_policy(self) -> FiveRuleBase:
+        rng = np.random.default_rng(11)
+        points = np.unique(rng.integers(-4, 5, size=(30, 3)) * np.array([0.25, 0.5, 1.0]), axis=0)
+        points[:, 2] = np.abs(points[:, 2]) % 2
+        points = np.unique(points, axis=0)
+        space = spaces.Box(-3.0, 3.0, shape=(2,), dtype=np.float64)
+        universes = [{"factor": 1.0, "universe": (-3.0, 3.0, 41)}, {"factor": 4.0, "universe": (-3.0, 3.0, 121)},
+                     {"factor": 10.0, "universe": (-2.0, 2.0, 41)}]  # fmt: skip
+        return FiveRuleBase(space, spaces.Discrete(2), rules={"points": points.tolist()}, state_cores=[[-1, 1], [-2, 2]],
+                            scaling=universes)  # fmt: skip
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        states = np.random.default_rng(12).uniform(-3, 3, (10, 2))
+        states[0] = policy.rule_points[0, :2].numpy() + 0.01  # snaps onto a rule: a hit
+        return states
+
+
 class TestRescaledHugeCoordinates(EngineInvariants):
     """Coordinates near 1e200: squared distances would overflow, the rescaled path must not."""
 
