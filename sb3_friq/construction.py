@@ -172,17 +172,12 @@ def construction_updates(
             if not policy.has_rule(point):
                 policy.insert_rules(point, q_sa + q_diff)
                 continue
-        indices, weights = plan.action_weights(action)
-        if not isinstance(weights, np.ndarray):  # torch plans (GPU)
-            weights = weights.cpu().numpy()
-            indices = None if indices is None else indices.cpu().numpy()
-        selected = np.nonzero(weights > model.update_threshold)[0]
-        rules = selected if indices is None else indices[selected]
+        rules, weights = _rules_to_update(plan, action, model.update_threshold)
         q_np = policy.rule_q.cpu().numpy() if not policy.plans_use_numpy else q
         if model.update_style == "reference":
-            q_np[rules] = q_sa + q_diff * weights[selected]
+            q_np[rules] = q_sa + q_diff * weights
         else:
-            q_np[rules] += q_diff * weights[selected]
+            q_np[rules] += q_diff * weights
         if not policy.plans_use_numpy:
             policy.rule_q.copy_(th.as_tensor(q_np))
     return td_abs_sum, hit_count
@@ -234,13 +229,8 @@ def reference_construction_update(
             model._reference_skipped_index = policy.n_rules - 1  # insert_rules appends
             return abs(td_error), hit
         model._reference_skipped_rule = None
-    indices, weights = plan.action_weights(action)
-    if not isinstance(weights, np.ndarray):  # torch plans (GPU)
-        weights = weights.cpu().numpy()
-        indices = None if indices is None else indices.cpu().numpy()
-    selected = np.nonzero(weights > model.update_threshold)[0]
-    rules = selected if indices is None else indices[selected]
-    values = q_sa + q_diff * weights[selected]
+    rules, weights = _rules_to_update(plan, action, model.update_threshold)
+    values = q_sa + q_diff * weights
     if model._reference_skipped_rule is not None:
         skipped = _rule_index(policy, model._reference_skipped_rule, model._reference_skipped_index)
         keep = rules != skipped
@@ -250,6 +240,16 @@ def reference_construction_update(
     else:
         policy.rule_q[th.as_tensor(rules, device=policy.rule_q.device)] = th.as_tensor(values, device=policy.rule_q.device)
     return abs(td_error), hit
+
+
+def _rules_to_update(plan: Any, action: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rules whose normalised weight at ``(s, action)`` exceeds ``threshold``, and those weights (NumPy)."""
+    indices, weights = plan.action_weights(action)
+    if not isinstance(weights, np.ndarray):  # torch plans (GPU)
+        weights = weights.cpu().numpy()
+        indices = None if indices is None else indices.cpu().numpy()
+    selected = np.nonzero(weights > threshold)[0]
+    return (selected if indices is None else indices[selected]), weights[selected]
 
 
 def _rule_index(policy: Any, point: tuple[float, ...], guess: int = -1) -> int:
