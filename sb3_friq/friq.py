@@ -643,14 +643,9 @@ class FRIQ(OffPolicyAlgorithm):
         reward_list = rewards.tolist()
         bootstrap = (self.gamma * (1.0 - terminated)).tolist()
         if policy.construct and self.construction == "reference":
+            # Here with VecNormalize: the normalised reward (the exact one is not normalised).
             td_error_abs, hit = reference_construction_update(
-                self,
-                obs[-1],
-                actions[-1],
-                next_obs[-1],
-                reward_list[-1] if self._last_exact_reward is None else float(self._last_exact_reward),
-                alpha,
-                bool(self._last_dones[0]),
+                self, obs[-1], actions[-1], next_obs[-1], reward_list[-1], alpha, bool(self._last_dones[0])
             )
             td_abs_sum, hit_count = td_error_abs, int(hit)
         elif policy.construct:
