@@ -4,11 +4,15 @@ tasks (the published settings) against SB3's own off-policy loop on the same env
 training, ``train_freq=1``), both as CPU time of this process, in the same run; the C port's wall times beside.
 
     python benchmarks/frirl_speed.py
+    python benchmarks/frirl_speed.py --profile   # where 20,000 cart-pole steps spend their time (cProfile)
 """
 
 from __future__ import annotations
 
+import argparse
+import cProfile
 import json
+import pstats
 import sys
 import time
 import warnings
@@ -49,9 +53,30 @@ def floor_env(task: str) -> gym.Env:
     return gym.wrappers.TimeLimit(env, 1000)
 
 
+def profile() -> None:
+    """cProfile of 20,000 cart-pole steps of ``run_reference`` (after a short run that compiles the kernels)."""
+    from sb3_friq.frirl import run_reference
+
+    run_reference("cartpole", max_episodes=2)
+    profiler = cProfile.Profile()
+    profiler.runcall(run_reference, "cartpole", max_steps=20_000)
+    stats = pstats.Stats(profiler)
+    total = stats.total_tt  # type: ignore[attr-defined]
+    print(f"total {total:.2f} s")
+    for name in ("deepcopy", "reference_construction_update", "plans", "step_wait", "collect_rollouts"):
+        cumulative = sum(v[3] for k, v in stats.stats.items() if k[2] == name)  # type: ignore[attr-defined]
+        print(f"{name}: {cumulative:.2f} s cumulative, {cumulative / total:.0%}")
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--profile", action="store_true", help="profile 20,000 cart-pole steps instead")
+    args = parser.parse_args()
     th.set_num_threads(1)
     warnings.filterwarnings("ignore", category=UserWarning)
+    if args.profile:
+        profile()
+        return
     from sb3_friq.frirl import run_reference
 
     rows = []

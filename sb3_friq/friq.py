@@ -485,9 +485,10 @@ class FRIQ(OffPolicyAlgorithm):
     ) -> None:
         self._check_transition(new_obs, reward, dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        self._last_dones = np.asarray(dones, dtype=bool).copy()  # (SB3's off-policy loop keeps no such record)
-        # construction="reference" learns from the float64 reward where sb3_friq.wrappers.ExactRewardInfo passes it on.
-        self._last_exact_reward = infos[0].get("exact_reward") if infos else None
+        if self.construction == "reference":  # what its update needs of this step (SB3's off-policy loop keeps neither)
+            self._last_dones = np.asarray(dones, dtype=bool).copy()
+            # It learns from the float64 reward where sb3_friq.wrappers.ExactRewardInfo passes it on.
+            self._last_exact_reward = infos[0].get("exact_reward") if infos else None
         self._positions_written += 1
 
     def _check_transition(
@@ -628,10 +629,7 @@ class FRIQ(OffPolicyAlgorithm):
                 self, buffer.observations[position, 0], action, buffer.next_observations[position, 0], reward, alpha,
                 bool(self._last_dones[0]),
             )  # fmt: skip
-            self._td_abs_sum += td_error_abs
-            self._hit_count += int(hit)
-            self._stat_count += 1
-            self._n_updates += 1
+            self._count_updates(td_error_abs, int(hit), 1)
             return
         obs, action_indices, next_obs, rewards, terminated = self._new_transitions()
         n = len(rewards)
@@ -666,10 +664,14 @@ class FRIQ(OffPolicyAlgorithm):
                     plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
                     td_abs_sum += abs(td_error)
                     hit_count += bool(plan.hits[action])
+        self._count_updates(td_abs_sum, hit_count, n)
+
+    def _count_updates(self, td_abs_sum: float, hit_count: int, transitions: int) -> None:
+        """Add online updates to the ``train/`` statistics (one update per transition)."""
         self._td_abs_sum += td_abs_sum
         self._hit_count += hit_count
-        self._stat_count += n
-        self._n_updates += n
+        self._stat_count += transitions
+        self._n_updates += transitions
 
     def _train_one(self, alpha: float, position: int) -> None:
         """Update (11) on the one transition at ``position`` of the buffer (one env, ``train_freq=1``): the same
@@ -694,10 +696,7 @@ class FRIQ(OffPolicyAlgorithm):
         td_error = float(buffer.rewards[position, 0]) + self.gamma * (1.0 - terminated) * float(next_plan.q_values(q).max())
         td_error -= plan.q_value(q, action)
         plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
-        self._td_abs_sum += abs(td_error)
-        self._hit_count += bool(plan.hits[action])
-        self._stat_count += 1
-        self._n_updates += 1
+        self._count_updates(abs(td_error), int(plan.hits[action]), 1)
 
     def _train_traces(self, alpha: float) -> None:
         """
@@ -753,10 +752,7 @@ class FRIQ(OffPolicyAlgorithm):
                     trace[:] = 0.0  # the next transition of this env belongs to a new episode
                 td_abs_sum += abs(td_error)
                 hit_count += bool(plan.hits[action])
-        self._td_abs_sum += td_abs_sum
-        self._hit_count += hit_count
-        self._stat_count += n
-        self._n_updates += n
+        self._count_updates(td_abs_sum, hit_count, n)
 
     def _train_replay(self, gradient_steps: int, batch_size: int, alpha: float) -> None:
         """

@@ -104,7 +104,8 @@ def task_settings(task: str, x0: float = 1.0) -> dict[str, Any]:
 
 class EpisodeRecorder(BaseCallback):
     """
-    Records every episode (steps, reward, rules, success) and stops ``learn()`` after ``max_episodes`` episodes.
+    Records every episode (steps, reward, success, and the rule count at its end, before the update of its last
+    transition) and stops ``learn()`` after ``max_episodes`` episodes.
 
     :param max_episodes: the most episodes to run
     """
@@ -119,9 +120,8 @@ class EpisodeRecorder(BaseCallback):
         episode = info.get("episode")
         if episode is None:
             return True
-        self.episodes.append(
-            dict(steps=int(episode["l"]), reward=float(episode["r"]), rules=None, success=bool(info.get("is_success")))
-        )
+        steps, reward, success = int(episode["l"]), float(episode["r"]), bool(info.get("is_success"))
+        self.episodes.append(dict(steps=steps, reward=reward, rules=self.model.policy.n_rules, success=success))
         return len(self.episodes) < self.max_episodes
 
 
@@ -152,7 +152,7 @@ def run_reference(
     friq_kwargs.update(overrides, policy_kwargs=policy_kwargs)
     model = FRIQ("FiveRuleBase", ExactRewardInfo(settings["env"]), seed=0, **friq_kwargs)
     stop = StopOnRuleBaseConvergence(settings["good_reward"], settings["q_tolerance"])
-    recorder = _RuleCountRecorder(max_episodes)
+    recorder = EpisodeRecorder(max_episodes)
     start = time.perf_counter()
     budget = max_episodes * MAX_STEPS if max_steps is None else int(max_steps)
     model.learn(budget, callback=CallbackList([recorder, stop]))
@@ -174,13 +174,3 @@ def run_reference(
         model=model,
     )
     return result
-
-
-class _RuleCountRecorder(EpisodeRecorder):
-    """:class:`EpisodeRecorder` that also notes the rule count at the end of each episode (before its last update)."""
-
-    def _on_step(self) -> bool:
-        keep_going = super()._on_step()
-        if self.episodes and self.episodes[-1]["rules"] is None:
-            self.episodes[-1]["rules"] = self.model.policy.n_rules
-        return keep_going
