@@ -71,6 +71,38 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # Issue 12, a first look at Watkins's Q(lambda) with the documented settings (seeds 100-102 only).
     "preset+trace0.5": dict(preset("CartPole-v1"), trace_decay=0.5),
     "preset+trace0.8": dict(preset("CartPole-v1"), trace_decay=0.8),
+    # Issue 12, second round: Watkins's Q(lambda) in the candidate defaults (tuning seeds 100-102 only).
+    "cand-action100+decay0.5+trace0.8": dict(
+        learning_rate=decay(0.5), trace_decay=0.8, policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)
+    ),
+    "cand-action100+decay0.5+trace0.9": dict(
+        learning_rate=decay(0.5), trace_decay=0.9, policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)
+    ),
+    "cand-action100+decay0.2+trace0.9": dict(
+        learning_rate=decay(0.2), trace_decay=0.9, policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)
+    ),
+    "cand-action100+decay0.5+trace0.8+gamma0.95": dict(
+        learning_rate=decay(0.5), trace_decay=0.8, gamma=0.95, policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)
+    ),
+    # Issue 12, third round, after the pole angle's cores moved onto data (sb3_friq.core_placement): the candidate
+    # defaults with gamma 0.95 and an optimistic q_init = r_max / (1 - gamma), and 7 cores per dimension.
+    "cand-action100+decay0.5+gamma0.95+qopt": dict(
+        learning_rate=decay(0.5), gamma=0.95, policy_kwargs=dict(scaling={"action": 100.0}, q_init=20.0)
+    ),
+    "cand-action100+decay0.5+gamma0.95+qopt+cores7": dict(
+        learning_rate=decay(0.5), gamma=0.95, policy_kwargs=dict(scaling={"action": 100.0}, q_init=20.0, state_cores=7)
+    ),
+    "cand-action100+decay0.5+cores7": dict(
+        learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0, state_cores=7)
+    ),
+    # Issue 12: per-rule rates alpha / (1 + N_k / h) (alpha_half_visits) instead of, or beside, the global decay.
+    "cand-action100+gamma0.95+qopt+half50": dict(
+        learning_rate=0.5, gamma=0.95, alpha_half_visits=50.0, policy_kwargs=dict(scaling={"action": 100.0}, q_init=20.0)
+    ),
+    "cand-action100+decay0.5+gamma0.95+qopt+half50": dict(
+        learning_rate=decay(0.5), gamma=0.95, alpha_half_visits=50.0,
+        policy_kwargs=dict(scaling={"action": 100.0}, q_init=20.0),
+    ),
 }
 
 

@@ -25,6 +25,7 @@ from stable_baselines3.common.utils import (
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
+from sb3_friq.core_placement import loose_bounds
 from sb3_friq.hyperparameters import check_hyperparameters
 from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
 from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
@@ -95,6 +96,14 @@ class FRIQ(OffPolicyAlgorithm):
         truncated; a truncated one still bootstraps). On exact hits of a full grid this is tabular Watkins's Q(lambda)
         step for step. The cost stays ``O(R)`` per transition (three passes over the rules); online only
         (``replay=False``), not with incremental construction
+    :param trace_kind: with ``trace_decay > 0``: ``"accumulating"`` (default, the update above) or ``"replacing"``,
+        ``e_k <- max(gamma * lambda * e_k, w_k(s, a))`` (Singh & Sutton, 1996): a rule's trace never exceeds 1, so a
+        state that stays near the same rules for many steps (mountain car) does not multiply the step ``alpha * td_error``
+    :param alpha_half_visits: ``None`` (default): every rule learns at ``alpha``. A number ``h > 0``: rule ``k`` learns at
+        ``alpha / (1 + N_k / h)``, where ``N_k`` is the sum of its weights (10) over the updates so far (on exact hits,
+        its visit count), so that each rule's consequent settles once it has been used ``h`` times or more, wherever it
+        is, whatever the step budget (``FRIQ.rule_visits`` holds ``N``, saved with the model). With ``trace_decay``
+        as well, each rule's trace step is scaled the same way. Online only, not with incremental construction
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -142,6 +151,8 @@ class FRIQ(OffPolicyAlgorithm):
         gradient_steps: int = 1,
         replay: bool = False,
         trace_decay: float = 0.0,
+        trace_kind: str = "accumulating",
+        alpha_half_visits: float | None = None,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -169,7 +180,8 @@ class FRIQ(OffPolicyAlgorithm):
                 exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
-                seed=seed, trace_decay=trace_decay, construction=construction,
+                seed=seed, trace_decay=trace_decay, construction=construction, alpha_half_visits=alpha_half_visits,
+                trace_kind=trace_kind,
             )
         )  # fmt: skip
         super().__init__(
@@ -199,6 +211,10 @@ class FRIQ(OffPolicyAlgorithm):
         # Q(lambda): one trace over the rules per env, and per replay-buffer slot and env whether its action explored.
         self._traces: list[Any] | None = None
         self._explored: np.ndarray | None = None
+        self.trace_kind: str = checked["trace_kind"]
+        self.alpha_half_visits: float | None = checked["alpha_half_visits"]
+        # Per rule, the sum of its weights over the updates so far (alpha_half_visits; None until the first update).
+        self.rule_visits: Any = None
         self.exploration_fraction = checked["exploration_fraction"]
         self.exploration_initial_eps = checked["exploration_initial_eps"]
         self.exploration_final_eps = checked["exploration_final_eps"]
@@ -255,6 +271,11 @@ class FRIQ(OffPolicyAlgorithm):
                 "policy_kwargs=dict(construct=True); they are ignored here",
                 stacklevel=2,
             )
+        if self.policy.construct and self.alpha_half_visits is not None:
+            raise ValueError(
+                "alpha_half_visits cannot be combined with incremental construction (construct=True): construction sets "
+                "its own update; use alpha_half_visits=None"
+            )
         if self.policy.construct and self.trace_decay > 0:
             raise ValueError(
                 "trace_decay > 0 (Q(lambda)) cannot be combined with incremental construction (construct=True): an "
@@ -292,9 +313,8 @@ class FRIQ(OffPolicyAlgorithm):
     def _needs_data_cores(self) -> bool:
         assert isinstance(self.observation_space, spaces.Box)
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
-        if self.policy_kwargs.get("rules") is not None or counts is None:
-            return False
-        return self._normalized_observations() or not bool(bounded_dimensions(self.observation_space).all())
+        # Bounded dimensions need data too: the rollout shows whether the env ends episodes well inside the bounds.
+        return self.policy_kwargs.get("rules") is None and counts is not None
 
     def _normalized_observations(self) -> bool:
         """Whether FIVE sees VecNormalize-d observations: then cores live in normalised units, not the space's."""
@@ -317,6 +337,7 @@ class FRIQ(OffPolicyAlgorithm):
         if self.seed is not None:
             env.seed(self.seed)
         samples = [env.reset()]
+        terminal: list[np.ndarray] = []  # the observations at which episodes terminated (not truncated)
         steps = max(1, self.core_samples // env.num_envs)
         for _ in range(steps):
             if isinstance(self.action_space, spaces.Box):
@@ -325,13 +346,18 @@ class FRIQ(OffPolicyAlgorithm):
                 )
             else:
                 actions = rng.integers(self.action_space.n, size=env.num_envs) + int(self.action_space.start)
-            obs, _, _, _ = env.step(actions)
+            obs, _, dones, infos = env.step(actions)
             samples.append(obs)
+            for done, info in zip(dones, infos):
+                if done and not info.get("TimeLimit.truncated", False) and info.get("terminal_observation") is not None:
+                    terminal.append(np.asarray(info["terminal_observation"], dtype=np.float64).reshape(-1))
         data = np.concatenate(samples).astype(np.float64)
         if self.seed is not None:
             env.seed(self.seed)
         low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
         bounded = bounded_dimensions(self.observation_space) & (not self._normalized_observations())
+        loose = loose_bounds(data, np.array(terminal).reshape(-1, data.shape[1]), low, high) & bounded
+        bounded &= ~loose
         cores = []
         for n in range(data.shape[1]):
             if bounded[n]:
@@ -346,6 +372,8 @@ class FRIQ(OffPolicyAlgorithm):
             cores.append([float(v) for v in dim_cores])
         if self.verbose >= 1:
             print(f"FRIQ: state cores from {len(data)} random-rollout observations (quantiles {self.core_quantiles}):")
+            if loose.any():
+                print(f"  dimension(s) {np.nonzero(loose)[0].tolist()}: episodes end well inside the bounds, cores on data")
             for n, dim_cores in enumerate(cores):
                 print(f"  dimension {n}: " + ", ".join(f"{v:.4g}" for v in dim_cores))
         return cores
@@ -602,7 +630,7 @@ class FRIQ(OffPolicyAlgorithm):
         """
         if self._positions_written == self._positions_trained:
             return  # nothing new since the last update
-        if self.trace_decay > 0:
+        if self.trace_decay > 0 or self.alpha_half_visits is not None:
             self._train_traces(alpha)
             return
         policy = self.policy
@@ -723,7 +751,21 @@ class FRIQ(OffPolicyAlgorithm):
             # New run, new env, or a rule base that changed size (reduction): start from empty traces.
             self._traces = [np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q) for _ in range(n_envs)]
         traces = self._traces
+        visits = None
+        if self.alpha_half_visits is not None:
+            if (
+                self.rule_visits is None
+                or tuple(self.rule_visits.shape) != tuple(q.shape)
+                or type(self.rule_visits) is not type(q)
+            ):
+                # New run, a rule base that changed size (reduction) or another backend: count from zero.
+                self.rule_visits = np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q)
+            visits = self.rule_visits
+            half = self.alpha_half_visits
         decay = self.gamma * self.trace_decay
+        replacing = self.trace_kind == "replacing"
+        scratch = np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q)
+        maximum = np.maximum if isinstance(q, np.ndarray) else th.maximum
         actions = action_indices.tolist()
         reward_list = rewards.tolist()
         bootstrap = (self.gamma * (1.0 - terminated)).tolist()
@@ -744,10 +786,21 @@ class FRIQ(OffPolicyAlgorithm):
                     trace[:] = 0.0  # Watkins: an exploratory action cuts the trace of the greedy policy
                 else:
                     trace *= decay
-                plan.add(trace, action, 1.0)  # e += w(s, a)
+                if replacing:  # e = max(e, w(s, a)): no rule's trace exceeds 1 however long s stays in its cell
+                    scratch[:] = 0.0
+                    plan.add(scratch, action, 1.0)
+                    maximum(trace, scratch, out=trace)
+                else:
+                    plan.add(trace, action, 1.0)  # e += w(s, a)
                 next_q = float(plans[size + j].q_values(q).max())
                 td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)
-                q += (alpha * td_error) * trace
+                if visits is None:
+                    q += (alpha * td_error) * trace
+                else:
+                    # Rule k's own step, alpha / (1 + N_k / alpha_half_visits), N_k its weight summed over the earlier
+                    # updates: on exact hits the tabular rate alpha / (1 + n / h), which settles each rule as it is used.
+                    q += (alpha * td_error) * trace / (1.0 + visits / half)
+                    plan.add(visits, action, 1.0)  # N += w(s, a)
                 if episode_ends[i]:
                     trace[:] = 0.0  # the next transition of this env belongs to a new episode
                 td_abs_sum += abs(td_error)

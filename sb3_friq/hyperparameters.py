@@ -125,6 +125,20 @@ def _core_quantiles(value: Any) -> tuple[float, float]:
     return (float(low), float(high))
 
 
+def _trace_kind(value: Any) -> str:
+    if value not in ("accumulating", "replacing"):
+        raise ValueError(f"trace_kind must be 'accumulating' or 'replacing', got {value!r}")
+    return str(value)
+
+
+def _alpha_half_visits(value: Any) -> float | None:
+    if value is None:
+        return None
+    if not is_real(value) or not 0 < float(value) < math.inf:
+        raise ValueError(f"alpha_half_visits must be None or a positive finite number of visits, got {value!r}")
+    return float(value)
+
+
 _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_rate": _learning_rate,
     "gamma": lambda v: _fraction("gamma", v),
@@ -132,6 +146,8 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "exploration_initial_eps": lambda v: _fraction("exploration_initial_eps", v),
     "exploration_final_eps": lambda v: _fraction("exploration_final_eps", v),
     "trace_decay": lambda v: _fraction("trace_decay", v),
+    "alpha_half_visits": _alpha_half_visits,
+    "trace_kind": _trace_kind,
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),
@@ -166,6 +182,8 @@ def check_hyperparameters(values: Mapping[str, Any]) -> dict[str, Any]:
     negative, positive = checked.get("qdiff_neg_boundary"), checked.get("qdiff_pos_boundary")
     if negative is not None and positive is not None and negative > positive:
         raise ValueError(f"need qdiff_neg_boundary <= qdiff_pos_boundary, got {negative!r} and {positive!r}")
+    if checked.get("alpha_half_visits") is not None and checked.get("replay"):
+        raise ValueError("alpha_half_visits counts each rule's visits in the order they happen: it needs replay=False")
     if checked.get("trace_decay", 0.0) > 0 and checked.get("replay"):
         raise ValueError(
             "trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False"

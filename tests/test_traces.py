@@ -26,18 +26,27 @@ class RecordAllActions(BaseCallback):
 
 
 def tabular_watkins_q_lambda(
-    actions: list[list[int]], alpha: float, gamma: float, lam: float, n_envs: int
+    actions: list[list[int]],
+    alpha: float,
+    gamma: float,
+    lam: float,
+    n_envs: int,
+    replacing: bool = False,
+    half_visits: float | None = None,
 ) -> tuple[np.ndarray, list[bool], int, int]:
     """
     Textbook Watkins's Q(lambda) with accumulating traces on GridWorld, written independently of FRIQ, replaying the
     actions FRIQ took. An action is exploratory when its value is below the state's maximum at the time it was chosen
     (before the updates of its step); the trace is then cut before it is incremented. Every env has its own trace,
-    zeroed at the end of each episode (termination or truncation; truncation still bootstraps).
+    zeroed at the end of each episode (termination or truncation; truncation still bootstraps). ``replacing``: the
+    visited pair's trace is set to 1 instead of incremented. ``half_visits``: each pair learns at
+    ``alpha / (1 + n / half_visits)``, ``n`` its visits before this update.
 
     :return: the table, the exploratory flags (step by step, env by env), terminations and truncations
     """
     envs = [TimeLimit(GridWorld(SIZE), max_episode_steps=MAX_STEPS) for _ in range(n_envs)]
     q = np.zeros((SIZE, SIZE, 4))
+    visits = np.zeros_like(q)
     traces = [np.zeros_like(q) for _ in range(n_envs)]
     states = [env.reset()[0] for env in envs]
     flags, terminations, truncations = [], 0, 0
@@ -53,9 +62,11 @@ def tabular_watkins_q_lambda(
                 traces[k][:] = 0.0
             else:
                 traces[k] *= gamma * lam
-            traces[k][x, y, a] += 1.0
+            traces[k][x, y, a] = 1.0 if replacing else traces[k][x, y, a] + 1.0
             delta = reward + (0.0 if terminated else gamma * q[nx, ny].max()) - q[x, y, a]
-            q += (alpha * delta) * traces[k]
+            rates = alpha if half_visits is None else alpha / (1.0 + visits / half_visits)
+            q += rates * delta * traces[k]
+            visits[x, y, a] += 1.0
             if terminated or truncated:
                 traces[k][:] = 0.0
                 terminations += terminated
@@ -66,9 +77,20 @@ def tabular_watkins_q_lambda(
     return q, flags, terminations, truncations
 
 
-@pytest.mark.parametrize("lam", [0.5, 1.0])
-@pytest.mark.parametrize("n_envs", [1, 2])
-def test_exact_hits_reproduce_tabular_watkins_q_lambda(lam, n_envs):
+@pytest.mark.parametrize(
+    "lam, n_envs, kind, half",
+    [
+        (0.5, 1, "accumulating", None),
+        (1.0, 1, "accumulating", None),
+        (0.5, 2, "accumulating", None),
+        (1.0, 2, "accumulating", None),
+        (0.9, 1, "replacing", None),
+        (0.9, 2, "replacing", None),
+        (0.5, 1, "accumulating", 3.0),
+        (0.9, 2, "replacing", 3.0),
+    ],
+)
+def test_exact_hits_reproduce_tabular_watkins_q_lambda(lam, n_envs, kind, half):
     steps, alpha, gamma = 400, 0.5, 0.9
     env = DummyVecEnv([lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=MAX_STEPS)] * n_envs)
     model = FRIQ(
@@ -77,6 +99,8 @@ def test_exact_hits_reproduce_tabular_watkins_q_lambda(lam, n_envs):
         learning_rate=alpha,
         gamma=gamma,
         trace_decay=lam,
+        trace_kind=kind,
+        alpha_half_visits=half,
         exploration_initial_eps=0.3,
         exploration_final_eps=0.3,
         policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2, q_init=0.0),
@@ -84,7 +108,9 @@ def test_exact_hits_reproduce_tabular_watkins_q_lambda(lam, n_envs):
     )
     recorder = RecordAllActions()
     model.learn(steps * n_envs, callback=recorder)
-    q_table, flags, terminations, truncations = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, lam, n_envs)
+    q_table, flags, terminations, truncations = tabular_watkins_q_lambda(
+        recorder.actions, alpha, gamma, lam, n_envs, replacing=kind == "replacing", half_visits=half
+    )
 
     np.testing.assert_allclose(model.policy.rule_q.numpy(), q_table.reshape(-1), rtol=0, atol=1e-12)
     assert model._explored is not None
@@ -92,8 +118,43 @@ def test_exact_hits_reproduce_tabular_watkins_q_lambda(lam, n_envs):
     assert model._hit_count == model._stat_count  # every update was an exact hit
     # The run exercised what the traces do: cuts, several episodes ending both ways, and traces over several rules.
     assert 0 < sum(flags) < len(flags) / 2 and terminations > 2 and truncations > 0
-    one_step, _, _, _ = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, 0.0, n_envs)
+    one_step, _, _, _ = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, 0.0, n_envs, half_visits=half)
     assert not np.allclose(one_step, q_table)
+    # Each variant changes the result: the other trace kind, and the rate without visit counts.
+    other, _, _, _ = tabular_watkins_q_lambda(
+        recorder.actions, alpha, gamma, lam, n_envs, replacing=kind != "replacing", half_visits=half
+    )
+    assert not np.allclose(other, q_table)
+    if half is not None:
+        assert model.rule_visits is not None and model.rule_visits.sum() == steps * n_envs
+        constant, _, _, _ = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, lam, n_envs, kind == "replacing")
+        assert not np.allclose(constant, q_table)
+
+
+def test_visit_counted_alpha_reproduces_tabular_q_learning():
+    # trace_decay = 0 with alpha_half_visits: the one-step update (11) at each rule's own rate, on exact hits the
+    # tabular Q-learning with alpha / (1 + n / h).
+    steps, alpha, gamma, half = 400, 0.8, 0.9, 2.0
+    env = DummyVecEnv([lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=MAX_STEPS)])
+    model = FRIQ(
+        "FiveRuleBase", env, learning_rate=alpha, gamma=gamma, alpha_half_visits=half, exploration_initial_eps=0.3,
+        exploration_final_eps=0.3, policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2, q_init=0.0), seed=0,
+    )  # fmt: skip
+    recorder = RecordAllActions()
+    model.learn(steps, callback=recorder)
+    q_table, _, _, _ = tabular_watkins_q_lambda(recorder.actions, alpha, gamma, 0.0, 1, half_visits=half)
+    np.testing.assert_allclose(model.policy.rule_q.numpy(), q_table.reshape(-1), rtol=0, atol=1e-12)
+    assert model.rule_visits.max() > 10  # some pairs' rates fell to a fraction of alpha
+
+
+def test_visit_counts_add_up_the_weights_off_the_cores():
+    # Interpolated plans: each update adds weights summing to 1 to the counts; rules near the data count far more.
+    model = FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=50.0, exploration_fraction=0.5, seed=1)
+    model.learn(500)
+    visits = model.rule_visits
+    assert model._hit_count < 50
+    assert visits.sum() == pytest.approx(model._n_updates, rel=1e-9)
+    assert visits.min() > 0 and visits.max() > 100 * visits.min() and (visits > 1).sum() > 0
 
 
 def test_trace_decay_zero_is_the_paper_update_bit_for_bit():
@@ -127,6 +188,18 @@ def test_traces_with_several_envs_and_train_freq():
     assert np.isfinite(model.policy.rule_q.numpy()).all()
 
 
+def test_visit_rates_and_trace_kinds_are_refused_where_they_cannot_act():
+    for bad in (0.0, -1.0, float("inf"), "10"):
+        with pytest.raises(ValueError, match="alpha_half_visits"):
+            FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=bad)
+    with pytest.raises(ValueError, match="replay=False"):
+        FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=10.0, replay=True)
+    with pytest.raises(ValueError, match="construct"):
+        FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=10.0, policy_kwargs=dict(construct=True))
+    with pytest.raises(ValueError, match="trace_kind"):
+        FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=0.5, trace_kind="dutch")
+
+
 def test_trace_decay_is_refused_where_it_cannot_act():
     with pytest.raises(ValueError, match="trace_decay"):
         FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=1.5)
@@ -144,3 +217,14 @@ def test_traces_survive_save_and_load(tmp_path):
     assert loaded.trace_decay == 0.9
     loaded.learn(200)
     assert np.isfinite(loaded.policy.rule_q.numpy()).all()
+
+
+def test_visit_counts_survive_save_and_load(tmp_path):
+    model = FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=20.0, trace_decay=0.5, trace_kind="replacing", seed=0)
+    model.learn(300)
+    model.save(tmp_path / "friq")
+    loaded = FRIQ.load(tmp_path / "friq", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    assert (loaded.alpha_half_visits, loaded.trace_kind) == (20.0, "replacing")
+    np.testing.assert_array_equal(loaded.rule_visits, model.rule_visits)
+    loaded.learn(200)
+    assert loaded.rule_visits.sum() == pytest.approx(500.0)

@@ -1,0 +1,126 @@
+"""
+FRIQ settings tried per environment (issue 12): each candidate is the env's friq.yml entry with some keys replaced,
+one run per (candidate, seed), one JSON line per run.
+
+Each run: FRIQ for the env's budget (benchmarks/run.py's), an evaluation every budget / 10 steps over 10
+deterministic episodes (eval env seeded 10,000 + seed, as run.py), then a final evaluation over 20 episodes.
+Tuning seeds are 100 and up; benchmarks/run.py reports on seeds 0-4.
+
+    python benchmarks/sweep.py --env MountainCar-v0 --candidates yml trace0.9 --seeds 100 101 102
+    python benchmarks/sweep.py --env MountainCar-v0 --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.utils import LinearSchedule
+
+from sb3_friq import FRIQ
+from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cartpole import TimedEvalCallback
+from run import ENVS
+
+
+def grid(low: float, high: float, n: int) -> list[float]:
+    return np.linspace(low, high, n).tolist()
+
+
+#: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
+CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
+    "MountainCar-v0": {
+        "yml": {},
+        "trace0.9": dict(trace_decay=0.9),
+        "trace0.9+13x13": dict(trace_decay=0.9, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
+        "trace0.9+17x17": dict(trace_decay=0.9, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])),
+        "13x13": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
+        # Accumulating traces with alpha 0.5 overshoot here (a trace mass of up to 1 / (1 - gamma lambda) on the rules of
+        # the cell the car stays in): replacing traces, or a smaller alpha.
+        "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
+        "trace0.9+lin0.1": dict(trace_decay=0.9, learning_rate="lin_0.1"),
+        "half100": dict(alpha_half_visits=100.0),
+    },
+    "Acrobot-v1": {
+        "yml": {},
+        "trace0.9": dict(trace_decay=0.9),
+    },
+    "Pendulum-v1": {
+        "yml": {},
+        "trace0.9": dict(trace_decay=0.9),
+    },
+    "MountainCarContinuous-v0": {
+        "yml": {},
+        "trace0.9": dict(trace_decay=0.9),
+    },
+    "CartPole-v1": {
+        "yml": {},
+        "trace0.8": dict(trace_decay=0.8),
+    },
+}
+
+
+def settings(env_id: str, candidate: str, conf_file: Path) -> dict[str, Any]:
+    entry = read_hyperparams(conf_file, env_id)
+    kwargs = dict(entry["kwargs"])
+    overrides = dict(CANDIDATES[env_id][candidate])
+    policy_kwargs = {**kwargs.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
+    if isinstance(overrides.get("learning_rate"), str):  # "lin_<x>", as in the yml
+        overrides["learning_rate"] = LinearSchedule(float(overrides["learning_rate"].split("_")[1]), 0.0, 1.0)
+    kwargs.update(overrides)
+    if policy_kwargs:
+        kwargs["policy_kwargs"] = policy_kwargs
+    return dict(entry, kwargs=kwargs)
+
+
+def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path) -> dict[str, Any]:
+    entry = settings(env_id, candidate, conf_file)
+    make = dict(env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"])
+    env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, **make)
+    model = FRIQ(entry["policy"], env, seed=seed, **entry["kwargs"])
+    eval_env = make_vec_env(env_id, n_envs=1, seed=10_000 + seed, **make)
+    callback = TimedEvalCallback(
+        eval_env, n_eval_episodes=10, eval_freq=max(1, budget // 10 // entry["n_envs"]), log_path=tempfile.mkdtemp(),
+        deterministic=True, verbose=0,
+    )  # fmt: skip
+    start = time.perf_counter()
+    model.learn(budget, callback=callback)
+    wall = time.perf_counter() - start - callback.eval_seconds
+    final, _ = evaluate_policy(model, eval_env, n_eval_episodes=20)
+    curve = [round(float(r), 1) for r in np.mean(callback.evaluations_results, axis=1)]
+    return dict(env=env_id, candidate=candidate, seed=seed, evals=curve, final20=round(float(final), 2),
+                rules=int(model.policy.n_rules), wall=round(wall, 1))  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", required=True, choices=list(CANDIDATES))
+    parser.add_argument("--candidates", nargs="*", default=None)
+    parser.add_argument("--seeds", type=int, nargs="*", default=[100, 101, 102])
+    parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
+    parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE)
+    parser.add_argument("--list", action="store_true")
+    args = parser.parse_args()
+    if args.list:
+        print("\n".join(CANDIDATES[args.env]))
+        return
+    th.set_num_threads(1)
+    budget = args.budget or ENVS[args.env]["budget"]
+    for candidate in args.candidates or list(CANDIDATES[args.env]):
+        for seed in args.seeds:
+            print(json.dumps(run(args.env, candidate, seed, budget, args.conf_file)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
