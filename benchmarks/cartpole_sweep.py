@@ -100,8 +100,13 @@ SETTINGS: dict[str, dict[str, Any]] = {
         learning_rate=0.5, gamma=0.95, alpha_half_visits=50.0, policy_kwargs=dict(scaling={"action": 100.0}, q_init=20.0)
     ),
     "cand-action100+decay0.5+gamma0.95+qopt+half50": dict(
-        learning_rate=decay(0.5), gamma=0.95, alpha_half_visits=50.0,
+        learning_rate=decay(0.5),
+        gamma=0.95,
+        alpha_half_visits=50.0,
         policy_kwargs=dict(scaling={"action": 100.0}, q_init=20.0),
+    ),
+    "cand-action100+decay0.5+qopt": dict(
+        learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=100.0)
     ),
 }
 

@@ -51,18 +51,25 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
         "trace0.9+lin0.1": dict(trace_decay=0.9, learning_rate="lin_0.1"),
         "half100": dict(alpha_half_visits=100.0),
+        # More local interpolation: a larger Shepard power, or only the rules around the observation.
+        "lam6": dict(policy_kwargs=dict(lam=6.0)),
+        "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+        "lam6+13x13": dict(policy_kwargs=dict(lam=6.0, state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
     },
     "Acrobot-v1": {
         "yml": {},
-        "trace0.9": dict(trace_decay=0.9),
+        "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
+        "half100": dict(alpha_half_visits=100.0),
     },
     "Pendulum-v1": {
         "yml": {},
-        "trace0.9": dict(trace_decay=0.9),
+        "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
+        "half100": dict(alpha_half_visits=100.0),
     },
     "MountainCarContinuous-v0": {
         "yml": {},
-        "trace0.9": dict(trace_decay=0.9),
+        "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
+        "actions5": dict(policy_kwargs=dict(action_cores=[-1.0, -0.5, 0.0, 0.5, 1.0])),
     },
     "CartPole-v1": {
         "yml": {},

@@ -42,6 +42,12 @@ from sb3_friq.rule_base_settings import check_no_zero_width_bounds
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
+#: The default alpha: 0.5 decaying linearly to 0 over learn() (a schedule of the remaining progress; it holds no state).
+DEFAULT_LEARNING_RATE = LinearSchedule(0.5, 0.0, 1.0)
+
+#: The default scaling factor of a Discrete action antecedent (the neighbouring action core is 100 units away).
+DISCRETE_ACTION_FACTOR = 100.0
+
 #: Transitions whose FIVE weights the online update computes in one batch.
 _ONLINE_CHUNK = 512
 
@@ -67,17 +73,18 @@ class FRIQ(OffPolicyAlgorithm):
     Q-learning (2) with a FIVE rule base as the action-value function: every transition moves each rule's
     consequent by ``alpha * (r + gamma * max_u Q~(s', A_u) - Q~(s, a))`` times its normalised weight (11).
 
-    Candidate defaults measured on CartPole-v1 and not adopted (issue 12; ``benchmarks/cartpole_sweep.py``, tuning
-    seeds 100-102, evaluation seeds 0-4, 50,000 steps, final evaluation over 20 deterministic episodes; details in
-    ``benchmarks/RESULTS.md``): alpha decaying linearly from 0.5 to 0 with a constant action scaling factor of 100 for
-    Discrete actions raised the final return on the tuning seeds (216 / 372 / 310 against 218 / 182 / 194) and the
-    mean evaluation during training on the evaluation seeds (294 against 195), but not the final return there
-    (443 / 206 / 206 / 497 / 193, mean 309, against 242 / 410 / 500 / 229 / 226, mean 321): the defaults stay alpha
-    0.3 and Ruspini scaling. Optimistic ``q_init = 1 / (1 - gamma)`` learnt fastest at first and then collapsed.
+    Defaults derived from the env (issue 12; measured in ``benchmarks/RESULTS.md``, "CartPole-v1 with no arguments"):
+    counted cores (5 per dimension) on a 2,000-step random rollout where the bounds are unbounded or loose
+    (:mod:`sb3_friq.core_placement`); an optimistic ``q_init = max(r_max, 0) / (1 - gamma)`` from that rollout's
+    rewards (:meth:`_optimistic_q_init`); a Discrete action antecedent scaled by 100 so that each action's conclusion
+    comes from its own rules; alpha decaying linearly from 0.5 to 0 over ``learn()`` so that the greedy policy settles.
+    Explicit ``state_cores``, ``q_init``, ``scaling`` or ``learning_rate`` replace them; with explicit cores the env is
+    never stepped before learning and ``q_init`` stays 0.
 
     :param policy: ``"FiveRuleBase"`` or a policy class
     :param env: the environment (Box observations; Discrete or 1-D Box actions)
-    :param learning_rate: alpha of (11), in (0, 1]; a float or a schedule of the remaining progress
+    :param learning_rate: alpha of (11), in (0, 1]; a float or a schedule of the remaining progress (default: 0.5
+        decaying linearly to 0)
     :param buffer_size: replay buffer size (the online mode only reads the newest transitions from it)
     :param learning_starts: steps of random action cores before learning starts
     :param batch_size: minibatch size, with ``replay=True`` only
@@ -142,7 +149,7 @@ class FRIQ(OffPolicyAlgorithm):
         self,
         policy: str | type[FiveRuleBase],
         env: GymEnv | str | None,
-        learning_rate: float | Schedule = 0.3,
+        learning_rate: float | Schedule = DEFAULT_LEARNING_RATE,
         buffer_size: int = 100_000,
         learning_starts: int = 0,
         batch_size: int = 32,
@@ -249,6 +256,16 @@ class FRIQ(OffPolicyAlgorithm):
         if getattr(self, "observation_space", None) is not None:
             check_observation_space(self.observation_space)
             check_action_space(self.action_space)
+        # Derived defaults of a new model (load() brings back the saved policy_kwargs, which hold what was derived).
+        self._derive_q_init = False
+        if _init_setup_model:
+            self.policy_kwargs = dict(self.policy_kwargs)
+            five = not issubclass(self.policy_class, TakagiSugenoRuleBase)  # Takagi-Sugeno has no scaling
+            if five and "scaling" not in self.policy_kwargs and isinstance(self.action_space, spaces.Discrete):
+                # Discrete actions are categories: a factor of 100 on the action antecedent keeps each action's conclusion
+                # to its own rules (docs/method.md, "Defaults").
+                self.policy_kwargs["scaling"] = {"action": DISCRETE_ACTION_FACTOR}
+            self._derive_q_init = "q_init" not in self.policy_kwargs and self.policy_kwargs.get("rules") is None
         if _init_setup_model:
             self._setup_model()
 
@@ -256,9 +273,21 @@ class FRIQ(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         # A copy: the cores placed on data and the derived defaults must not leak into a dict the caller reuses.
         self.policy_kwargs = dict(self.policy_kwargs)
-        if self.env is not None and self._needs_data_cores():
-            # A new dict: the caller's policy_kwargs (often shared between models) must not change.
-            self.policy_kwargs = {**self.policy_kwargs, "state_cores": self._cores_from_data()}
+        needs_cores = self.env is not None and self._needs_data_cores()
+        # q_init is derived from the same rollout, only when FRIQ runs one for the cores: an env given with its cores is
+        # never stepped before learning.
+        needs_q_init = needs_cores and self._derive_q_init
+        if needs_cores:
+            if not self._normalized_observations():
+                check_no_zero_width_bounds(self.observation_space)  # type: ignore[arg-type]
+            data, terminal, rewards = self._random_rollout()
+            derived: dict[str, Any] = {"state_cores": self._cores_from_data(data, terminal)}
+            if needs_q_init:
+                derived["q_init"] = self._optimistic_q_init(rewards)
+            # A new dict: the caller's policy_kwargs (often shared between models) must not change. What was derived is
+            # written into it, so that a saved model rebuilds the same rule base without the env.
+            self.policy_kwargs = {**self.policy_kwargs, **derived}
+            self._derive_q_init = False
         super()._setup_model()
         construction_defaults = (
             self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold, self.update_style,
@@ -320,24 +349,22 @@ class FRIQ(OffPolicyAlgorithm):
         """Whether FIVE sees VecNormalize-d observations: then cores live in normalised units, not the space's."""
         return self._vec_normalize_env is not None and bool(getattr(self._vec_normalize_env, "norm_obs", False))
 
-    def _cores_from_data(self) -> list[list[float]]:
+    def _random_rollout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
-        Place the cores of unbounded dimensions on quantiles of a short random rollout (bounded dimensions
-        get evenly spread cores over their bounds), then re-seed the env so that learning starts as if fresh.
-        Under VecNormalize every dimension takes quantiles of the (normalised) rollout. The rollout's episodes
-        go through the env's wrappers (Monitor files, VecNormalize statistics) like any other.
+        ``core_samples`` steps of uniformly random actions, then re-seed the env so that learning starts as if fresh.
+        The rollout's episodes go through the env's wrappers (Monitor files, VecNormalize statistics) like any other.
+
+        :return: the observations acted on ``[N, D]``, the observations at which episodes terminated (not truncated)
+            ``[T, D]``, and the rewards ``[S]`` (all float64; normalised ones under VecNormalize, as learning sees them)
         """
         assert self.env is not None and isinstance(self.observation_space, spaces.Box)
-        counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
-        assert counts is not None
-        if not self._normalized_observations():
-            check_no_zero_width_bounds(self.observation_space)
         env: VecEnv = self.env
         rng = np.random.default_rng(self.seed)
         if self.seed is not None:
             env.seed(self.seed)
         samples = [env.reset()]
-        terminal: list[np.ndarray] = []  # the observations at which episodes terminated (not truncated)
+        terminal: list[np.ndarray] = []
+        rewards: list[np.ndarray] = []
         steps = max(1, self.core_samples // env.num_envs)
         for _ in range(steps):
             if isinstance(self.action_space, spaces.Box):
@@ -346,17 +373,45 @@ class FRIQ(OffPolicyAlgorithm):
                 )
             else:
                 actions = rng.integers(self.action_space.n, size=env.num_envs) + int(self.action_space.start)
-            obs, _, dones, infos = env.step(actions)
+            obs, reward, dones, infos = env.step(actions)
             samples.append(obs)
+            rewards.append(np.asarray(reward, dtype=np.float64).reshape(-1))
             for done, info in zip(dones, infos):
                 if done and not info.get("TimeLimit.truncated", False) and info.get("terminal_observation") is not None:
                     terminal.append(np.asarray(info["terminal_observation"], dtype=np.float64).reshape(-1))
-        data = np.concatenate(samples).astype(np.float64)
         if self.seed is not None:
             env.seed(self.seed)
+        data = np.concatenate(samples).astype(np.float64).reshape(-1, self.observation_space.shape[0])
+        return data, np.array(terminal).reshape(-1, data.shape[1]), np.concatenate(rewards)
+
+    def _optimistic_q_init(self, rewards: np.ndarray) -> float:
+        """
+        The default ``q_init``: ``max(r_max, 0) / (1 - gamma)`` with ``r_max`` the largest reward of the random rollout,
+        an upper bound of every return if no reward exceeds ``r_max``, so that untried actions look best (systematic
+        exploration); 0 (the largest return of an episode that may end at once) when every reward is negative, and
+        ``max(r_max, 0)`` for ``gamma = 1``, where no such bound exists.
+        """
+        r_max = max(float(rewards.max()) if len(rewards) else 0.0, 0.0)
+        value = r_max / (1.0 - self.gamma) if self.gamma < 1.0 else r_max
+        if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
+            raise ValueError(f"the optimistic q_init from the random rollout's rewards is {value!r}: pass q_init yourself")
+        if self.verbose >= 1:
+            print(f"FRIQ: q_init = {value:.4g} (max(r_max, 0) / (1 - gamma), r_max = {r_max:.4g} in the random rollout)")
+        return value
+
+    def _cores_from_data(self, data: np.ndarray, terminal: np.ndarray) -> list[list[float]]:
+        """
+        Counted cores from a random rollout (:meth:`_random_rollout`): on quantiles of the data for unbounded dimensions
+        and for bounded ones whose episodes end well inside the bounds (:func:`~sb3_friq.core_placement.loose_bounds`),
+        evenly spread over the bounds for the others. Under VecNormalize every dimension takes quantiles of the
+        (normalised) rollout.
+        """
+        assert isinstance(self.observation_space, spaces.Box)
+        counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
+        assert counts is not None
         low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
         bounded = bounded_dimensions(self.observation_space) & (not self._normalized_observations())
-        loose = loose_bounds(data, np.array(terminal).reshape(-1, data.shape[1]), low, high) & bounded
+        loose = loose_bounds(data, terminal, low, high) & bounded
         bounded &= ~loose
         cores = []
         for n in range(data.shape[1]):

@@ -73,9 +73,46 @@ def test_the_rollout_does_not_change_what_learning_sees(seed):
     # cores given explicitly.
     th.set_num_threads(1)
     # (Each model is built right before it learns: SB3 seeds NumPy's global generator at construction, not in learn.)
-    cores = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed).policy.state_cores
+    derived = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed).policy
+    cores, q_init = derived.state_cores, derived.q_init
     counted = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed).learn(600)
-    explicit = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, policy_kwargs=dict(state_cores=cores)).learn(600)
+    explicit = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, policy_kwargs=dict(state_cores=cores, q_init=q_init))
+    explicit.learn(600)
     assert counted.policy.state_cores == cores
     assert th.equal(counted.policy.rule_q, explicit.policy.rule_q)
-    assert not th.equal(counted.policy.rule_q, th.zeros_like(counted.policy.rule_q))
+    assert not th.equal(counted.policy.rule_q, th.full_like(counted.policy.rule_q, q_init))
+
+
+def test_q_init_is_optimistic_from_the_rollout_rewards(capsys):
+    # CartPole pays +1 a step: q_init = 1 / (1 - gamma), an upper bound of every return.
+    assert FRIQ("FiveRuleBase", "CartPole-v1", seed=0).policy.q_init == pytest.approx(100.0)
+    model = FRIQ("FiveRuleBase", "CartPole-v1", gamma=0.9, seed=0, verbose=1)
+    assert model.policy.q_init == pytest.approx(10.0) and "q_init = 10" in capsys.readouterr().out
+    assert th.all(model.policy.rule_q == model.policy.q_init)
+    assert model.policy_kwargs["q_init"] == model.policy.q_init  # saved, so that load() rebuilds the same rule base
+    # Every reward negative (-1 a step): 0, the return of an episode that ends at once, is the optimistic bound.
+    assert FRIQ("FiveRuleBase", "MountainCar-v0", seed=0).policy.q_init == 0.0
+    # gamma = 1 has no such bound: the largest reward seen.
+    assert FRIQ("FiveRuleBase", "CartPole-v1", gamma=1.0, seed=0).policy.q_init == 1.0
+
+
+def test_given_settings_are_kept_and_explicit_cores_skip_the_rollout():
+    assert FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(q_init=3.0), seed=0).policy.q_init == 3.0
+    # Explicit cores: FRIQ never steps the env before learning, so q_init keeps the policy's default.
+    explicit = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=[[-1.0, 1.0]] * 4), seed=0)
+    assert explicit.policy.q_init == 0.0 and explicit.env.envs[0].get_total_steps() == 0
+    assert FRIQ("TakagiSugenoRuleBase", "CartPole-v1", seed=0).policy.q_init == pytest.approx(100.0)
+
+
+def test_discrete_actions_get_their_own_rules_by_default():
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    assert model.policy_kwargs["scaling"] == {"action": 100.0}
+    # A state on the grid: each action's conclusion is its own rule's consequent, not a mix of both actions' rules.
+    q = model.policy.rule_q.clone()
+    q[1::2] = 7.0
+    model.policy.set_rules(model.policy.rule_points, q)
+    np.testing.assert_allclose(model.policy.q_values(np.zeros((1, 4), dtype=np.float32)).numpy(), [[100.0, 7.0]])
+    given = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3, scaling="ruspini"), seed=0)
+    assert given.policy_kwargs["scaling"] == "ruspini"
+    # Box actions keep Ruspini scaling (neighbouring action cores may share what they learnt).
+    assert "scaling" not in FRIQ("FiveRuleBase", "Pendulum-v1", seed=0).policy_kwargs
