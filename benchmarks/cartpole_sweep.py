@@ -7,7 +7,9 @@ Each run: FRIQ for 50,000 steps, an evaluation every 5,000 steps (10 determinist
     python benchmarks/cartpole_sweep.py --settings preset --seeds 0 1 2 3 4 5 6 7
     python benchmarks/cartpole_sweep.py --list
 
-"defaults" is whatever the package defaults are when it runs; "old-defaults" pins the defaults before issue 12.
+"defaults" is whatever the package defaults are when it runs; "old-defaults" pins the alpha, scaling and q_init of the
+defaults before issue 12 (the cores follow the package's placement when it runs: since the second round of issue 12
+the pole angle's cores lie on data, sb3_friq.core_placement; the "cand-*" settings likewise).
 """
 
 from __future__ import annotations
@@ -107,6 +109,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
     ),
     "cand-action100+decay0.5+qopt": dict(
         learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=100.0)
+    ),
+    # Issue 12: the preset's cores with the new defaults' gamma 0.99 and q_init = 1 / (1 - gamma).
+    "preset+gamma0.99+qopt": dict(
+        preset("CartPole-v1"), gamma=0.99, policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], q_init=100.0)
     ),
 }
 

@@ -27,6 +27,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_friq import FRIQ
+from sb3_friq.wrappers import CosSinToAngle
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -36,6 +37,10 @@ from run import ENVS
 
 def grid(low: float, high: float, n: int) -> list[float]:
     return np.linspace(low, high, n).tolist()
+
+
+def pendulum_angle(env: Any) -> Any:
+    return CosSinToAngle(env, pairs=[[0, 1]])
 
 
 #: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
@@ -65,6 +70,17 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
         "half100": dict(alpha_half_visits=100.0),
+        # The angle instead of its cosine and sine (most of a cos x sin grid is never visited): 13 x 9 x 5 = 585 rules.
+        "angle13x9": dict(
+            wrapper=pendulum_angle,
+            policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 13), grid(-8, 8, 9)], scaling=["ruspini"] * 2 + [100.0]),
+        ),
+        "angle13x9+replacing0.9": dict(
+            wrapper=pendulum_angle,
+            trace_decay=0.9,
+            trace_kind="replacing",
+            policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 13), grid(-8, 8, 9)], scaling=["ruspini"] * 2 + [100.0]),
+        ),
     },
     "MountainCarContinuous-v0": {
         "yml": {},
@@ -85,10 +101,11 @@ def settings(env_id: str, candidate: str, conf_file: Path) -> dict[str, Any]:
     policy_kwargs = {**kwargs.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
     if isinstance(overrides.get("learning_rate"), str):  # "lin_<x>", as in the yml
         overrides["learning_rate"] = LinearSchedule(float(overrides["learning_rate"].split("_")[1]), 0.0, 1.0)
+    wrapper = overrides.pop("wrapper", entry["wrapper_class"])
     kwargs.update(overrides)
     if policy_kwargs:
         kwargs["policy_kwargs"] = policy_kwargs
-    return dict(entry, kwargs=kwargs)
+    return dict(entry, kwargs=kwargs, wrapper_class=wrapper)
 
 
 def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path) -> dict[str, Any]:

@@ -263,7 +263,7 @@ class FRIQ(OffPolicyAlgorithm):
             five = not issubclass(self.policy_class, TakagiSugenoRuleBase)  # Takagi-Sugeno has no scaling
             if five and "scaling" not in self.policy_kwargs and isinstance(self.action_space, spaces.Discrete):
                 # Discrete actions are categories: a factor of 100 on the action antecedent keeps each action's conclusion
-                # to its own rules (docs/method.md, "Defaults").
+                # to its own rules (docs/method.md section 5.1).
                 self.policy_kwargs["scaling"] = {"action": DISCRETE_ACTION_FACTOR}
             self._derive_q_init = "q_init" not in self.policy_kwargs and self.policy_kwargs.get("rules") is None
         if _init_setup_model:

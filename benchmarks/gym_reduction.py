@@ -1,0 +1,104 @@
+"""
+Readable controllers (issue 12): train FRIQ on a Gymnasium task, then reduce its rule base with sb3_friq.reduction
+until it holds at most --max-rules rules, keeping only candidates whose greedy return stays within 5 % of the
+unreduced one.
+
+Training: FRIQ with the package defaults (``--settings defaults``) or the env's friq.yml entry (``--settings yml``),
+for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes on reset seeds
+20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's. Strategies: k-means over
+the rules (halving, then bisection), then half-group removal and removal by smallest |q|. The unreduced and the
+reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i), which the
+reduction never saw.
+
+    python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 0 1 2
+    python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_friq import FRIQ
+from sb3_friq.reduction import HALF_GROUP_REMOVAL, MIN_Q, GreedyValidator, KMeans, reduce_rule_base
+from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import ENVS
+
+
+def greedy_returns(model: FRIQ, make_env: Any, seeds: range) -> list[float]:
+    env = make_env()
+    returns = []
+    for seed in seeds:
+        observation, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(observation, deterministic=True)
+            observation, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return returns
+
+
+def run(env_id: str, settings: str, seed: int, max_rules: int, budget: int | None = None) -> dict[str, Any]:
+    if settings == "defaults":
+        entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
+    else:
+        entry = read_hyperparams(DEFAULT_CONF_FILE, env_id)
+    wrapper = entry["wrapper_class"]
+
+    def make_env() -> gym.Env:
+        env = gym.make(env_id, **(entry["env_kwargs"] or {}))
+        return wrapper(env) if wrapper is not None else env
+
+    env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"], wrapper_class=wrapper)
+    model = FRIQ(entry["policy"], env, seed=seed, **entry["kwargs"])
+    start = time.perf_counter()
+    model.learn(budget or ENVS[env_id]["budget"])
+    train_s = time.perf_counter() - start
+    rules_before = model.policy.n_rules
+    before = greedy_returns(model, make_env, range(30_000, 30_020))
+    validator = GreedyValidator(make_env, episodes=10, seed=20_000, success="reward", reward_tolerance=0.05,
+                                relative_tolerance=True, max_steps=1_000)  # fmt: skip
+    start = time.perf_counter()
+    try:
+        report = reduce_rule_base(model, validator, strategies=(KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q), max_candidates=60)
+        reduced_ok = True
+    except ValueError as error:  # the unreduced rule base fails its own validation
+        report, reduced_ok = str(error), False
+    reduce_s = time.perf_counter() - start
+    after = greedy_returns(model, make_env, range(30_000, 30_020))
+    return dict(
+        env=env_id, settings=settings, seed=seed, rules_before=rules_before, rules_after=model.policy.n_rules,
+        return_before=float(np.mean(before)), return_after=float(np.mean(after)), reduced=reduced_ok,
+        within_max_rules=model.policy.n_rules <= max_rules, train_s=round(train_s, 1), reduce_s=round(reduce_s, 1),
+        report=str(report).splitlines()[:12],
+    )  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", required=True, choices=list(ENVS))
+    parser.add_argument("--settings", choices=["defaults", "yml"], default="yml")
+    parser.add_argument("--seeds", type=int, nargs="*", default=[0])
+    parser.add_argument("--max-rules", type=int, default=100)
+    parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    for seed in args.seeds:
+        print(json.dumps(run(args.env, args.settings, seed, args.max_rules, args.budget)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
