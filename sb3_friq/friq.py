@@ -258,6 +258,7 @@ class FRIQ(OffPolicyAlgorithm):
             check_action_space(self.action_space)
         # Derived defaults of a new model (load() brings back the saved policy_kwargs, which hold what was derived).
         self._derive_q_init = False
+        self._check_loose_bounds = bool(_init_setup_model)
         if _init_setup_model:
             self.policy_kwargs = dict(self.policy_kwargs)
             five = not issubclass(self.policy_class, TakagiSugenoRuleBase)  # Takagi-Sugeno has no scaling
@@ -287,7 +288,7 @@ class FRIQ(OffPolicyAlgorithm):
             # A new dict: the caller's policy_kwargs (often shared between models) must not change. What was derived is
             # written into it, so that a saved model rebuilds the same rule base without the env.
             self.policy_kwargs = {**self.policy_kwargs, **derived}
-            self._derive_q_init = False
+        self._derive_q_init = self._check_loose_bounds = False
         super()._setup_model()
         construction_defaults = (
             self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold, self.update_style,
@@ -342,8 +343,13 @@ class FRIQ(OffPolicyAlgorithm):
     def _needs_data_cores(self) -> bool:
         assert isinstance(self.observation_space, spaces.Box)
         counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
-        # Bounded dimensions need data too: the rollout shows whether the env ends episodes well inside the bounds.
-        return self.policy_kwargs.get("rules") is None and counts is not None
+        if self.policy_kwargs.get("rules") is not None or counts is None:
+            return False
+        if self._normalized_observations() or not bool(bounded_dimensions(self.observation_space).all()):
+            return True
+        # Bounded dimensions of a new model need data too: the rollout shows whether the env ends episodes well inside
+        # the bounds. (A model saved before that check, with counted cores over bounds, still loads as it was built.)
+        return self._check_loose_bounds
 
     def _normalized_observations(self) -> bool:
         """Whether FIVE sees VecNormalize-d observations: then cores live in normalised units, not the space's."""

@@ -32,7 +32,11 @@ class BadStepOnce(gym.Wrapper):
 
 
 def make_model(env, replay: bool) -> FRIQ:
-    return FRIQ("FiveRuleBase", env, replay=replay, batch_size=4, exploration_initial_eps=0.3, policy_kwargs=CORES, seed=0)
+    # A constant alpha: a run stopped at step 7 must equal six steps of another learn() (a decaying default would not).
+    return FRIQ(
+        "FiveRuleBase", env, learning_rate=0.3, replay=replay, batch_size=4, exploration_initial_eps=0.3, policy_kwargs=CORES,
+        seed=0,
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("replay", [False, True])

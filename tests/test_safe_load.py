@@ -160,7 +160,7 @@ def test_custom_objects_need_trust_or_a_replacement(tmp_path):
         (dict(exploration_rate=7.0), "exploration_rate"),
         (dict(learn=1), "would replace the method or property FRIQ.learn"),
         (dict(policy_kwargs=[1, 2]), "policy_kwargs is"),
-        (dict(policy_kwargs=dict(state_cores=[[0.0, 1.0, 2.0], [0.0, 2.0]])), "other state_cores"),
+        (dict(policy_kwargs=dict(state_cores=[[0.0, 1.0, 2.0], [0.0, 2.0]], scaling={"action": 100.0})), "other state_cores"),
         (dict(policy_kwargs=dict(state_cores=3, scaling=["ruspini", "ruspini", 50.0])), "other scaling"),
         (dict(policy_kwargs=dict(state_cores=3, labels=[["a", "b", "c"], ["a", "b", "c"], list("abcd")])), "other labels"),
         (dict(policy_kwargs=dict(state_cores=1)), "do not build a rule base: every dimension needs at least 2 cores"),
@@ -286,3 +286,13 @@ def test_load_does_not_roll_out_the_env(saved, tmp_path):
     )
     with pytest.raises(ValueError, match="counts that need data"):
         FRIQ.load(rewrite(path, tmp_path / "crafted.zip", data=data), env=env)
+
+
+def test_a_file_with_counted_cores_over_bounds_loads_as_it_was_built(saved, tmp_path):
+    # Files written before FRIQ checked bounded dimensions for loose bounds keep "state_cores": 3 in their settings:
+    # load() spreads them over the bounds again (it never rolls out the env) and gets the saved rule base.
+    model, path = saved
+    crafted = rewrite(path, tmp_path / "counted.zip", data=dict(policy_kwargs={**model.policy_kwargs, "state_cores": 3}))
+    loaded = FRIQ.load(crafted)
+    assert loaded.policy.state_cores == model.policy.state_cores
+    assert th.equal(loaded.policy.rule_q, model.policy.rule_q)

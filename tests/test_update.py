@@ -25,7 +25,7 @@ def test_one_transition_updates_q_as_equation_11():
         gamma=0.9,
         exploration_initial_eps=0.0,
         exploration_final_eps=0.0,
-        policy_kwargs=dict(state_cores=cores, rules={"points": points, "q": q0}),
+        policy_kwargs=dict(state_cores=cores, rules={"points": points, "q": q0}, scaling="ruspini"),
         seed=0,
     )
     lam = 3.0  # default: number of antecedents (2 states + action)
