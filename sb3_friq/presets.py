@@ -14,13 +14,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Cores at physically meaningful points, the failure limits x = +-2.4 and theta = +-0.21 rad being the
     # outer ones; 7 cores for the pole (theta, theta_dot), 5 for the cart: 5 * 5 * 7 * 7 * 2 = 2450 rules that
     # read as "if theta is slightly positive and theta_dot is ...". The action antecedent gets a factor of 100
-    # so that the two discrete actions never interpolate into each other. gamma 0.95 keeps the Q-values of
-    # "safe" states apart from "doomed" ones; q_init = 1 / (1 - gamma) is optimistic (systematic exploration);
-    # alpha decays linearly from 0.5 to 0 over training so that the greedy policy settles.
-    # Chosen among the settings tried in the notes of benchmarks/RESULTS.md.
+    # so that the two discrete actions never interpolate into each other. q_init = 1 / (1 - gamma) is optimistic
+    # (systematic exploration); alpha decays linearly from 0.5 to 0 over training so that the greedy policy settles.
+    # gamma 0.99 with q_init 100 (issue 12) replaced gamma 0.95 with q_init 20: 6 of 6 tuning seeds (100-105) ended
+    # at 500 against 8 of 10 seeds >= 475 before (benchmarks/RESULTS.md, "CartPole-v1 with no arguments").
     "CartPole-v1": dict(
         learning_rate=LinearSchedule(0.5, 0.0, 1.0),
-        gamma=0.95,
+        gamma=0.99,
         policy_kwargs=dict(
             state_cores=[
                 [-2.4, -0.8, 0.0, 0.8, 2.4],
@@ -29,7 +29,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                 [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0],
             ],
             scaling=["ruspini", "ruspini", "ruspini", "ruspini", 100.0],
-            q_init=20.0,
+            q_init=100.0,
         ),
     ),
 }

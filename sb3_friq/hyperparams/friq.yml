@@ -17,12 +17,12 @@ CartPole-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
   learning_rate: lin_0.5
-  gamma: 0.95
+  gamma: 0.99
   policy_kwargs: "dict(
     state_cores=[[-2.4, -0.8, 0.0, 0.8, 2.4], [-2.0, -0.5, 0.0, 0.5, 2.0],
                  [-0.21, -0.1, -0.04, 0.0, 0.04, 0.1, 0.21], [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0]],
     scaling=['ruspini', 'ruspini', 'ruspini', 'ruspini', 100.0],
-    q_init=20.0)"
+    q_init=100.0)"
 
 # 9 x 9 cores over the position and velocity bounds, 3 actions: 243 rules.
 MountainCar-v0:
@@ -56,18 +56,26 @@ Acrobot-v1:
     scaling=['ruspini'] * 4 + [100.0],
     q_init=0.0)"
 
-# 1-D Box torque on 5 action cores; cos and sin on 5 cores, the angular velocity on 7: 875 rules.
+# The angle instead of its cosine and sine (sb3_friq.wrappers.CosSinToAngle: the observation becomes theta, theta_dot;
+# most of a cos x sin grid is never visited), 13 x 9 cores, 1-D Box torque on 5 action cores: 585 rules; Watkins's
+# Q(lambda) with replacing traces (issue 12: tuning seeds 100-102 ended at -177 / -198 / -191 against -458 / -279 / -257
+# for the earlier 5 x 5 x 7 cos/sin grid without traces; benchmarks/sweep.py, benchmarks/RESULTS.md).
 Pendulum-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
+  env_wrapper:
+    - sb3_friq.wrappers.CosSinToAngle:
+        pairs: [[0, 1]]
   learning_rate: lin_0.5
   gamma: 0.98
+  trace_decay: 0.9
+  trace_kind: replacing
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
-    state_cores=[[-1.0, -0.5, 0.0, 0.5, 1.0], [-1.0, -0.5, 0.0, 0.5, 1.0], [-8.0, -4.0, -1.5, 0.0, 1.5, 4.0, 8.0]],
+    state_cores=[np.linspace(-np.pi, np.pi, 13).tolist(), np.linspace(-8.0, 8.0, 9).tolist()],
     action_cores=[-2.0, -1.0, 0.0, 1.0, 2.0],
-    scaling=['ruspini'] * 3 + [100.0],
+    scaling=['ruspini'] * 2 + [100.0],
     q_init=0.0)"
 
 # 1-D Box force on 3 action cores, 9 x 9 state cores: 243 rules; q_init = 100 (the goal reward) is optimistic.
