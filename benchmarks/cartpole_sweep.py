@@ -114,6 +114,11 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "preset+gamma0.99+qopt": dict(
         preset("CartPole-v1"), gamma=0.99, policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], q_init=100.0)
     ),
+    # The documented preset written out (gamma 0.95, q_init 20; the same as "preset"), run beside the gamma 0.99 variant
+    # on fresh seeds 200-204.
+    "preset-gamma0.95": dict(
+        preset("CartPole-v1"), gamma=0.95, policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], q_init=20.0)
+    ),
 }
 
 

@@ -16,11 +16,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # read as "if theta is slightly positive and theta_dot is ...". The action antecedent gets a factor of 100
     # so that the two discrete actions never interpolate into each other. q_init = 1 / (1 - gamma) is optimistic
     # (systematic exploration); alpha decays linearly from 0.5 to 0 over training so that the greedy policy settles.
-    # gamma 0.99 with q_init 100 (issue 12) replaced gamma 0.95 with q_init 20: 6 of 6 tuning seeds (100-105) ended
-    # at 500 against 8 of 10 seeds >= 475 before (benchmarks/RESULTS.md, "CartPole-v1 with no arguments").
+    # gamma 0.95 keeps the Q-values of "safe" states apart from "doomed" ones. gamma 0.99 with q_init 100 (the package
+    # defaults of issue 12) ended at 500 on 6 of 6 of its tuning seeds but not better on fresh seeds 200-204 (4/5 >= 475
+    # against 5/5 for these settings): not adopted (benchmarks/RESULTS.md, "Issue 12, second round").
     "CartPole-v1": dict(
         learning_rate=LinearSchedule(0.5, 0.0, 1.0),
-        gamma=0.99,
+        gamma=0.95,
         policy_kwargs=dict(
             state_cores=[
                 [-2.4, -0.8, 0.0, 0.8, 2.4],
@@ -29,7 +30,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                 [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0],
             ],
             scaling=["ruspini", "ruspini", "ruspini", "ruspini", 100.0],
-            q_init=100.0,
+            q_init=20.0,
         ),
     ),
 }

@@ -100,7 +100,7 @@ def test_cartpole_preset_builds_the_documented_rule_base():
     kwargs = preset("CartPole-v1")
     model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **kwargs)
     assert model.policy.n_rules == 5 * 5 * 7 * 7 * 2
-    assert model.gamma == 0.99 and np.all(model.policy.rule_q.numpy() == 100.0)
+    assert model.gamma == 0.95 and np.all(model.policy.rule_q.numpy() == 20.0)
     # alpha decays linearly from 0.5 at the start to 0 at the end of training.
     assert model.lr_schedule(1.0) == pytest.approx(0.5) and model.lr_schedule(0.0) == pytest.approx(0.0)
     kwargs["policy_kwargs"]["q_init"] = -1.0

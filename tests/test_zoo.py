@@ -56,7 +56,7 @@ def test_train_writes_evaluations_and_a_model_that_enjoy_loads(tmp_path: Path, c
     model = FRIQ.load(run_dir / "CartPole-v1.zip")
     # The settings came from sb3_friq/hyperparams/friq.yml (the wrapper's default --conf-file).
     assert model.num_timesteps == 300
-    assert model.gamma == 0.99 and model.policy.n_rules == 2450 and model.policy.q_init == 100.0
+    assert model.gamma == 0.95 and model.policy.n_rules == 2450 and model.policy.q_init == 20.0
     assert (run_dir / "CartPole-v1" / "config.yml").exists()
     assert any((tmp_path / "tb" / "CartPole-v1").glob("FRIQ_1/events.out.tfevents.*"))
     capsys.readouterr()

@@ -17,12 +17,12 @@ CartPole-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
   learning_rate: lin_0.5
-  gamma: 0.99
+  gamma: 0.95
   policy_kwargs: "dict(
     state_cores=[[-2.4, -0.8, 0.0, 0.8, 2.4], [-2.0, -0.5, 0.0, 0.5, 2.0],
                  [-0.21, -0.1, -0.04, 0.0, 0.04, 0.1, 0.21], [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0]],
     scaling=['ruspini', 'ruspini', 'ruspini', 'ruspini', 100.0],
-    q_init=100.0)"
+    q_init=20.0)"
 
 # 9 x 9 cores over the position and velocity bounds, 3 actions: 243 rules.
 MountainCar-v0:
