@@ -157,9 +157,7 @@ class FactoredPlan(Plan):
 
     def q_value(self, q: Any, action: int) -> float:
         if self.compiled:
-            return kernels.factored_q_value(
-                self.weights, q, self.delta_index, self.inverse_normalisers, self.anchor, action
-            )
+            return kernels.factored_q_value(self.weights, q, self.delta_index, self.inverse_normalisers, self.anchor, action)
         return float(self.q_values(q)[action])
 
     def add(self, q: Any, action: int, step: float) -> None:

@@ -166,7 +166,23 @@ def _factored_weights(coordinates, core_coordinates, counts, action_deltas, delt
     return inverse, nearest_point
 
 
-def _grid_plan(state, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas, delta_index, half_lam, integer_lam, tolerance_squared, largest_state, weights):  # type: ignore[no-untyped-def]  # noqa: E501
+def _grid_plan(
+    state,
+    kinds,
+    scaling_cores,
+    scaling_counts,
+    factors,
+    core_coordinates,
+    counts,
+    strides,
+    action_deltas,
+    delta_index,
+    half_lam,
+    integer_lam,
+    tolerance_squared,
+    largest_state,
+    weights,
+):  # type: ignore[no-untyped-def]
     """
     One observation on a full grid, in one call: vague coordinates (as :func:`_coordinates`), the nearest grid point
     (as :func:`_nearest_grid_points`) and, without an exact hit, the factored weights (as :func:`_factored_weights`).
@@ -186,7 +202,9 @@ def _grid_plan(state, kinds, scaling_cores, scaling_counts, factors, core_coordi
     return 0, nearest_point, inverse
 
 
-def _window_plan(coordinates, core_coordinates, counts, strides, window_sizes, action_squared, half_lam, integer_lam, weights, rules):  # type: ignore[no-untyped-def]  # noqa: E501
+def _window_plan(
+    coordinates, core_coordinates, counts, strides, window_sizes, action_squared, half_lam, integer_lam, weights, rules
+):  # type: ignore[no-untyped-def]
     """
     The neighbourhood window of one observation that hits no rule (as :meth:`sb3_friq.grid.GridIndex.window`): the
     ``W`` grid points within ``h`` cores of the nearest core per dimension (shifted inwards at the edges), with every
@@ -253,7 +271,27 @@ def _window_plan(coordinates, core_coordinates, counts, strides, window_sizes, a
     return anchor
 
 
-def _raw_grid_plan(raw_state, snap, rounded_cores, cores, core_counts, kinds, scaling_cores, scaling_counts, factors, core_coordinates, counts, strides, action_deltas, delta_index, half_lam, integer_lam, tolerance_squared, largest_state, weights):  # type: ignore[no-untyped-def]  # noqa: E501
+def _raw_grid_plan(
+    raw_state,
+    snap,
+    rounded_cores,
+    cores,
+    core_counts,
+    kinds,
+    scaling_cores,
+    scaling_counts,
+    factors,
+    core_coordinates,
+    counts,
+    strides,
+    action_deltas,
+    delta_index,
+    half_lam,
+    integer_lam,
+    tolerance_squared,
+    largest_state,
+    weights,
+):  # type: ignore[no-untyped-def]
     """
     :func:`_grid_plan` of an observation as the env gave it (float32 or float64): converted to float64, checked
     (status 3: NaN or inf, for the caller to name), and with ``snap`` each value equal to a core rounded to the
