@@ -11,7 +11,7 @@ reduced rule base are then both evaluated on 20 other greedy episodes (reset see
 reduction never saw.
 
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 0 1 2
-    python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0
+    python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0
 """
 
 from __future__ import annotations
@@ -51,7 +51,9 @@ def greedy_returns(model: FRIQ, make_env: Any, seeds: range) -> list[float]:
     return returns
 
 
-def run(env_id: str, settings: str, seed: int, max_rules: int, budget: int | None = None) -> dict[str, Any]:
+def run(
+    env_id: str, settings: str, seed: int, max_rules: int, budget: int | None = None, max_candidates: int | None = 60
+) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
     else:
@@ -73,7 +75,9 @@ def run(env_id: str, settings: str, seed: int, max_rules: int, budget: int | Non
                                 relative_tolerance=True, max_steps=1_000)  # fmt: skip
     start = time.perf_counter()
     try:
-        report = reduce_rule_base(model, validator, strategies=(KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q), max_candidates=60)
+        report = reduce_rule_base(
+            model, validator, strategies=(KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q), max_candidates=max_candidates
+        )
         reduced_ok = True
     except ValueError as error:  # the unreduced rule base fails its own validation
         report, reduced_ok = str(error), False
@@ -94,10 +98,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="*", default=[0])
     parser.add_argument("--max-rules", type=int, default=100)
     parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
+    parser.add_argument("--max-candidates", type=int, default=60, help="candidates per strategy at most (0: no limit)")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
-        print(json.dumps(run(args.env, args.settings, seed, args.max_rules, args.budget)), flush=True)
+        print(
+            json.dumps(run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None)),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
