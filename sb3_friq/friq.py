@@ -789,10 +789,12 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _train_traces(self, alpha: float) -> None:
         """
-        Watkins's Q(lambda) over the rules (``trace_decay > 0``) on every new transition, oldest first, envs in index
-        order, each env with its own trace (see the class docstring). Three ``O(R)`` passes per transition: decay
-        (or cut) the trace, add ``w(s, a)`` to it with the plan's own update, move every rule by
-        ``alpha * td_error * e``.
+        Watkins's Q(lambda) over the rules (``trace_decay > 0``, accumulating or replacing traces), and the per-rule
+        rates of ``alpha_half_visits`` (with ``trace_decay = 0`` the trace is ``w(s, a)`` alone: update (11) at each
+        rule's own rate), on every new transition, oldest first, envs in index order, each env with its own trace (see
+        the class docstring). A few ``O(R)`` passes per transition: decay (or cut) the trace, add ``w(s, a)`` to it
+        with the plan's own update (or take the maximum), move every rule by ``alpha * td_error * e`` (divided by
+        ``1 + N / h``), add ``w(s, a)`` to the visit counts ``N``.
         """
         policy, buffer = self.policy, self.replay_buffer
         assert buffer is not None
