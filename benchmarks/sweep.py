@@ -60,6 +60,23 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "lam6": dict(policy_kwargs=dict(lam=6.0)),
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
         "lam6+13x13": dict(policy_kwargs=dict(lam=6.0, state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
+        # The best of 11 trials of `python -m sb3_friq.zoo train --algo friq --env MountainCar-v0 -optimize --n-trials 24
+        # -n 60000 --n-evaluations 3 --seed 100` (stopped after trial 10; trial 8: -114.0), FRIQSampler.convert's values.
+        "optuna-trial8": dict(
+            learning_rate="lin_0.842926228754604",
+            gamma=1 - 0.029269656516929806,
+            exploration_fraction=0.09163950031528789,
+            exploration_initial_eps=0.38684542191779026,
+            exploration_final_eps=0.037934705782429926,
+            replay=True,
+            batch_size=16,
+            policy_kwargs=dict(
+                state_cores=8,
+                q_init=1 / 0.029269656516929806,
+                lam=1.7172287059228086 * 3,
+                scaling=["ruspini", "ruspini", 100.0],
+            ),
+        ),
     },
     "Acrobot-v1": {
         "yml": {},
