@@ -301,6 +301,8 @@ class FRIQ(OffPolicyAlgorithm):
                 "policy_kwargs=dict(construct=True); they are ignored here",
                 stacklevel=2,
             )
+        if self.trace_kind != "accumulating" and self.trace_decay == 0:
+            warnings.warn(f"trace_kind={self.trace_kind!r} acts only with trace_decay > 0; it is ignored here", stacklevel=2)
         if self.policy.construct and self.alpha_half_visits is not None:
             raise ValueError(
                 "alpha_half_visits cannot be combined with incremental construction (construct=True): construction sets "

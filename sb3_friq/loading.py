@@ -155,6 +155,16 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
             valid = False
         if not valid:
             _fail(name, "the construction places (rule_places) do not fit the rule base's cores")
+    # Visit counts (alpha_half_visits) divide every later step: finite, non-negative, one per rule (or none yet).
+    visits = getattr(model, "rule_visits", None)
+    if "rule_visits" not in overridden and visits is not None:
+        try:
+            counts = visits.cpu().numpy() if hasattr(visits, "cpu") else np.asarray(visits, dtype=np.float64)
+            valid = counts.shape == (policy.n_rules,) and bool(np.isfinite(counts).all()) and bool((counts >= 0).all())
+        except (AttributeError, TypeError, ValueError):
+            valid = False
+        if not valid:
+            _fail(name, "the visit counts (rule_visits) are not one finite, non-negative number per rule")
     # The last observations are used only when learning continues without a reset (force_reset=False).
     for key in ("_last_obs", "_last_original_obs") if getattr(model, "_last_obs", None) is not None else ():
         value = getattr(model, key, None)

@@ -53,8 +53,8 @@ def test_cartpole_angle_cores_move_inside_the_failure_limits(capsys):
     model = FRIQ("FiveRuleBase", "CartPole-v1", verbose=1, seed=0)
     assert "dimension(s) [2]: episodes end well inside the bounds" in capsys.readouterr().out
     cores = model.policy.state_cores
-    # The pole angle (bounds +-0.419) ends an episode at +-0.2095: every core lies within the random rollout's range.
-    assert max(abs(c) for c in cores[2]) < 0.26 and len(cores[2]) == 5
+    # The pole angle (bounds +-0.419) ends an episode at +-0.2095: all five cores lie inside the failure limits.
+    assert max(abs(c) for c in cores[2]) < 0.2095 and len(cores[2]) == 5
     # A random cart never leaves +-2.4: its position keeps evenly spread cores over the bounds.
     assert np.allclose(cores[0], np.linspace(-4.8, 4.8, 5))
 
@@ -116,3 +116,16 @@ def test_discrete_actions_get_their_own_rules_by_default():
     assert given.policy_kwargs["scaling"] == "ruspini"
     # Box actions keep Ruspini scaling (neighbouring action cores may share what they learnt).
     assert "scaling" not in FRIQ("FiveRuleBase", "Pendulum-v1", seed=0).policy_kwargs
+
+
+def test_the_default_alpha_decays_from_one_half_to_zero():
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    assert model.lr_schedule(1.0) == pytest.approx(0.5) and model.lr_schedule(0.5) == pytest.approx(0.25)
+    assert model.lr_schedule(0.0) == pytest.approx(0.0)
+    with pytest.warns(UserWarning, match="trace_kind='replacing' acts only with trace_decay > 0"):
+        FRIQ("FiveRuleBase", "CartPole-v1", trace_kind="replacing", policy_kwargs=dict(state_cores=3), seed=0)
+
+
+def test_takagi_sugeno_gets_no_action_scaling():
+    model = FRIQ("TakagiSugenoRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    assert "scaling" not in model.policy_kwargs

@@ -293,6 +293,25 @@ def test_a_file_with_counted_cores_over_bounds_loads_as_it_was_built(saved, tmp_
     # load() spreads them over the bounds again (it never rolls out the env) and gets the saved rule base.
     model, path = saved
     crafted = rewrite(path, tmp_path / "counted.zip", data=dict(policy_kwargs={**model.policy_kwargs, "state_cores": 3}))
-    loaded = FRIQ.load(crafted)
+    # An old file has no entries for the checks that came later (rewrite only replaces entries: remove them here).
+    with zipfile.ZipFile(crafted) as archive:
+        contents = {name: archive.read(name) for name in archive.namelist()}
+    stored = json.loads(contents["data"])
+    assert stored.pop("_check_loose_bounds") is False and stored.pop("_derive_q_init") is False
+    contents["data"] = json.dumps(stored).encode()
+    with zipfile.ZipFile(crafted, "w") as archive:
+        for member, content in contents.items():
+            archive.writestr(member, content)
+    loaded = FRIQ.load(crafted, env=GridWorld(3))
     assert loaded.policy.state_cores == model.policy.state_cores
     assert th.equal(loaded.policy.rule_q, model.policy.rule_q)
+
+
+@pytest.mark.parametrize("visits", [[-1.0], [float("nan")], "many"])
+def test_bad_visit_counts_are_refused(tmp_path, visits):
+    model = FRIQ("FiveRuleBase", GridWorld(3), alpha_half_visits=5.0, policy_kwargs=GRID, seed=0).learn(30)
+    model.save(tmp_path / "visits.zip")
+    counts = model.rule_visits.tolist()
+    bad = visits if isinstance(visits, str) else counts[:-1] + visits
+    with pytest.raises(ValueError, match="visit counts"):
+        FRIQ.load(rewrite(tmp_path / "visits.zip", tmp_path / "bad.zip", data=dict(rule_visits=bad)), trusted=True)
