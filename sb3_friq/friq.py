@@ -829,7 +829,10 @@ class FRIQ(OffPolicyAlgorithm):
             half = self.alpha_half_visits
         decay = self.gamma * self.trace_decay
         replacing = self.trace_kind == "replacing"
-        scratch = np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q)
+        # Replacing traces: w(s, a) is first written densely into a scratch array (allocated once per call, only then).
+        scratch: Any = None
+        if replacing:
+            scratch = np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q)
         maximum = np.maximum if isinstance(q, np.ndarray) else th.maximum
         actions = action_indices.tolist()
         reward_list = rewards.tolist()
