@@ -48,18 +48,13 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     "MountainCar-v0": {
         "yml": {},
         "trace0.9": dict(trace_decay=0.9),
-        "trace0.9+13x13": dict(trace_decay=0.9, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
-        "trace0.9+17x17": dict(trace_decay=0.9, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])),
-        "13x13": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
         # Accumulating traces with alpha 0.5 overshoot here (a trace mass of up to 1 / (1 - gamma lambda) on the rules of
         # the cell the car stays in): replacing traces, or a smaller alpha.
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
         "trace0.9+lin0.1": dict(trace_decay=0.9, learning_rate="lin_0.1"),
-        "half100": dict(alpha_half_visits=100.0),
         # More local interpolation: a larger Shepard power, or only the rules around the observation.
         "lam6": dict(policy_kwargs=dict(lam=6.0)),
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
-        "lam6+13x13": dict(policy_kwargs=dict(lam=6.0, state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
         # The best of 11 trials of `python -m sb3_friq.zoo train --algo friq --env MountainCar-v0 -optimize --n-trials 24
         # -n 60000 --n-evaluations 3 --seed 100` (stopped after trial 10; trial 8: -114.0), FRIQSampler.convert's values.
         "optuna-trial8": dict(
@@ -81,7 +76,6 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
-        "half100": dict(alpha_half_visits=100.0),
     },
     "Pendulum-v1": {
         "yml": {},
@@ -106,7 +100,6 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     },
     "CartPole-v1": {
         "yml": {},
-        "trace0.8": dict(trace_decay=0.8),
     },
 }
 

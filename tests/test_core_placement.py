@@ -59,9 +59,10 @@ def test_cartpole_angle_cores_move_inside_the_failure_limits(capsys):
     assert np.allclose(cores[0], np.linspace(-4.8, 4.8, 5))
 
 
-def test_envs_that_only_truncate_keep_their_bounds():
-    model = FRIQ("FiveRuleBase", "MountainCar-v0", seed=0)
-    space = gym.make("MountainCar-v0").observation_space
+@pytest.mark.parametrize("env_id", ["MountainCar-v0", "Acrobot-v1", "Pendulum-v1"])
+def test_envs_whose_random_episodes_rarely_terminate_keep_their_bounds(env_id):
+    model = FRIQ("FiveRuleBase", env_id, seed=0)
+    space = gym.make(env_id).observation_space
     assert isinstance(space, spaces.Box)
     for n, cores in enumerate(model.policy.state_cores):
         assert np.allclose(cores, np.linspace(space.low[n], space.high[n], 5))
