@@ -59,6 +59,24 @@ def _flat_list(values: Any) -> list[Any]:
     return np.asarray(values).ravel().tolist()
 
 
+def _as_numpy(values: Any) -> np.ndarray | None:
+    """A per-rule array (trace or visit counts) as a float64 NumPy array; None stays None."""
+    if values is None:
+        return None
+    if isinstance(values, th.Tensor):
+        return values.detach().cpu().numpy().astype(np.float64)
+    return np.asarray(values, dtype=np.float64)
+
+
+def _like(values: Any, q: Any) -> Any:
+    """``values`` as an array of ``q``'s type (a NumPy array, or a tensor of q's dtype and device); unchanged if it is."""
+    if isinstance(q, np.ndarray):
+        return values if isinstance(values, np.ndarray) else _as_numpy(values)
+    if isinstance(values, th.Tensor) and values.dtype == q.dtype and values.device == q.device:
+        return values
+    return th.as_tensor(np.asarray(_as_numpy(values)), dtype=q.dtype, device=q.device)
+
+
 def _finite_sum(values: Any) -> bool:
     """Whether the sum of an array's values is finite (false for any NaN or inf; rarely for a huge finite sum)."""
     if type(values) is np.ndarray and values.ndim == 2:
@@ -222,6 +240,8 @@ class FRIQ(OffPolicyAlgorithm):
         self.alpha_half_visits: float | None = checked["alpha_half_visits"]
         # Per rule, the sum of its weights over the updates so far (alpha_half_visits; None until the first update).
         self.rule_visits: Any = None
+        # The policy's rule_changes that the traces and rule_visits belong to (None: adopt the current rules).
+        self._rules_seen: int | None = None
         self.exploration_fraction = checked["exploration_fraction"]
         self.exploration_initial_eps = checked["exploration_initial_eps"]
         self.exploration_final_eps = checked["exploration_final_eps"]
@@ -812,19 +832,24 @@ class FRIQ(OffPolicyAlgorithm):
         explored = self._explored[positions].reshape(-1).tolist()
         episode_ends = buffer.dones[positions].reshape(-1).tolist()  # terminated or truncated
         q = policy.q_array
-        if self._traces is None or len(self._traces) != n_envs or self._traces[0].shape != q.shape:
+        changes = getattr(policy, "rule_changes", 0)
+        if self._rules_seen is not None and self._rules_seen != changes:
+            # The rules were replaced since the last update (set_rules, construction, reduction, set_parameters), even
+            # with their number kept: their traces and counts describe other rules.
+            self._traces, self.rule_visits = None, None
+        self._rules_seen = changes
+        if self._traces is None or len(self._traces) != n_envs or tuple(self._traces[0].shape) != tuple(q.shape):
             # New run, new env, or a rule base that changed size (reduction): start from empty traces.
             self._traces = [np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q) for _ in range(n_envs)]
+        # A loaded file holds NumPy arrays, and the backend can change between calls: the same numbers, q's type.
+        self._traces = [_like(trace, q) for trace in self._traces]
         traces = self._traces
         visits = None
         if self.alpha_half_visits is not None:
-            if (
-                self.rule_visits is None
-                or tuple(self.rule_visits.shape) != tuple(q.shape)
-                or type(self.rule_visits) is not type(q)
-            ):
-                # New run, a rule base that changed size (reduction) or another backend: count from zero.
+            if self.rule_visits is None or tuple(self.rule_visits.shape) != tuple(q.shape):
+                # New run or a rule base that changed size (reduction): count from zero.
                 self.rule_visits = np.zeros_like(q) if isinstance(q, np.ndarray) else th.zeros_like(q)
+            self.rule_visits = _like(self.rule_visits, q)
             visits = self.rule_visits
             half = self.alpha_half_visits
         decay = self.gamma * self.trace_decay
@@ -1045,7 +1070,15 @@ class FRIQ(OffPolicyAlgorithm):
         """
         # The exploration and replay-sampling random stream, so that load() resumes it exactly.
         self._saved_rng_state = np.random.get_state()
-        atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
+        # Traces and visit counts go into the file as NumPy arrays (the torch backend holds tensors, which the safe
+        # loader would refuse to unpickle); the next update converts them back to the backend's type.
+        per_rule = {"rule_visits": self.rule_visits, "_traces": self._traces}
+        self.rule_visits = _as_numpy(self.rule_visits)
+        self._traces = None if self._traces is None else [_as_numpy(trace) for trace in self._traces]
+        try:
+            atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
+        finally:
+            self.rule_visits, self._traces = per_rule["rule_visits"], per_rule["_traces"]
 
     @classmethod
     def load(  # type: ignore[override]
@@ -1126,6 +1159,8 @@ class FRIQ(OffPolicyAlgorithm):
         except ValueError as error:
             raise ValueError(f"{name}: {error}") from error
         check_loaded_model(model, data, overridden, name)
+        # Loading wrote the rules (set_parameters): the saved traces and visit counts belong to these rules.
+        model._rules_seen = getattr(model.policy, "rule_changes", 0)
         # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
         rng_state = getattr(model, "_saved_rng_state", None)
         if rng_state is not None:
@@ -1168,7 +1203,7 @@ class FRIQ(OffPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         # The last step's done flags, exact reward and chosen next action belong to the env's current step (load() does
         # not bring the env back): transient.
-        transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action"]
+        transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action", "_rules_seen"]
         return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -165,6 +165,21 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
             valid = False
         if not valid:
             _fail(name, "the visit counts (rule_visits) are not one finite, non-negative number per rule")
+    # Eligibility traces (trace_decay) scale every later step of their env: finite, one per rule, for each env (a
+    # different number of envs than saved starts from empty traces).
+    traces = getattr(model, "_traces", None)
+    if "_traces" not in overridden and traces is not None:
+        try:
+            arrays = [
+                trace.cpu().numpy() if hasattr(trace, "cpu") else np.asarray(trace, dtype=np.float64) for trace in traces
+            ]
+            valid = isinstance(traces, list) and all(
+                a.shape == (policy.n_rules,) and bool(np.isfinite(a).all()) for a in arrays
+            )
+        except (AttributeError, TypeError, ValueError):
+            valid = False
+        if not valid:
+            _fail(name, "the eligibility traces (_traces) are not one finite number per rule for each env")
     # The last observations are used only when learning continues without a reset (force_reset=False).
     for key in ("_last_obs", "_last_original_obs") if getattr(model, "_last_obs", None) is not None else ():
         value = getattr(model, key, None)

@@ -423,6 +423,9 @@ class FiveRuleBase(BasePolicy):
         device = self.rule_q.device
         self.rule_points = checked_points.to(device)
         self.rule_q = checked_q.to(device)
+        # Counts every replacement of the rules (not device or backend moves): per-rule state kept elsewhere (FRIQ's
+        # traces and visit counts) belongs to the rules it was built on.
+        self.rule_changes = getattr(self, "rule_changes", 0) + 1
         self._refresh()
 
     def insert_rules(self, points: np.ndarray | th.Tensor, q: np.ndarray | th.Tensor | float) -> None:

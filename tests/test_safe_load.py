@@ -315,3 +315,15 @@ def test_bad_visit_counts_are_refused(tmp_path, visits):
     bad = visits if isinstance(visits, str) else counts[:-1] + visits
     with pytest.raises(ValueError, match="visit counts"):
         FRIQ.load(rewrite(tmp_path / "visits.zip", tmp_path / "bad.zip", data=dict(rule_visits=bad)), trusted=True)
+
+
+@pytest.mark.parametrize("traces", ["nan", "short", "text"])
+def test_bad_traces_are_refused(tmp_path, traces):
+    model = FRIQ("FiveRuleBase", GridWorld(3), trace_decay=0.5, policy_kwargs=GRID, seed=0).learn(30)
+    model.save(tmp_path / "traces.zip")
+    rules = model.policy.n_rules
+    bad = {"nan": [[float("nan")] * rules], "short": [[0.0] * (rules - 1)], "text": "traces"}[traces]
+    with pytest.raises(ValueError, match="eligibility traces"):
+        FRIQ.load(rewrite(tmp_path / "traces.zip", tmp_path / "bad.zip", data=dict(_traces=bad)), trusted=True)
+    # The file as saved loads (its traces are one finite number per rule).
+    assert len(FRIQ.load(tmp_path / "traces.zip")._traces) == 1

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -228,3 +229,34 @@ def test_visit_counts_survive_save_and_load(tmp_path):
     np.testing.assert_array_equal(loaded.rule_visits, model.rule_visits)
     loaded.learn(200)
     assert loaded.rule_visits.sum() == pytest.approx(500.0)
+
+
+def test_torch_backend_traces_and_counts_load_without_trust(tmp_path):
+    # The torch backend keeps traces and visit counts as tensors; the file holds NumPy arrays, which the safe loader
+    # reads (no trusted=True), and learning goes on from the saved counts on either backend.
+    model = FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=20.0, trace_decay=0.5, seed=0)
+    model.policy.use_torch_plans()
+    model.learn(300)
+    assert type(model.rule_visits).__name__ == "Tensor"
+    model.save(tmp_path / "friq")
+    assert type(model.rule_visits).__name__ == "Tensor"  # save leaves the model's own arrays as they were
+    loaded = FRIQ.load(tmp_path / "friq", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    np.testing.assert_array_equal(loaded.rule_visits, model.rule_visits.numpy())
+    loaded.policy.use_torch_plans()
+    loaded.learn(200, reset_num_timesteps=False)
+    assert float(loaded.rule_visits.sum()) == pytest.approx(500.0)
+
+
+def test_replaced_rules_of_the_same_number_start_new_counts_and_traces():
+    # Counts and traces belong to the rules they were gathered on: new rules (here the consequents of another run, the
+    # same points and number) start from zero, as after a reduction that changes the number.
+    model = FRIQ(
+        "FiveRuleBase", GridWorld(4), alpha_half_visits=5.0, trace_decay=0.5, policy_kwargs=dict(state_cores=4), seed=0
+    )
+    model.learn(200)
+    assert model.rule_visits.sum() == pytest.approx(200.0)
+    model.policy.set_rules(model.policy.rule_points.clone(), th.zeros(model.policy.n_rules, dtype=th.float64))
+    model.learn(50, reset_num_timesteps=False)
+    assert model.rule_visits.sum() == pytest.approx(50.0)
+    model.learn(50, reset_num_timesteps=False)  # untouched rules keep counting
+    assert model.rule_visits.sum() == pytest.approx(100.0)
