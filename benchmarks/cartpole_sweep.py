@@ -2,7 +2,8 @@
 The settings tried on CartPole-v1 before the preset was chosen (sb3_friq.presets), one run per (setting, seed).
 
 Each run: FRIQ for 50,000 steps, an evaluation every 5,000 steps (10 deterministic episodes, eval env seeded
-1000 + seed), then a final evaluation over 20 deterministic episodes. Prints one JSON line per run.
+1000 + seed), then a final evaluation over 20 deterministic episodes, and 10 more greedy episodes that count how many end
+with the cart outside +-2.4 (x_exits). Prints one JSON line per run.
 
     python benchmarks/cartpole_sweep.py --settings preset --seeds 0 1 2 3 4 5 6 7
     python benchmarks/cartpole_sweep.py --list
@@ -20,6 +21,7 @@ import tempfile
 import time
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import EvalCallback
@@ -119,7 +121,26 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "preset-gamma0.95": dict(
         preset("CartPole-v1"), gamma=0.95, policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], q_init=20.0)
     ),
+    # Issue 12, third round: the defaults' seed-2 failures all end with the cart leaving +-2.4 after about 130 steps
+    # (x_exits), with the cart position's 5 cores on its bounds (+-4.8, +-2.4, 0). More cores there only (per-dimension
+    # counts keep the other dimensions' placement), tried on tuning seeds 106-115.
+    "defaults+x7": dict(policy_kwargs=dict(state_cores=[7, 5, 5, 5])),
+    "defaults+x9": dict(policy_kwargs=dict(state_cores=[9, 5, 5, 5])),
 }
+
+
+def cart_exits(model: FRIQ, seed: int, episodes: int = 10) -> int:
+    """How many of ``episodes`` greedy episodes (env seeded 2000 + seed) end with the cart outside +-2.4."""
+    env = gym.make("CartPole-v1")
+    exits = 0
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=2000 + seed + 100 * episode)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(int(action))
+        exits += int(terminated and abs(float(obs[0])) > 2.4)
+    return exits
 
 
 def run(name: str, seed: int, steps: int) -> dict[str, Any]:
@@ -132,7 +153,7 @@ def run(name: str, seed: int, steps: int) -> dict[str, Any]:
     wall = time.perf_counter() - start
     final, _ = evaluate_policy(model, eval_env, n_eval_episodes=20)
     curve = [round(float(r)) for r in np.mean(callback.evaluations_results, axis=1)]
-    return dict(setting=name, seed=seed, evals=curve, final20=float(final), wall=round(wall))
+    return dict(setting=name, seed=seed, evals=curve, final20=float(final), wall=round(wall), x_exits=cart_exits(model, seed))
 
 
 def main() -> None:

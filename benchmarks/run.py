@@ -16,6 +16,7 @@ stopped benchmark keeps what it finished) and <env>.png (learning curves: mean o
     python benchmarks/run.py --quick                  # 1 seed, budgets / 10, 5 evaluation episodes: a few minutes
     python benchmarks/run.py --envs CartPole-v1 Acrobot-v1 --seeds 3
     python benchmarks/run.py --report-only            # rebuild run.md and the figures from the json files
+    python benchmarks/run.py --envs Pendulum-v1 --algos friq --resume   # add to the json files the runs they lack
 """
 
 from __future__ import annotations
@@ -209,6 +210,9 @@ def main() -> None:
     parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE, help="FRIQ hyperparameters")
     parser.add_argument("--out", type=Path, default=None, help="default benchmarks/results/run (quick: .../run_quick)")
     parser.add_argument("--report-only", action="store_true", help="rebuild run.md and the figures from the json files")
+    parser.add_argument(
+        "--resume", action="store_true", help="keep the runs already in the json files and skip their (algorithm, seed)"
+    )
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.budget_scale, args.evals, args.episodes = 1, 0.1, 2, 5
@@ -222,14 +226,27 @@ def main() -> None:
         for env_id in args.envs:
             budget = int(ENVS[env_id]["budget"] * args.budget_scale)
             path = out / f"{env_id.replace('/', '-')}.json"
+            protocol = dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale)
             rows: list[dict[str, Any]] = []
+            commands = [dict(command=" ".join(sys.argv), date=date.today().isoformat())]
+            if args.resume and path.exists():
+                earlier = json.loads(path.read_text())
+                if earlier.get("protocol", protocol) != protocol:
+                    raise SystemExit(f"{path} was run with {earlier.get('protocol')}, not {protocol}: use another --out")
+                rows = earlier["rows"]
+                commands = earlier.get("commands", [dict(command=earlier["command"], date=earlier["date"])]) + commands
+            done = {(r["algo"], r["seed"]) for r in rows}
             for seed in seeds:
                 for algo in args.algos:
                     name = "friq" if algo == "friq" else ENVS[env_id]["baseline"]
+                    if (name, seed) in done:
+                        continue
                     row = run(name, env_id, seed, budget, args.evals, args.episodes, args.conf_file)
                     rows.append(row)
-                    protocol = dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale)
-                    data = dict(command=" ".join(sys.argv), date=date.today().isoformat(), protocol=protocol, rows=rows)
+                    data = dict(
+                        command=" ".join(sys.argv), date=date.today().isoformat(), commands=commands, protocol=protocol,
+                        rows=rows,
+                    )  # fmt: skip
                     path.write_text(json.dumps(data))
                     print(
                         f"{env_id} {name:4s} seed {seed}: final {row['final_mean']:7.1f} +- {row['final_std']:5.1f}, "
@@ -244,7 +261,8 @@ def main() -> None:
         if path.exists() and (args.report_only or env_id in args.envs):
             data = json.loads(path.read_text())
             results[env_id] = data["rows"]
-            commands.add(f"`python {data['command']}` ({data['date']})")
+            for entry in data.get("commands", [dict(command=data["command"], date=data["date"])]):
+                commands.add(f"`python {entry['command']}` ({entry['date']})")
             p = data.get("protocol", dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale))
             protocols.add(
                 f"budget x {p['budget_scale']:g}, {p['evals']} evaluations per run of {p['episodes']} deterministic episodes"

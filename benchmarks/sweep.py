@@ -55,6 +55,15 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # More local interpolation: a larger Shepard power, or only the rules around the observation.
         "lam6": dict(policy_kwargs=dict(lam=6.0)),
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+        # Finer grids over the same bounds: 13 x 13 x 3 = 507 and 17 x 17 x 3 = 867 rules.
+        "grid13": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
+        "grid17": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])),
+        "grid11": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 11), grid(-0.07, 0.07, 11)])),
+        "grid13+replacing0.9": dict(
+            trace_decay=0.9,
+            trace_kind="replacing",
+            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)]),
+        ),
         # The best of 11 trials of `python -m sb3_friq.zoo train --algo friq --env MountainCar-v0 -optimize --n-trials 24
         # -n 60000 --n-evaluations 3 --seed 100` (stopped after trial 10; trial 8: -114.0), FRIQSampler.convert's values.
         "optuna-trial8": dict(
@@ -76,6 +85,22 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
+        # Issue 12, third round: a coarser and a finer grid over the same ranges (5^4 x 3 = 1875, 9^4 x 3 = 19683 rules).
+        "grid5": dict(
+            policy_kwargs=dict(
+                state_cores=[
+                    grid(-np.pi, np.pi, 5),
+                    grid(-np.pi, np.pi, 5),
+                    [-6.0, -2.0, 0.0, 2.0, 6.0],
+                    [-12.0, -4.0, 0.0, 4.0, 12.0],
+                ]
+            )
+        ),
+        "grid9": dict(
+            policy_kwargs=dict(
+                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)]
+            )
+        ),
     },
     "Pendulum-v1": {
         "yml": {},
@@ -92,6 +117,9 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
             trace_kind="replacing",
             policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 13), grid(-8, 8, 9)], scaling=["ruspini"] * 2 + [100.0]),
         ),
+        # Issue 12, third round, on the adopted entry (angle 13 x 9, replacing Q(0.9)): more action cores, a finer grid.
+        "actions9": dict(policy_kwargs=dict(action_cores=grid(-2, 2, 9))),
+        "angle17x11": dict(policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 17), grid(-8, 8, 11)])),
     },
     "MountainCarContinuous-v0": {
         "yml": {},
