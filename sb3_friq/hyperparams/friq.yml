@@ -24,7 +24,8 @@ CartPole-v1:
     scaling=['ruspini', 'ruspini', 'ruspini', 'ruspini', 100.0],
     q_init=20.0)"
 
-# 9 x 9 cores over the position and velocity bounds, 3 actions: 243 rules.
+# 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules (issue 12: tuning seeds 100-105 ended at
+# -138.0 in the mean against -155.9 for the earlier 9 x 9 grid; benchmarks/sweep.py, benchmarks/RESULTS.md).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
@@ -33,7 +34,7 @@ MountainCar-v0:
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
-    state_cores=[np.linspace(-1.2, 0.6, 9).tolist(), np.linspace(-0.07, 0.07, 9).tolist()],
+    state_cores=[np.linspace(-1.2, 0.6, 13).tolist(), np.linspace(-0.07, 0.07, 13).tolist()],
     scaling=['ruspini', 'ruspini', 100.0],
     q_init=0.0)"
 
