@@ -26,3 +26,27 @@ def test_cartpole_quick_writes_its_own_files(tmp_path):
     assert not set(full.values()) & set(quick.values())
     # The committed results are the full run's.
     assert (BENCHMARKS / "results" / full["table"].name).is_file()
+
+
+def test_run_resume_keeps_earlier_runs_and_refuses_another_protocol(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    import pytest
+
+    run = load("run")
+    base = ["run.py", "--envs", "CartPole-v1", "--algos", "friq", "--budget-scale", "0.004", "--evals", "2"]
+    base += ["--episodes", "1", "--out", str(tmp_path)]
+    monkeypatch.setattr(sys, "argv", [*base, "--seeds", "1"])
+    run.main()
+    first = json.loads((tmp_path / "CartPole-v1.json").read_text())["rows"]
+    monkeypatch.setattr(sys, "argv", [*base, "--seeds", "2", "--resume"])
+    run.main()
+    data = json.loads((tmp_path / "CartPole-v1.json").read_text())
+    assert [(r["algo"], r["seed"]) for r in data["rows"]] == [("friq", 0), ("friq", 1)]
+    assert data["rows"][0] == first[0]  # seed 0 was kept, not run again
+    assert len(data["commands"]) == 2 and "--resume" in data["commands"][1]["command"]
+    assert "--resume" in (tmp_path / "run.md").read_text()
+    monkeypatch.setattr(sys, "argv", [*base[:-2], "--out", str(tmp_path), "--evals", "3", "--seeds", "3", "--resume"])
+    with pytest.raises(SystemExit, match="use another --out"):
+        run.main()
