@@ -6,12 +6,14 @@ unreduced one.
 Training: FRIQ with the package defaults (``--settings defaults``) or the env's friq.yml entry (``--settings yml``),
 for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes on reset seeds
 20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's. Strategies: k-means over
-the rules (halving, then bisection), then half-group removal and removal by smallest |q|. The unreduced and the
+the rules (halving, then bisection), then half-group removal and removal by smallest |q| (with --least-used, first
+the group removal of the rules the greedy validation episodes weigh least). The unreduced and the
 reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i), which the
 reduction never saw.
 
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 0 1 2
     python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0
+    python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 1 --least-used
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_friq import FRIQ
-from sb3_friq.reduction import HALF_GROUP_REMOVAL, MIN_Q, GreedyValidator, KMeans, reduce_rule_base
+from sb3_friq.reduction import HALF_GROUP_REMOVAL, MIN_Q, GreedyValidator, KMeans, LeastUsedRemoval, reduce_rule_base
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -52,7 +54,13 @@ def greedy_returns(model: FRIQ, make_env: Any, seeds: range) -> list[float]:
 
 
 def run(
-    env_id: str, settings: str, seed: int, max_rules: int, budget: int | None = None, max_candidates: int | None = 60
+    env_id: str,
+    settings: str,
+    seed: int,
+    max_rules: int,
+    budget: int | None = None,
+    max_candidates: int | None = 60,
+    least_used: bool = False,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -75,9 +83,10 @@ def run(
                                 relative_tolerance=True, max_steps=1_000)  # fmt: skip
     start = time.perf_counter()
     try:
-        report = reduce_rule_base(
-            model, validator, strategies=(KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q), max_candidates=max_candidates
-        )
+        strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
+        if least_used:  # the rules the greedy path over the validation episodes weighs least go first
+            strategies = (LeastUsedRemoval(), *strategies)
+        report = reduce_rule_base(model, validator, strategies=strategies, max_candidates=max_candidates)
         reduced_ok = True
     except ValueError as error:  # the unreduced rule base fails its own validation
         report, reduced_ok = str(error), False
@@ -99,11 +108,25 @@ def main() -> None:
     parser.add_argument("--max-rules", type=int, default=100)
     parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
     parser.add_argument("--max-candidates", type=int, default=60, help="candidates per strategy at most (0: no limit)")
+    parser.add_argument("--least-used", action="store_true", help="least-used group removal first (LeastUsedRemoval)")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
         print(
-            json.dumps(run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None)),
+            json.dumps(
+                dict(
+                    run(
+                        args.env,
+                        args.settings,
+                        seed,
+                        args.max_rules,
+                        args.budget,
+                        args.max_candidates or None,
+                        args.least_used,
+                    ),
+                    least_used=args.least_used,
+                )
+            ),
             flush=True,
         )
 

@@ -592,6 +592,96 @@ class HalfGroupRemoval(ReductionStrategy):
                 group //= 2
 
 
+def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
+    """
+    How much the greedy policy leans on each rule: the update weights (10) of the greedy ``(s, A_a)``, summed over
+    the observations of ``episodes`` greedy episodes (episode ``i`` reset with ``seed + i``, cut at ``max_steps``).
+    On exact hits this counts the visits of each (state, greedy action) rule; a rule the greedy path never weighs
+    gets 0.
+
+    :return: ``[R]`` non-negative usage per rule
+    """
+    observations = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        for _ in range(max_steps):
+            observations.append(np.asarray(obs, dtype=np.float64).reshape(-1))
+            action = policy.action_from_index(policy.greedy_indices(np.asarray(obs).reshape(1, -1)))[0]
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+    usage = np.zeros(policy.n_rules)
+    states = np.array(observations).reshape(-1, policy.n_state_dims)
+    for start in range(0, len(states), 1024):  # [B, R] weights per chunk, not for the whole path at once
+        chunk = states[start : start + 1024]
+        weights = policy.rule_weights(chunk, policy.greedy_indices(chunk))
+        usage += weights.detach().cpu().numpy().sum(axis=0)
+    return usage
+
+
+@dataclass(frozen=True)
+class LeastUsedRemoval(ReductionStrategy):
+    """
+    LEAST_USED_REMOVAL: as :class:`HalfGroupRemoval`, but the groups are the rules the greedy policy weighs least
+    (:func:`rule_usage` over greedy episodes, ties: smaller ``|q|`` first, then lower rule number), recomputed after
+    each accepted removal. Where ``|q|`` says little about a rule's use (an optimistic ``q_init`` leaves every
+    unvisited rule at the largest ``|q|``), this removes the rules that never shape the greedy path first, in about
+    ``log2(R)`` validations per halving.
+
+    :param env: the environment of the usage episodes, or a callable that makes it; ``None``: the validator's own
+        (a :class:`GreedyValidator`, with its episodes, seed and ``max_steps`` unless given here)
+    :param episodes: usage episodes (``None``: the validator's, else 5)
+    :param seed: reset seed of the first usage episode (``None``: the validator's, else 0)
+    :param max_steps: usage episodes are cut after this many steps (``None``: the validator's, else 10,000)
+    """
+
+    env: Any = None
+    episodes: int | None = None
+    seed: int | None = None
+    max_steps: int | None = None
+
+    @property
+    def label(self) -> str:
+        return "least_used_removal"
+
+    def _settings(self, validator: Any) -> tuple[gym.Env, int, int, int]:
+        if self.env is None:
+            if not isinstance(validator, GreedyValidator):
+                raise ValueError(
+                    "least_used_removal needs an env for its usage episodes: pass LeastUsedRemoval(env=...) or validate "
+                    "with a GreedyValidator"
+                )
+            env = validator.env
+        else:
+            env = self.env if isinstance(self.env, gym.Env) else self.env()
+            if not isinstance(env, gym.Env):
+                raise ValueError(f"LeastUsedRemoval's env factory must return a gymnasium.Env, got {env!r}")
+        from_validator = isinstance(validator, GreedyValidator)
+        episodes = self.episodes if self.episodes is not None else (validator.episodes if from_validator else 5)
+        seed = self.seed if self.seed is not None else (validator.seed if from_validator else 0)
+        max_steps = self.max_steps if self.max_steps is not None else (validator.max_steps if from_validator else 10_000)
+        for name, value in (("episodes", episodes), ("max_steps", max_steps)):
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"LeastUsedRemoval's {name} must be an integer >= 1, got {value!r}")
+        return env, episodes, int(seed), max_steps
+
+    def run(self, session: _Session) -> None:
+        env, episodes, seed, max_steps = self._settings(session.validator)
+        group = session.n_rules // 2
+        usage = None
+        while group >= 1 and session.n_rules > 1:
+            if usage is None:  # the accepted rules are in the policy here
+                usage = rule_usage(session.policy, env, episodes, seed, max_steps)
+            order = np.lexsort((np.arange(session.n_rules), np.abs(session.q), usage))
+            keep = np.ones(session.n_rules, dtype=bool)
+            keep[order[:group]] = False
+            description = f"remove the {group} least-used rules (usage <= {usage[order[group - 1]]:.6g})"
+            if session.try_candidate(session.points[keep], session.q[keep], description):
+                group, usage = min(group, session.n_rules // 2), None
+            else:
+                group //= 2
+
+
 @dataclass(frozen=True)
 class AntecedentRedundancy(ReductionStrategy):
     """
@@ -938,6 +1028,7 @@ class BuildUp(ReductionStrategy):
 MIN_Q = MinQ()
 MAX_Q = MaxQ()
 HALF_GROUP_REMOVAL = HalfGroupRemoval()
+LEAST_USED_REMOVAL = LeastUsedRemoval()
 ANTECEDENT_REDUNDANCY = AntecedentRedundancy()
 #: Rules that an observation cannot tell apart (within the exact-hit tolerance): merged, mean q.
 DUPLICATES = SimilarRules(distance=five.HIT_TOLERANCE, keep="mean")
@@ -950,6 +1041,7 @@ STRATEGIES: dict[str, ReductionStrategy] = {
     "min_q": MIN_Q,
     "max_q": MAX_Q,
     "half_group_removal": HALF_GROUP_REMOVAL,
+    "least_used_removal": LEAST_USED_REMOVAL,
     "antecedent_redundancy": ANTECEDENT_REDUNDANCY,
     "duplicates": DUPLICATES,
     "similar_rules": SIMILAR_RULES,
@@ -1059,6 +1151,7 @@ __all__ = [
     "HALF_GROUP_REMOVAL",
     "KEEP_OPTIONS",
     "KMEANS",
+    "LEAST_USED_REMOVAL",
     "MAX_Q",
     "MIN_Q",
     "SIMILAR_RULES",
@@ -1070,6 +1163,7 @@ __all__ = [
     "GreedyValidator",
     "HalfGroupRemoval",
     "KMeans",
+    "LeastUsedRemoval",
     "MaxQ",
     "MinQ",
     "ReductionReport",
@@ -1079,4 +1173,5 @@ __all__ = [
     "Validator",
     "reduce_rule_base",
     "rule_base_of",
+    "rule_usage",
 ]

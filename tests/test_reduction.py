@@ -24,9 +24,11 @@ from sb3_friq.reduction import (
     Evaluation,
     GreedyValidator,
     KMeans,
+    LeastUsedRemoval,
     MinQ,
     SimilarRules,
     reduce_rule_base,
+    rule_usage,
 )
 from tests.envs import GridWorld
 
@@ -41,6 +43,7 @@ ALL_STRATEGIES = (
     SimilarRules(distance=1.5, keep="first"),
     KMEANS,
     BUILD_UP,
+    LeastUsedRemoval(env=lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=30), episodes=1),
 )
 
 
@@ -404,3 +407,39 @@ def test_min_q_passes_retry_rules_needed_earlier():
         reduce_rule_base(work, Recorder(predicate), strategies=(MinQ(passes=passes),))
         assert work.n_rules == expected
         assert (b in {tuple(row) for row in work.rule_points.numpy().tolist()}) == (passes == 1)
+
+
+def test_rule_usage_counts_the_greedy_path_on_exact_hits():
+    # Every observation of the grid world hits a rule: the usage is 1 on each (state, greedy action) of the 6-step path.
+    policy = grid_policy()
+    usage = rule_usage(policy, grid_env(), episodes=2, seed=0, max_steps=30)
+    assert usage.sum() == pytest.approx(12.0)  # 2 episodes x 6 steps
+    used = np.flatnonzero(usage)
+    assert len(used) == 6 and np.allclose(usage[used], 2.0)
+    state, _ = grid_env().reset(seed=0)
+    first = int(policy.greedy_indices(state.reshape(1, -1))[0])
+    first_rule = np.flatnonzero((policy.rule_points.numpy() == [*state, first]).all(axis=1))[0]
+    assert usage[first_rule] == pytest.approx(2.0)
+
+
+def test_least_used_removal_removes_unused_rules_first_and_keeps_the_return():
+    policy = grid_policy()
+    usage = rule_usage(policy, grid_env(), episodes=1, seed=0, max_steps=30)
+    validator = GreedyValidator(grid_env)
+    report = reduce_rule_base(policy, validator, strategies=(LeastUsedRemoval(),))
+    first = report.candidates[0]
+    assert (first.rules_before, first.rules_after) == (64, 32)
+    # The first group is 32 of the 58 rules the greedy path never weighs (usage 0): the 6 used rules stay.
+    assert report.accepted >= 1 and policy.n_rules < 32
+    kept = {tuple(row) for row in policy.rule_points.numpy().tolist()}
+    for k in np.flatnonzero(usage):
+        assert tuple(grid_policy().rule_points.numpy()[k].tolist()) in kept
+    assert validator.evaluate(policy).rewards == validator.reference.rewards
+    check_report(report, policy, 64)
+
+
+def test_least_used_removal_needs_an_env_without_a_greedy_validator():
+    with pytest.raises(ValueError, match="needs an env"):
+        reduce_rule_base(grid_policy(), Recorder(lambda points, q: True), strategies=(LeastUsedRemoval(),))
+    with pytest.raises(ValueError, match="episodes"):
+        reduce_rule_base(grid_policy(), GreedyValidator(grid_env), strategies=(LeastUsedRemoval(episodes=0),))
