@@ -4,7 +4,7 @@ until it holds at most --max-rules rules, keeping only candidates whose greedy r
 unreduced one.
 
 Training: FRIQ with the package defaults (``--settings defaults``) or the env's friq.yml entry (``--settings yml``),
-for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes on reset seeds
+for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes (--validation-episodes) on reset seeds
 20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's. Strategies: k-means over
 the rules (halving, then bisection), then half-group removal and removal by smallest |q| (with --least-used, first
 the group removal of the rules the greedy validation episodes weigh least). The unreduced and the
@@ -61,6 +61,7 @@ def run(
     budget: int | None = None,
     max_candidates: int | None = 60,
     least_used: bool = False,
+    validation_episodes: int = 10,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -79,7 +80,7 @@ def run(
     train_s = time.perf_counter() - start
     rules_before = model.policy.n_rules
     before = greedy_returns(model, make_env, range(30_000, 30_020))
-    validator = GreedyValidator(make_env, episodes=10, seed=20_000, success="reward", reward_tolerance=0.05,
+    validator = GreedyValidator(make_env, episodes=validation_episodes, seed=20_000, success="reward", reward_tolerance=0.05,
                                 relative_tolerance=True, max_steps=1_000)  # fmt: skip
     start = time.perf_counter()
     try:
@@ -109,26 +110,13 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
     parser.add_argument("--max-candidates", type=int, default=60, help="candidates per strategy at most (0: no limit)")
     parser.add_argument("--least-used", action="store_true", help="least-used group removal first (LeastUsedRemoval)")
+    parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
-        print(
-            json.dumps(
-                dict(
-                    run(
-                        args.env,
-                        args.settings,
-                        seed,
-                        args.max_rules,
-                        args.budget,
-                        args.max_candidates or None,
-                        args.least_used,
-                    ),
-                    least_used=args.least_used,
-                )
-            ),
-            flush=True,
-        )
+        options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes)
+        result = run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options)
+        print(json.dumps(dict(result, **options)), flush=True)
 
 
 if __name__ == "__main__":
