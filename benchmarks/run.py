@@ -135,10 +135,12 @@ def report(results: dict[str, list[dict[str, Any]]], header: list[str]) -> str:
     ]
     ratios = [
         "",
-        "FRIQ / baseline (medians over seeds; step ratio only where both reach the threshold on some seed):",
+        "FRIQ / baseline on the seeds both ran (medians over them; step ratio only where both reach the threshold on some"
+        " seed):",
         "",
-        "| env | baseline | final mean FRIQ - baseline | wall time ratio | steps/s ratio | first-step-at-threshold ratio |",
-        "|---|---|---|---|---|---|",
+        "| env | baseline | seeds compared | final mean FRIQ - baseline | wall time ratio | steps/s ratio |"
+        " first-step-at-threshold ratio |",
+        "|---|---|---|---|---|---|---|",
     ]
     for env_id, rows in results.items():
         threshold = ENVS[env_id]["threshold"]
@@ -156,10 +158,15 @@ def report(results: dict[str, list[dict[str, Any]]], header: list[str]) -> str:
                 f"| {reach} | {s['wall']:.1f} | {s['speed']:.0f} |"
             )
         if len(stats) == 2:
-            f, b = stats["friq"], stats[ENVS[env_id]["baseline"]]
+            baseline = ENVS[env_id]["baseline"]
+            common = {r["seed"] for r in rows if r["algo"] == "friq"} & {r["seed"] for r in rows if r["algo"] == baseline}
+            if not common:
+                continue
+            paired = [[r for r in rows if r["algo"] == algo and r["seed"] in common] for algo in ("friq", baseline)]
+            f, b = (summary(algo_rows, threshold) for algo_rows in paired)
             reach = f"{f['median_reach'] / b['median_reach']:.2f}" if f["median_reach"] and b["median_reach"] else "-"
             ratios.append(
-                f"| {env_id} | {ENVS[env_id]['baseline'].upper()} | {f['final_mean'] - b['final_mean']:+.1f} "
+                f"| {env_id} | {baseline.upper()} | {len(common)} | {f['final_mean'] - b['final_mean']:+.1f} "
                 f"| {f['wall'] / b['wall']:.2f} | {f['speed'] / b['speed']:.2f} | {reach} |"
             )
     lines += ratios
