@@ -4,11 +4,11 @@ until it holds at most --max-rules rules, keeping only candidates whose greedy r
 unreduced one.
 
 Training: FRIQ with the package defaults (``--settings defaults``) or the env's friq.yml entry (``--settings yml``),
-for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes (--validation-episodes) on reset seeds
-20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's. Strategies: k-means over
-the rules (halving, then bisection), then half-group removal and removal by smallest |q| (with --least-used, first
-the group removal of the rules the greedy validation episodes weigh least). The unreduced and the
-reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i), which the
+for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes (--validation-episodes)
+on reset seeds 20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's.
+Strategies: k-means over the rules (halving, then bisection), then half-group removal and removal by smallest |q|
+(with --least-used, first the group removal of the rules the greedy validation episodes weigh least). The unreduced
+and the reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i), which the
 reduction never saw.
 
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 0 1 2
