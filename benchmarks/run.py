@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+import yaml
 from stable_baselines3 import DQN, SAC
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -234,12 +235,16 @@ def main() -> None:
             budget = int(ENVS[env_id]["budget"] * args.budget_scale)
             path = out / f"{env_id.replace('/', '-')}.json"
             protocol = dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale)
+            # FRIQ's settings as read (a changed friq.yml must not mix with runs of the old one under --resume).
+            protocol["friq_settings"] = repr(yaml.safe_load(args.conf_file.read_text()).get(env_id))
             rows: list[dict[str, Any]] = []
             commands = [dict(command=" ".join(sys.argv), date=date.today().isoformat())]
             if args.resume and path.exists():
                 earlier = json.loads(path.read_text())
-                if earlier.get("protocol", protocol) != protocol:
-                    raise SystemExit(f"{path} was run with {earlier.get('protocol')}, not {protocol}: use another --out")
+                # Keys written before a key existed are not compared (a file without a protocol is taken as it is).
+                before = earlier.get("protocol", {})
+                if any(before[key] != protocol[key] for key in before.keys() & protocol.keys()):
+                    raise SystemExit(f"{path} was run with {before}, not {protocol}: use another --out")
                 rows = earlier["rows"]
                 commands = earlier.get("commands", [dict(command=earlier["command"], date=earlier["date"])]) + commands
             done = {(r["algo"], r["seed"]) for r in rows}

@@ -71,7 +71,7 @@ def _as_numpy(values: Any) -> np.ndarray | None:
 def _like(values: Any, q: Any) -> Any:
     """``values`` as an array of ``q``'s type (a NumPy array, or a tensor of q's dtype and device); unchanged if it is."""
     if isinstance(q, np.ndarray):
-        return values if isinstance(values, np.ndarray) else _as_numpy(values)
+        return values if isinstance(values, np.ndarray) and values.dtype == q.dtype else _as_numpy(values)
     if isinstance(values, th.Tensor) and values.dtype == q.dtype and values.device == q.device:
         return values
     return th.as_tensor(np.asarray(_as_numpy(values)), dtype=q.dtype, device=q.device)
@@ -240,8 +240,8 @@ class FRIQ(OffPolicyAlgorithm):
         self.alpha_half_visits: float | None = checked["alpha_half_visits"]
         # Per rule, the sum of its weights over the updates so far (alpha_half_visits; None until the first update).
         self.rule_visits: Any = None
-        # The policy's rule_changes that the traces and rule_visits belong to (None: adopt the current rules).
-        self._rules_seen: int | None = None
+        # The rule base (its id and rule_changes) that the traces and rule_visits belong to (None: adopt the current one).
+        self._rules_seen: tuple[int, int] | None = None
         self.exploration_fraction = checked["exploration_fraction"]
         self.exploration_initial_eps = checked["exploration_initial_eps"]
         self.exploration_final_eps = checked["exploration_final_eps"]
@@ -832,7 +832,7 @@ class FRIQ(OffPolicyAlgorithm):
         explored = self._explored[positions].reshape(-1).tolist()
         episode_ends = buffer.dones[positions].reshape(-1).tolist()  # terminated or truncated
         q = policy.q_array
-        changes = getattr(policy, "rule_changes", 0)
+        changes = self._rule_base_revision()
         if self._rules_seen is not None and self._rules_seen != changes:
             # The rules were replaced since the last update (set_rules, construction, reduction, set_parameters), even
             # with their number kept: their traces and counts describe other rules.
@@ -1073,8 +1073,11 @@ class FRIQ(OffPolicyAlgorithm):
         # Traces and visit counts go into the file as NumPy arrays (the torch backend holds tensors, which the safe
         # loader would refuse to unpickle); the next update converts them back to the backend's type.
         per_rule = {"rule_visits": self.rule_visits, "_traces": self._traces}
-        self.rule_visits = _as_numpy(self.rule_visits)
-        self._traces = None if self._traces is None else [_as_numpy(trace) for trace in self._traces]
+        if self._per_rule_state_is_current():
+            self.rule_visits = _as_numpy(self.rule_visits)
+            self._traces = None if self._traces is None else [_as_numpy(trace) for trace in self._traces]
+        else:  # they belong to rules replaced since (a reduction): the next update would start afresh anyway
+            self.rule_visits, self._traces = None, None
         try:
             atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
         finally:
@@ -1160,7 +1163,7 @@ class FRIQ(OffPolicyAlgorithm):
             raise ValueError(f"{name}: {error}") from error
         check_loaded_model(model, data, overridden, name)
         # Loading wrote the rules (set_parameters): the saved traces and visit counts belong to these rules.
-        model._rules_seen = getattr(model.policy, "rule_changes", 0)
+        model._rules_seen = model._rule_base_revision()
         # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
         rng_state = getattr(model, "_saved_rng_state", None)
         if rng_state is not None:
@@ -1199,6 +1202,18 @@ class FRIQ(OffPolicyAlgorithm):
                 raise ValueError("the parameters have no 'policy' entry (the rule base): nothing changed")
             return
         self.policy.load_state_dict(params["policy"], strict=exact_match)
+
+    def _rule_base_revision(self) -> tuple[int, int]:
+        """Which rules the policy holds now: the policy object and its count of rule replacements."""
+        return id(self.policy), getattr(self.policy, "rule_changes", 0)
+
+    def _per_rule_state_is_current(self) -> bool:
+        """Whether the traces and visit counts belong to the rules the policy holds (one entry per rule, not replaced)."""
+        if self._rules_seen is not None and self._rules_seen != self._rule_base_revision():
+            return False
+        arrays = [self.rule_visits] if self.rule_visits is not None else []
+        arrays += list(self._traces or [])
+        return all(tuple(array.shape) == (self.policy.n_rules,) for array in arrays)
 
     def _excluded_save_params(self) -> list[str]:
         # The last step's done flags, exact reward and chosen next action belong to the env's current step (load() does

@@ -165,6 +165,7 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
             valid = False
         if not valid:
             _fail(name, "the visit counts (rule_visits) are not one finite, non-negative number per rule")
+        model.rule_visits = np.asarray(counts, dtype=np.float64)  # the checked values (a file may hold a list)
     # Eligibility traces (trace_decay) scale every later step of their env: finite, one per rule, for each env (a
     # different number of envs than saved starts from empty traces).
     traces = getattr(model, "_traces", None)
@@ -180,6 +181,7 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
             valid = False
         if not valid:
             _fail(name, "the eligibility traces (_traces) are not one finite number per rule for each env")
+        model._traces = [np.asarray(a, dtype=np.float64) for a in arrays]  # the checked values (a file may hold lists)
     # The last observations are used only when learning continues without a reset (force_reset=False).
     for key in ("_last_obs", "_last_original_obs") if getattr(model, "_last_obs", None) is not None else ():
         value = getattr(model, key, None)

@@ -50,3 +50,12 @@ def test_run_resume_keeps_earlier_runs_and_refuses_another_protocol(tmp_path, mo
     monkeypatch.setattr(sys, "argv", [*base[:-2], "--out", str(tmp_path), "--evals", "3", "--seeds", "3", "--resume"])
     with pytest.raises(SystemExit, match="use another --out"):
         run.main()
+    # Other FRIQ settings for the env (a changed friq.yml) do not mix with the runs already written either.
+    from sb3_friq.zoo import DEFAULT_CONF_FILE
+
+    changed = tmp_path / "friq.yml"
+    changed.write_text(DEFAULT_CONF_FILE.read_text().replace("gamma: 0.95", "gamma: 0.9", 1))
+    monkeypatch.setattr(sys, "argv", [*base, "--seeds", "3", "--resume", "--conf-file", str(changed)])
+    with pytest.raises(SystemExit, match="use another --out"):
+        run.main()
+    assert len(json.loads((tmp_path / "CartPole-v1.json").read_text())["rows"]) == 2

@@ -428,7 +428,7 @@ def test_least_used_removal_removes_unused_rules_first_and_keeps_the_return():
     validator = GreedyValidator(grid_env)
     report = reduce_rule_base(policy, validator, strategies=(LeastUsedRemoval(),))
     first = report.candidates[0]
-    assert (first.rules_before, first.rules_after) == (64, 32)
+    assert (first.rules_before, first.rules_after, first.accepted) == (64, 32, True)
     # The first group is 32 of the 58 rules the greedy path never weighs (usage 0): the 6 used rules stay.
     assert report.accepted >= 1 and policy.n_rules < 32
     kept = {tuple(row) for row in policy.rule_points.numpy().tolist()}

@@ -327,3 +327,17 @@ def test_bad_traces_are_refused(tmp_path, traces):
         FRIQ.load(rewrite(tmp_path / "traces.zip", tmp_path / "bad.zip", data=dict(_traces=bad)), trusted=True)
     # The file as saved loads (its traces are one finite number per rule).
     assert len(FRIQ.load(tmp_path / "traces.zip")._traces) == 1
+
+
+def test_traces_and_counts_written_as_lists_load_as_arrays_and_train(tmp_path):
+    model = FRIQ("FiveRuleBase", GridWorld(3), trace_decay=0.5, alpha_half_visits=5.0, policy_kwargs=GRID, seed=0).learn(30)
+    model.save(tmp_path / "traces.zip")
+    lists = dict(_traces=[trace.tolist() for trace in model._traces], rule_visits=model.rule_visits.tolist())
+    loaded = FRIQ.load(
+        rewrite(tmp_path / "traces.zip", tmp_path / "lists.zip", data=lists), env=GridWorld(3), force_reset=False
+    )
+    assert isinstance(loaded._traces[0], np.ndarray) and loaded._traces[0].dtype == np.float64
+    assert isinstance(loaded.rule_visits, np.ndarray)
+    loaded._last_obs = loaded.env.reset()
+    loaded.learn(20, reset_num_timesteps=False)
+    assert loaded.rule_visits.sum() == pytest.approx(50.0)

@@ -240,11 +240,29 @@ def test_torch_backend_traces_and_counts_load_without_trust(tmp_path):
     assert type(model.rule_visits).__name__ == "Tensor"
     model.save(tmp_path / "friq")
     assert type(model.rule_visits).__name__ == "Tensor"  # save leaves the model's own arrays as they were
-    loaded = FRIQ.load(tmp_path / "friq", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    # force_reset=False keeps the saved traces for the next update, which converts them (and the counts) to tensors.
+    loaded = FRIQ.load(tmp_path / "friq", env=make_vec_env("CartPole-v1", n_envs=1, seed=1), force_reset=False)
     np.testing.assert_array_equal(loaded.rule_visits, model.rule_visits.numpy())
+    np.testing.assert_array_equal(loaded._traces[0], model._traces[0].numpy())
     loaded.policy.use_torch_plans()
+    loaded._last_obs = loaded.env.reset()  # the new env starts an episode; the traces carry on, as after force_reset=False
     loaded.learn(200, reset_num_timesteps=False)
+    assert type(loaded._traces[0]).__name__ == "Tensor" and type(loaded.rule_visits).__name__ == "Tensor"
     assert float(loaded.rule_visits.sum()) == pytest.approx(500.0)
+
+
+def test_a_model_saved_after_removing_rules_loads_with_fresh_traces_and_counts(tmp_path):
+    # Traces and counts are resized only at the next update: saved right after a reduction they describe the old
+    # rules, so the file holds none (instead of a file that load() would refuse).
+    model = FRIQ("FiveRuleBase", "CartPole-v1", alpha_half_visits=20.0, trace_decay=0.5, seed=0).learn(300)
+    model.policy.remove_rules([0, 1])
+    model.save(tmp_path / "reduced")
+    assert model.rule_visits is not None and len(model.rule_visits) == model.policy.n_rules + 2  # the model's own stay
+    loaded = FRIQ.load(tmp_path / "reduced", env=make_vec_env("CartPole-v1", n_envs=1, seed=1), force_reset=False)
+    assert loaded.rule_visits is None and loaded._traces is None
+    loaded._last_obs = loaded.env.reset()
+    loaded.learn(100, reset_num_timesteps=False)
+    assert loaded.rule_visits.sum() == pytest.approx(100.0)
 
 
 def test_replaced_rules_of_the_same_number_start_new_counts_and_traces():
@@ -260,3 +278,16 @@ def test_replaced_rules_of_the_same_number_start_new_counts_and_traces():
     assert model.rule_visits.sum() == pytest.approx(50.0)
     model.learn(50, reset_num_timesteps=False)  # untouched rules keep counting
     assert model.rule_visits.sum() == pytest.approx(100.0)
+
+
+def test_replaced_rules_saved_before_the_next_update_start_new_counts_after_load(tmp_path):
+    model = FRIQ(
+        "FiveRuleBase", GridWorld(4), alpha_half_visits=5.0, trace_decay=0.5, policy_kwargs=dict(state_cores=4), seed=0
+    )
+    model.learn(200)
+    model.policy.set_rules(model.policy.rule_points.clone(), th.zeros(model.policy.n_rules, dtype=th.float64))
+    model.save(tmp_path / "replaced")
+    loaded = FRIQ.load(tmp_path / "replaced", env=GridWorld(4), force_reset=False)
+    loaded._last_obs = loaded.env.reset()
+    loaded.learn(50, reset_num_timesteps=False)
+    assert loaded.rule_visits.sum() == pytest.approx(50.0)
