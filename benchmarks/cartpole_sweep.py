@@ -130,7 +130,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
 
 
 def cart_exits(model: FRIQ, seed: int, episodes: int = 10) -> int:
-    """How many of ``episodes`` greedy episodes (env seeded 2000 + seed) end with the cart outside +-2.4."""
+    """How many of ``episodes`` greedy episodes (reset seeds 2000 + seed + 100 i) end with the cart outside +-2.4."""
     env = gym.make("CartPole-v1")
     exits = 0
     for episode in range(episodes):

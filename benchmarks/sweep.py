@@ -45,6 +45,9 @@ def pendulum_angle(env: Any) -> Any:
 
 #: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
 CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
+    # MountainCar-v0's candidates change friq.yml's entry: 13 x 13 cores since issue 12's third round. The committed
+    # results of the second round (issue12/mountaincar_tuning_seeds.jsonl: yml, trace0.9, lam6, ...) ran on the 9 x 9
+    # grid it held then; add policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 9), grid(-0.07, 0.07, 9)]) to repeat them.
     "MountainCar-v0": {
         "yml": {},
         "trace0.9": dict(trace_decay=0.9),
