@@ -126,6 +126,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # counts keep the other dimensions' placement), tried on tuning seeds 106-115.
     "defaults+x7": dict(policy_kwargs=dict(state_cores=[7, 5, 5, 5])),
     "defaults+x9": dict(policy_kwargs=dict(state_cores=[9, 5, 5, 5])),
+    # Against late flips: the defaults with replay (batches of 32 from SB3's buffer, as DQN), on tuning seeds 106-111.
+    "defaults+replay": dict(replay=True),
 }
 
 
