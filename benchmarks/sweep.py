@@ -62,6 +62,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "grid13": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)])),
         "grid17": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])),
         "grid11": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 11), grid(-0.07, 0.07, 11)])),
+        # Issue 12, fourth round: advantage learning (action_gap) on the 13 x 13 entry.
+        "gap0.5": dict(action_gap=0.5),
         "grid13+replacing0.9": dict(
             trace_decay=0.9,
             trace_kind="replacing",
@@ -104,6 +106,11 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
                 state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)]
             )
         ),
+        # Issue 12, fourth round: local interpolation (the rules within one core of the observation, as tile coding's
+        # locality; every rule of the 7^4 grid weighs in otherwise), with and without replacing traces; advantage learning.
+        "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+        "neighbourhood1+replacing0.9": dict(trace_decay=0.9, trace_kind="replacing", policy_kwargs=dict(neighbourhood=1)),
+        "gap0.5": dict(action_gap=0.5),
     },
     "Pendulum-v1": {
         "yml": {},

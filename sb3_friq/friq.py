@@ -129,6 +129,12 @@ class FRIQ(OffPolicyAlgorithm):
         its visit count), so that each rule's consequent settles once it has been used ``h`` times or more, wherever it
         is, whatever the step budget (``FRIQ.rule_visits`` holds ``N``, saved with the model). With ``trace_decay``
         as well, each rule's trace step is scaled the same way. Online only, not with incremental construction
+    :param action_gap: beta of advantage learning (Baird, 1999; Bellemare et al., 2016), in [0, 1); 0 (default) is the
+        paper's update (11), bit for bit. With beta > 0 the target of (11) becomes
+        ``r + gamma * max_u Q~(s', A_u) - beta * (max_u Q~(s, A_u) - Q~(s, a))``: the values of the actions the greedy
+        policy does not take are pushed down, which widens the gap between the best action and the others, so that a
+        small update cannot flip the greedy choice where the learnt values are nearly flat (a late policy flip). The
+        greedy policy of the fixed point is still optimal for beta < 1. Every mode except incremental construction
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -178,6 +184,7 @@ class FRIQ(OffPolicyAlgorithm):
         trace_decay: float = 0.0,
         trace_kind: str = "accumulating",
         alpha_half_visits: float | None = None,
+        action_gap: float = 0.0,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -206,7 +213,7 @@ class FRIQ(OffPolicyAlgorithm):
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
                 seed=seed, trace_decay=trace_decay, construction=construction, alpha_half_visits=alpha_half_visits,
-                trace_kind=trace_kind,
+                trace_kind=trace_kind, action_gap=action_gap,
             )
         )  # fmt: skip
         super().__init__(
@@ -238,6 +245,7 @@ class FRIQ(OffPolicyAlgorithm):
         self._explored: np.ndarray | None = None
         self.trace_kind: str = checked["trace_kind"]
         self.alpha_half_visits: float | None = checked["alpha_half_visits"]
+        self.action_gap: float = checked["action_gap"]
         # Per rule, the sum of its weights over the updates so far (alpha_half_visits; None until the first update).
         self.rule_visits: Any = None
         # The rule base (its id and rule_changes) that the traces and rule_visits belong to (None: adopt the current one).
@@ -323,6 +331,11 @@ class FRIQ(OffPolicyAlgorithm):
             )
         if self.trace_kind != "accumulating" and self.trace_decay == 0:
             warnings.warn(f"trace_kind={self.trace_kind!r} acts only with trace_decay > 0; it is ignored here", stacklevel=2)
+        if self.policy.construct and self.action_gap > 0:
+            raise ValueError(
+                "action_gap > 0 (advantage learning) cannot be combined with incremental construction (construct=True): "
+                "construction sets its own update; use action_gap=0"
+            )
         if self.policy.construct and self.alpha_half_visits is not None:
             raise ValueError(
                 "alpha_half_visits cannot be combined with incremental construction (construct=True): construction sets "
@@ -761,6 +774,7 @@ class FRIQ(OffPolicyAlgorithm):
             td_abs_sum, hit_count = construction_updates(self, obs, actions, next_obs, reward_list, bootstrap, alpha)
         else:
             td_abs_sum, hit_count = 0.0, 0
+            gap = self.action_gap
             # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then each update
             # only reads and writes q (on the CPU a NumPy view of rule_q). Chunks bound the memory when many transitions
             # are pending (warm-up).
@@ -772,6 +786,8 @@ class FRIQ(OffPolicyAlgorithm):
                     i, plan, action = start + j, plans[j], actions[start + j]
                     next_q = float(plans[size + j].q_values(q).max())
                     td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)  # r + gamma max - Q~(s,a)
+                    if gap:
+                        td_error -= gap * self._gap_of(plan, q, action)
                     plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
                     td_abs_sum += abs(td_error)
                     hit_count += bool(plan.hits[action])
@@ -806,8 +822,16 @@ class FRIQ(OffPolicyAlgorithm):
         # r + gamma * max_u Q~(s', A_u) - Q~(s, a); truncation bootstraps (docs/method.md section 5).
         td_error = float(buffer.rewards[position, 0]) + self.gamma * (1.0 - terminated) * float(next_plan.q_values(q).max())
         td_error -= plan.q_value(q, action)
+        if self.action_gap:
+            td_error -= self.action_gap * self._gap_of(plan, q, action)
         plan.add(q, action, alpha * td_error)  # (11), with the weights (10) of the plan
         self._count_updates(abs(td_error), int(plan.hits[action]), 1)
+
+    @staticmethod
+    def _gap_of(plan: Any, q: Any, action: int) -> float:
+        """Advantage learning's correction (``action_gap``): ``max_u Q~(s, A_u) - Q~(s, a)`` (>= 0) from ``s``'s plan."""
+        values = plan.q_values(q)
+        return float(values.max()) - float(values[action])
 
     def _train_traces(self, alpha: float) -> None:
         """
@@ -853,6 +877,7 @@ class FRIQ(OffPolicyAlgorithm):
             visits = self.rule_visits
             half = self.alpha_half_visits
         decay = self.gamma * self.trace_decay
+        gap = self.action_gap
         replacing = self.trace_kind == "replacing"
         # Replacing traces: w(s, a) is first written densely into a scratch array (allocated once per call, only then).
         scratch: Any = None
@@ -887,6 +912,8 @@ class FRIQ(OffPolicyAlgorithm):
                     plan.add(trace, action, 1.0)  # e += w(s, a)
                 next_q = float(plans[size + j].q_values(q).max())
                 td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)
+                if gap:
+                    td_error -= gap * self._gap_of(plan, q, action)
                 if visits is None:
                     q += (alpha * td_error) * trace
                 else:
@@ -924,6 +951,8 @@ class FRIQ(OffPolicyAlgorithm):
             for j in range(size):
                 next_q = float(plans[size + j].q_values(q).max())
                 td_error = rewards[j] + bootstrap[j] * next_q - plans[j].q_value(q, actions[j])
+                if self.action_gap:
+                    td_error -= self.action_gap * self._gap_of(plans[j], q, actions[j])
                 steps.append(td_error)
                 self._td_abs_sum += abs(td_error)
                 self._hit_count += bool(plans[j].hits[actions[j]])
@@ -993,6 +1022,8 @@ class FRIQ(OffPolicyAlgorithm):
         next_q = q[starts[size:, None] + np.arange(n_actions)].max(axis=1)
         rules = starts[:size] + np.asarray(actions, dtype=np.int64)
         td_error = np.asarray(rewards) + np.asarray(bootstrap) * next_q - q[rules]
+        if self.action_gap:  # advantage learning: minus beta * (max_u Q(s, u) - Q(s, a)) on the rows of s
+            td_error -= self.action_gap * (q[starts[:size, None] + np.arange(n_actions)].max(axis=1) - q[rules])
         if len(set(rules.tolist())) == size:  # no rule sampled twice: each moves by its own increment
             q[rules] += alpha * td_error
         elif len(q) <= 1 << 16:

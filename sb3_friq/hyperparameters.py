@@ -131,6 +131,13 @@ def _trace_kind(value: Any) -> str:
     return str(value)
 
 
+def _action_gap(value: Any) -> float:
+    # Advantage learning keeps the optimal policy only for beta < 1 (Bellemare et al., 2016, Theorem 2).
+    if not is_real(value) or not 0 <= float(value) < 1:
+        raise ValueError(f"action_gap must be in [0, 1), got {value!r}")
+    return float(value)
+
+
 def _alpha_half_visits(value: Any) -> float | None:
     if value is None:
         return None
@@ -147,6 +154,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "exploration_final_eps": lambda v: _fraction("exploration_final_eps", v),
     "trace_decay": lambda v: _fraction("trace_decay", v),
     "alpha_half_visits": _alpha_half_visits,
+    "action_gap": _action_gap,
     "trace_kind": _trace_kind,
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),

@@ -154,6 +154,7 @@ def test_custom_objects_need_trust_or_a_replacement(tmp_path):
     "data, match",
     [
         (dict(gamma=5.0), r"gamma must be in \[0, 1\]"),
+        (dict(action_gap=1.0), r"action_gap must be in \[0, 1\)"),
         (dict(batch_size="32"), "batch_size must be an integer"),
         (dict(num_timesteps=-3), "num_timesteps is -3"),
         (dict(_positions_trained=10**9), "more replay-buffer positions"),

@@ -34,6 +34,7 @@ def tabular_watkins_q_lambda(
     n_envs: int,
     replacing: bool = False,
     half_visits: float | None = None,
+    action_gap: float = 0.0,
 ) -> tuple[np.ndarray, list[bool], int, int]:
     """
     Textbook Watkins's Q(lambda) with accumulating traces on GridWorld, written independently of FRIQ, replaying the
@@ -41,7 +42,8 @@ def tabular_watkins_q_lambda(
     (before the updates of its step); the trace is then cut before it is incremented. Every env has its own trace,
     zeroed at the end of each episode (termination or truncation; truncation still bootstraps). ``replacing``: the
     visited pair's trace is set to 1 instead of incremented. ``half_visits``: each pair learns at
-    ``alpha / (1 + n / half_visits)``, ``n`` its visits before this update.
+    ``alpha / (1 + n / half_visits)``, ``n`` its visits before this update. ``action_gap``: advantage learning's
+    target, ``delta`` minus ``action_gap * (max_b Q(x, y, b) - Q(x, y, a))`` (Bellemare et al., 2016).
 
     :return: the table, the exploratory flags (step by step, env by env), terminations and truncations
     """
@@ -65,6 +67,7 @@ def tabular_watkins_q_lambda(
                 traces[k] *= gamma * lam
             traces[k][x, y, a] = 1.0 if replacing else traces[k][x, y, a] + 1.0
             delta = reward + (0.0 if terminated else gamma * q[nx, ny].max()) - q[x, y, a]
+            delta -= action_gap * (q[x, y].max() - q[x, y, a])
             rates = alpha if half_visits is None else alpha / (1.0 + visits / half_visits)
             q += rates * delta * traces[k]
             visits[x, y, a] += 1.0
