@@ -45,6 +45,23 @@ def test_removing_rules_keeps_the_others_consequents():
         policy.remove_rules([2])
 
 
+def test_a_window_rule_base_that_loses_a_rule_warns_and_answers_with_exact_five():
+    # neighbourhood needs the full grid: once a rule is removed every conclusion comes from every rule, as a rule base
+    # built without the window answers, and the user is told.
+    box = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+    cores = [np.linspace(-1.0, 1.0, 7).tolist()] * 2
+    window = FiveRuleBase(box, spaces.Discrete(2), state_cores=cores, neighbourhood=1)
+    window.rule_q.copy_(th.as_tensor(np.random.default_rng(0).normal(size=window.n_rules)))
+    states = np.random.default_rng(1).uniform(-1.0, 1.0, size=(20, 2))
+    exact = FiveRuleBase(box, spaces.Discrete(2), state_cores=cores)
+    exact.rule_q.copy_(window.rule_q)
+    assert not th.allclose(window.q_values(states), exact.q_values(states))  # the window is an approximation
+    with pytest.warns(UserWarning, match="neighbourhood=1 acts on full grids only: these 97 rules"):
+        window.remove_rules([5])
+    exact.remove_rules([5])
+    th.testing.assert_close(window.q_values(states), exact.q_values(states), rtol=0, atol=1e-12)
+
+
 def test_dont_care_antecedent_adds_no_distance():
     # One rule that does not care about s0: its distance (and so Q~) cannot depend on s0.
     rules = {"points": [[np.nan, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 1.0, 1.0]], "q": [1.0, 5.0, -1.0, 2.0]}
