@@ -87,6 +87,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
             ),
         ),
     },
+    # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
+    # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them.
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
@@ -111,6 +113,15 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
         "neighbourhood1+replacing0.9": dict(trace_decay=0.9, trace_kind="replacing", policy_kwargs=dict(neighbourhood=1)),
         "gap0.5": dict(action_gap=0.5),
+        # On the adopted entry (neighbourhood=1): a more local Shepard power (default: 5, the antecedents), a longer horizon.
+        "lam8": dict(policy_kwargs=dict(lam=8.0)),
+        "gamma0.995": dict(gamma=0.995),
+        "grid9+neighbourhood1": dict(
+            policy_kwargs=dict(
+                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
+                neighbourhood=1,
+            )
+        ),
     },
     "Pendulum-v1": {
         "yml": {},
@@ -130,11 +141,16 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, third round, on the adopted entry (angle 13 x 9, replacing Q(0.9)): more action cores, a finer grid.
         "actions9": dict(policy_kwargs=dict(action_cores=grid(-2, 2, 9))),
         "angle17x11": dict(policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 17), grid(-8, 8, 11)])),
+        # Issue 12, fourth round: only the rules within one core of the observation (local interpolation).
+        "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
     },
+    # MountainCarContinuous-v0's entry has neighbourhood=1 since issue 12's fourth round (the earlier rows ran without it).
     "MountainCarContinuous-v0": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
         "actions5": dict(policy_kwargs=dict(action_cores=[-1.0, -0.5, 0.0, 0.5, 1.0])),
+        # Issue 12, fourth round: only the rules within one core of the observation (local interpolation).
+        "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
     },
     "CartPole-v1": {
         "yml": {},

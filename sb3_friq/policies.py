@@ -247,14 +247,16 @@ class FiveRuleBase(BasePolicy):
         self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
         if self.neighbourhood is not None and self.engine.grid is None and getattr(self, "_window_acts", False):
             # Rules removed or replaced (reduction, remove_rules, set_rules): the window needs the full grid, so from now
-            # on every conclusion comes from every rule (exact FIVE), which changes the conclusions of the learnt q.
+            # on every conclusion comes from every rule (exact FIVE), which changes the conclusions of the learnt q. Once
+            # per rule base: a reduction puts the full grid back after each rejected candidate.
             self._window_acts = False
+            self._window_warned = True
             warnings.warn(
                 f"neighbourhood={self.neighbourhood} acts on full grids only: these {self.n_rules} rules are not one, so "
                 "every conclusion now comes from every rule (exact FIVE)",
                 stacklevel=3,
             )
-        elif self.neighbourhood is not None and self.engine.grid is not None:
+        elif self.neighbourhood is not None and self.engine.grid is not None and not getattr(self, "_window_warned", False):
             self._window_acts = True
 
     def use_torch_plans(self, enabled: bool = True) -> None:

@@ -1,6 +1,7 @@
 """Rule bases that grow and shrink: insert / remove, don't care, export / import, construction, save / load."""
 
 import json
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -60,6 +61,12 @@ def test_a_window_rule_base_that_loses_a_rule_warns_and_answers_with_exact_five(
         window.remove_rules([5])
     exact.remove_rules([5])
     th.testing.assert_close(window.q_values(states), exact.q_values(states), rtol=0, atol=1e-12)
+    # Once per rule base: a reduction puts the full grid back after every rejected candidate and tries the next one.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        window.set_rules(window._full_grid(), th.zeros(98, dtype=th.float64))
+        window.remove_rules([0])
+    assert window.n_rules == 97
 
 
 def test_dont_care_antecedent_adds_no_distance():

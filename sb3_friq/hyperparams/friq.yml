@@ -40,7 +40,9 @@ MountainCar-v0:
 
 # The link angles instead of their cosines and sines (sb3_friq.wrappers.CosSinToAngle: the observation becomes
 # theta1, theta2, dtheta1, dtheta2), 7 cores each, 3 actions: 7203 rules. (On the raw cos/sin observation with
-# 3 cores per cos/sin the greedy policy never swung up within 100k steps in brief trials.)
+# 3 cores per cos/sin the greedy policy never swung up within 100k steps in brief trials.) neighbourhood=1: each
+# conclusion from the 3^4 x 3 rules around the observation only (issue 12, fourth round: tuning seeds 100-102 ended at
+# -198.1 in the mean against -299.7 with every rule weighing in; benchmarks/sweep.py, benchmarks/RESULTS.md).
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -55,7 +57,8 @@ Acrobot-v1:
     state_cores=[np.linspace(-np.pi, np.pi, 7).tolist(), np.linspace(-np.pi, np.pi, 7).tolist(),
                  [-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0], [-12.0, -6.0, -2.0, 0.0, 2.0, 6.0, 12.0]],
     scaling=['ruspini'] * 4 + [100.0],
-    q_init=0.0)"
+    q_init=0.0,
+    neighbourhood=1)"
 
 # The angle instead of its cosine and sine (sb3_friq.wrappers.CosSinToAngle: the observation becomes theta, theta_dot;
 # most of a cos x sin grid is never visited), 13 x 9 cores, 1-D Box torque on 5 action cores: 585 rules; Watkins's
@@ -80,6 +83,8 @@ Pendulum-v1:
     q_init=0.0)"
 
 # 1-D Box force on 3 action cores, 9 x 9 state cores: 243 rules; q_init = 100 (the goal reward) is optimistic.
+# neighbourhood=1 (issue 12, fourth round): tuning seeds 100-105 ended at 92.2 in the mean against 91.3 with every rule
+# weighing in (4 of 6 seeds higher; benchmarks/sweep.py, benchmarks/RESULTS.md).
 MountainCarContinuous-v0:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
@@ -91,7 +96,8 @@ MountainCarContinuous-v0:
     state_cores=[np.linspace(-1.2, 0.6, 9).tolist(), np.linspace(-0.07, 0.07, 9).tolist()],
     action_cores=[-1.0, 0.0, 1.0],
     scaling=['ruspini', 'ruspini', 100.0],
-    q_init=100.0)"
+    q_init=100.0,
+    neighbourhood=1)"
 
 # The paper's agent (sb3_friq.paper.paper_agent_kwargs): its cart-pole with Martin's start and three s1 states,
 # the 2268-rule base, alpha 0.3, gamma 1, no exploration. About 600 episodes.
