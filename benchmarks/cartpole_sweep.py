@@ -134,6 +134,11 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "defaults+gap0.9": dict(action_gap=0.9),
     "preset+gap0.5": dict(preset("CartPole-v1"), action_gap=0.5),
     "preset+gap0.9": dict(preset("CartPole-v1"), action_gap=0.9),
+    # Issue 12, fourth round: only the rules within one core of the observation (the acrobot's tuning seeds gained from it).
+    "defaults+neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+    "preset+neighbourhood1": dict(
+        preset("CartPole-v1"), policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], neighbourhood=1)
+    ),
 }
 
 
