@@ -95,6 +95,10 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
 
 
+#: How the warning starts when a rule base built with ``neighbourhood`` stops being a full grid (then exact FIVE answers).
+WINDOW_LOST_WARNING = "neighbourhood acts on full grids only"
+
+
 class FiveRuleBase(BasePolicy):
     """
     Policy whose action-value function is a FIVE fuzzy rule base (``docs/method.md`` sections 2-4).
@@ -246,17 +250,16 @@ class FiveRuleBase(BasePolicy):
         self.plans_use_numpy = self.engine.backend != "torch"
         self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
         if self.neighbourhood is not None and self.engine.grid is None and getattr(self, "_window_acts", False):
-            # Rules removed or replaced (reduction, remove_rules, set_rules): the window needs the full grid, so from now
-            # on every conclusion comes from every rule (exact FIVE), which changes the conclusions of the learnt q. Once
-            # per rule base: a reduction puts the full grid back after each rejected candidate.
+            # Rules removed or replaced (remove_rules, set_rules, a reduction): the window needs the full grid, so from now
+            # on every conclusion comes from every rule (exact FIVE), which changes the conclusions of the learnt q.
+            # reduce_rule_base silences this for its candidates and warns once for the rule base it keeps.
             self._window_acts = False
-            self._window_warned = True
             warnings.warn(
-                f"neighbourhood={self.neighbourhood} acts on full grids only: these {self.n_rules} rules are not one, so "
-                "every conclusion now comes from every rule (exact FIVE)",
+                f"{WINDOW_LOST_WARNING}: these {self.n_rules} rules are not one, so every conclusion now comes from every "
+                "rule (exact FIVE)",
                 stacklevel=3,
             )
-        elif self.neighbourhood is not None and self.engine.grid is not None and not getattr(self, "_window_warned", False):
+        elif self.neighbourhood is not None and self.engine.grid is not None:
             self._window_acts = True
 
     def use_torch_plans(self, enabled: bool = True) -> None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,7 +33,7 @@ import numpy as np
 import torch as th
 
 from sb3_friq import five
-from sb3_friq.policies import FiveRuleBase, TakagiSugenoRuleBase, rule_keys
+from sb3_friq.policies import WINDOW_LOST_WARNING, FiveRuleBase, TakagiSugenoRuleBase, rule_keys
 
 #: A validator: ``True`` when the policy, with the candidate rules in place, still does its job.
 Validator = Callable[[FiveRuleBase], bool]
@@ -1103,6 +1104,29 @@ def reduce_rule_base(
     if max_candidates is not None and not (isinstance(max_candidates, int) and max_candidates >= 0):
         raise ValueError(f"max_candidates must be None or an integer >= 0, got {max_candidates!r}")
     start = time.perf_counter()
+    window = rule_base.neighbourhood is not None and rule_base.engine.grid is not None
+    with warnings.catch_warnings():
+        # Each candidate that is not the full grid would warn that the neighbourhood window stops acting: once, below.
+        warnings.filterwarnings("ignore", message=WINDOW_LOST_WARNING, category=UserWarning)
+        report = _reduce(rule_base, validator, resolved, max_candidates, verbose)
+    if window and rule_base.engine.grid is None:
+        warnings.warn(
+            f"{WINDOW_LOST_WARNING}: the reduced {report.rules_after} rules are not one, so every conclusion now comes from "
+            "every rule (exact FIVE); the validator judged them that way",
+            stacklevel=2,
+        )
+    report.seconds = time.perf_counter() - start
+    return report
+
+
+def _reduce(
+    rule_base: FiveRuleBase,
+    validator: Validator,
+    resolved: list[ReductionStrategy],
+    max_candidates: int | None,
+    verbose: int,
+) -> ReductionReport:
+    """:func:`reduce_rule_base`'s loop over the strategies (arguments checked); restores the accepted rules on errors."""
     session = _Session(rule_base, validator, verbose)
     report = ReductionReport(rules_before=session.n_rules, rules_after=session.n_rules)
     try:
@@ -1139,7 +1163,6 @@ def reduce_rule_base(
     report.rules_after = session.n_rules
     report.candidates = session.candidates
     report.validations = session.validations
-    report.seconds = time.perf_counter() - start
     return report
 
 

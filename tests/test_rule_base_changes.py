@@ -13,6 +13,7 @@ from stable_baselines3.common.logger import configure
 from sb3_friq import FRIQ, FiveRuleBase
 from sb3_friq.construction import RulePlaces, StopOnRuleBaseConvergence, corner_points
 from sb3_friq.paper import paper_policy_kwargs
+from sb3_friq.reduction import reduce_rule_base
 from sb3_friq.rule_io import export_rules, import_rules, read_rules
 from tests.envs import GridWorld
 
@@ -57,16 +58,43 @@ def test_a_window_rule_base_that_loses_a_rule_warns_and_answers_with_exact_five(
     exact = FiveRuleBase(box, spaces.Discrete(2), state_cores=cores)
     exact.rule_q.copy_(window.rule_q)
     assert not th.allclose(window.q_values(states), exact.q_values(states))  # the window is an approximation
-    with pytest.warns(UserWarning, match="neighbourhood=1 acts on full grids only: these 97 rules"):
+    with pytest.warns(UserWarning, match="neighbourhood acts on full grids only: these 97 rules"):
         window.remove_rules([5])
     exact.remove_rules([5])
     th.testing.assert_close(window.q_values(states), exact.q_values(states), rtol=0, atol=1e-12)
-    # Once per rule base: a reduction puts the full grid back after every rejected candidate and tries the next one.
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        window.set_rules(window._full_grid(), th.zeros(98, dtype=th.float64))
+        window.remove_rules([0])  # already no grid: nothing new to say
+    # The full grid back: the window acts again, and the next removal warns again.
+    window.set_rules(window._full_grid(), th.zeros(98, dtype=th.float64))
+    assert window.engine.grid is not None
+    with pytest.warns(UserWarning, match="these 97 rules"):
         window.remove_rules([0])
-    assert window.n_rules == 97
+
+
+@pytest.mark.parametrize("accept", [False, True])
+def test_a_reduction_warns_once_and_only_if_the_kept_rule_base_loses_the_window(accept):
+    box = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+    policy = FiveRuleBase(box, spaces.Discrete(2), state_cores=[np.linspace(-1.0, 1.0, 5).tolist()] * 2, neighbourhood=1)
+    policy.rule_q.copy_(th.as_tensor(np.random.default_rng(0).normal(size=policy.n_rules)))
+    calls = []
+
+    def validator(rule_base):  # the unreduced rule base passes; every candidate passes or fails with ``accept``
+        calls.append(rule_base.n_rules)
+        return accept or rule_base.n_rules == 50
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = reduce_rule_base(policy, validator, strategies=("min_q",), max_candidates=3)
+    lost = [w for w in caught if "neighbourhood acts on full grids only" in str(w.message)]
+    assert len(calls) == 4  # the unreduced rule base and three candidates
+    if accept:
+        assert report.rules_after == 47 and policy.engine.grid is None
+        assert len(lost) == 1 and "the reduced 47 rules" in str(lost[0].message) and lost[0].filename == __file__
+    else:  # every candidate rejected: the full grid is back, the window still acts, nothing to warn about
+        assert report.rules_after == 50 and policy.engine.grid is not None and lost == []
+        with pytest.warns(UserWarning, match="these 49 rules"):
+            policy.remove_rules([0])
 
 
 def test_dont_care_antecedent_adds_no_distance():
