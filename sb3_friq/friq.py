@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
 from sb3_friq.core_placement import loose_bounds
-from sb3_friq.hyperparameters import check_hyperparameters
+from sb3_friq.hyperparameters import HYPERPARAMETERS, check_hyperparameters
 from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
 from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
 from sb3_friq.policies import (
@@ -1162,6 +1162,8 @@ class FRIQ(OffPolicyAlgorithm):
         data, params, pytorch_variables = read_model_file(
             source, device, custom_objects, trusted, print_system_info, skip={"lr_schedule"}
         )
+        # Settings given here replace the file's: they pass the constructor's checks (gamma=2.0 is refused as it is there).
+        kwargs.update(check_hyperparameters({key: value for key, value in kwargs.items() if key in HYPERPARAMETERS}))
         overridden = set(custom_objects or {}) | set(kwargs)
         data = check_model_data(cls, data, overridden, name)
         if isinstance(data.get("policy_kwargs"), dict):

@@ -176,6 +176,17 @@ def test_a_damaged_file_is_refused_with_its_entry_named(saved, tmp_path, data, m
         FRIQ.load(rewrite(path, tmp_path / "crafted.zip", data=data))
 
 
+@pytest.mark.parametrize(
+    "override, match",
+    [(dict(gamma=2.0), r"gamma must be in \[0, 1\]"), (dict(action_gap=1.5), r"action_gap must be in \[0, 1\)")],
+)
+def test_settings_given_to_load_pass_the_constructors_checks(saved, override, match):
+    _, path = saved
+    with pytest.raises(ValueError, match=match):
+        FRIQ.load(path, **override)
+    assert FRIQ.load(path, gamma=0.5).gamma == 0.5  # a valid one replaces the file's
+
+
 def state_with(model, **changes):
     state = {key: value.clone() for key, value in model.policy.state_dict().items()}
     state.update(changes)
