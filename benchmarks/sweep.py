@@ -45,7 +45,8 @@ def pendulum_angle(env: Any) -> Any:
 
 #: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
 CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
-    # MountainCar-v0's candidates change friq.yml's entry: 13 x 13 cores since issue 12's third round. The committed
+    # MountainCar-v0's candidates change friq.yml's entry: 13 x 13 cores since issue 12's third round, replay with
+    # batches of 32 since its fifth (the rows before it ran online: add replay=False to repeat them). The committed
     # results of the second round (issue12/mountaincar_tuning_seeds.jsonl: yml, trace0.9, lam6, ...) ran on the 9 x 9
     # grid it held then; add policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 9), grid(-0.07, 0.07, 9)]) to repeat them.
     "MountainCar-v0": {
@@ -64,6 +65,14 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "grid11": dict(policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 11), grid(-0.07, 0.07, 11)])),
         # Issue 12, fourth round: advantage learning (action_gap) on the 13 x 13 entry.
         "gap0.5": dict(action_gap=0.5),
+        # Issue 12, fifth round: experience replay on the 13 x 13 entry, and on a finer grid (replay uses each transition
+        # about 32 times, so more rules can be fed within the budget).
+        "replay32": dict(replay=True, batch_size=32),
+        "replay32+lin0.2": dict(replay=True, batch_size=32, learning_rate="lin_0.2"),
+        "replay8": dict(replay=True, batch_size=8),
+        "grid17+replay32": dict(
+            replay=True, batch_size=32, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])
+        ),
         "grid13+replacing0.9": dict(
             trace_decay=0.9,
             trace_kind="replacing",
@@ -88,7 +97,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         ),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
-    # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them.
+    # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
+    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them).
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
@@ -122,6 +132,21 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
                 neighbourhood=1,
             )
         ),
+        # Issue 12, fifth round: experience replay (minibatches from SB3's buffer, one per step, as DQN) on the adopted
+        # entry; each transition is used about batch_size times instead of once.
+        "replay8": dict(replay=True, batch_size=8),
+        "replay32": dict(replay=True, batch_size=32),
+        "replay32+lin0.2": dict(replay=True, batch_size=32, learning_rate="lin_0.2"),
+        "replay32+gamma0.995": dict(replay=True, batch_size=32, gamma=0.995),
+        "replay8+gamma0.995": dict(replay=True, batch_size=8, gamma=0.995),
+        "grid9+neighbourhood1+replay8": dict(
+            replay=True,
+            batch_size=8,
+            policy_kwargs=dict(
+                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
+                neighbourhood=1,
+            ),
+        ),
     },
     "Pendulum-v1": {
         "yml": {},
@@ -143,14 +168,22 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "angle17x11": dict(policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 17), grid(-8, 8, 11)])),
         # Issue 12, fourth round: only the rules within one core of the observation (local interpolation).
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+        # Issue 12, fifth round: experience replay instead of replacing traces (replay needs trace_decay=0).
+        "replay32": dict(replay=True, batch_size=32, trace_decay=0.0),
+        "replay8": dict(replay=True, batch_size=8, trace_decay=0.0),
+        "replay32+lin0.2": dict(replay=True, batch_size=32, trace_decay=0.0, learning_rate="lin_0.2"),
     },
-    # MountainCarContinuous-v0's entry has neighbourhood=1 since issue 12's fourth round (the earlier rows ran without it).
+    # MountainCarContinuous-v0's entry has neighbourhood=1 since issue 12's fourth round (the earlier rows ran without it),
+    # replay with batches of 32 since the fifth (the rows before it ran online).
     "MountainCarContinuous-v0": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
         "actions5": dict(policy_kwargs=dict(action_cores=[-1.0, -0.5, 0.0, 0.5, 1.0])),
         # Issue 12, fourth round: only the rules within one core of the observation (local interpolation).
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+        # Issue 12, fifth round: experience replay on the adopted entry.
+        "replay32": dict(replay=True, batch_size=32),
+        "replay8": dict(replay=True, batch_size=8),
     },
     "CartPole-v1": {
         "yml": {},

@@ -26,11 +26,15 @@ CartPole-v1:
 
 # 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules (issue 12: tuning seeds 100-105 ended at
 # -138.0 in the mean against -155.9 for the earlier 9 x 9 grid; benchmarks/sweep.py, benchmarks/RESULTS.md).
+# Experience replay, minibatches of 32 from SB3's buffer at every step (issue 12, fifth round: tuning seeds 100-102
+# ended at -124.2 in the mean against -139.9 online; batches of 8: -128.5).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
   learning_rate: lin_0.5
   gamma: 0.99
+  replay: True
+  batch_size: 32
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
@@ -43,6 +47,8 @@ MountainCar-v0:
 # 3 cores per cos/sin the greedy policy never swung up within 100k steps in brief trials.) neighbourhood=1: each
 # conclusion from the 3^4 x 3 rules around the observation only (issue 12, fourth round: tuning seeds 100-102 ended at
 # -198.1 in the mean against -299.7 with every rule weighing in; benchmarks/sweep.py, benchmarks/RESULTS.md).
+# Experience replay, minibatches of 8 at every step (issue 12, fifth round: tuning seeds 100-105 ended at -159.3 in
+# the mean against -198.1 online on seeds 100-102; batches of 32 on 100-102: -173.8, at twice the time).
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -51,6 +57,8 @@ Acrobot-v1:
         pairs: [[0, 1], [2, 3]]
   learning_rate: lin_0.5
   gamma: 0.99
+  replay: True
+  batch_size: 8
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
@@ -84,12 +92,16 @@ Pendulum-v1:
 
 # 1-D Box force on 3 action cores, 9 x 9 state cores: 243 rules; q_init = 100 (the goal reward) is optimistic.
 # neighbourhood=1 (issue 12, fourth round): tuning seeds 100-105 ended at 92.2 in the mean against 91.3 with every rule
-# weighing in (4 of 6 seeds higher; benchmarks/sweep.py, benchmarks/RESULTS.md).
+# weighing in (4 of 6 seeds higher; benchmarks/sweep.py, benchmarks/RESULTS.md). Experience replay, minibatches of 32
+# at every step (issue 12, fifth round: tuning seeds 100-105 ended at 93.1 in the mean against 92.2 online, 5 of 6
+# seeds higher).
 MountainCarContinuous-v0:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
   learning_rate: lin_0.5
   gamma: 0.99
+  replay: True
+  batch_size: 32
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
