@@ -375,11 +375,14 @@ def test_replay_samples_are_sb3s_samples():
     np.testing.assert_array_equal(ours[4], theirs.dones.reshape(-1).double().numpy())
 
 
-@pytest.mark.parametrize("case", ["grid hits", "continuous"])
+@pytest.mark.parametrize("case", ["grid hits", "continuous", "window"])
 def test_replay_minibatch_update_equals_the_plain_update(case):
     if case == "grid hits":
         grid = dict(state_cores=[[0, 1, 2, 3]] * 2)
         model = FRIQ("FiveRuleBase", GridWorld(size=4), replay=True, policy_kwargs=grid, seed=0)
+    elif case == "window":  # replay with neighbourhood plans, as friq.yml's Acrobot-v1 and MountainCarContinuous-v0
+        window = dict(state_cores=5, neighbourhood=1)
+        model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, policy_kwargs=window, seed=0)
     else:
         model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, policy_kwargs=dict(state_cores=3), seed=0)
     model.learn(300)
@@ -387,6 +390,9 @@ def test_replay_minibatch_update_equals_the_plain_update(case):
     model.policy.rule_q.copy_(th.as_tensor(rng.normal(size=model.policy.n_rules)))
     batch = model.replay_buffer.sample(32)
     batch = batch._replace(rewards=batch.rewards + th.as_tensor(rng.normal(size=(32, 1)), dtype=th.float32))
+    if case == "window":  # the window acts: each observation weighs 3^4 x 2 of the 1250 rules
+        plans = model.policy.action_weight_plans(batch.observations.numpy())
+        assert all(plan.action_weights(0)[0] is not None and len(plan.action_weights(0)[0]) == 162 for plan in plans)
     expected = _plain_replay_update(model.policy, batch, 0.3, model.gamma)
     arrays = (
         batch.observations.numpy(),
