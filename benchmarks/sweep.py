@@ -139,6 +139,23 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "replay32+lin0.2": dict(replay=True, batch_size=32, learning_rate="lin_0.2"),
         "replay32+gamma0.995": dict(replay=True, batch_size=32, gamma=0.995),
         "replay8+gamma0.995": dict(replay=True, batch_size=8, gamma=0.995),
+        "grid9+neighbourhood1+replay32": dict(
+            replay=True,
+            batch_size=32,
+            policy_kwargs=dict(
+                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
+                neighbourhood=1,
+            ),
+        ),
+        "grid9+neighbourhood1+replay32+gamma0.995": dict(
+            replay=True,
+            batch_size=32,
+            gamma=0.995,
+            policy_kwargs=dict(
+                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
+                neighbourhood=1,
+            ),
+        ),
         "grid9+neighbourhood1+replay8": dict(
             replay=True,
             batch_size=8,
