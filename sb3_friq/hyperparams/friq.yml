@@ -93,8 +93,8 @@ Pendulum-v1:
 # 1-D Box force on 3 action cores, 9 x 9 state cores: 243 rules; q_init = 100 (the goal reward) is optimistic.
 # neighbourhood=1 (issue 12, fourth round): tuning seeds 100-105 ended at 92.2 in the mean against 91.3 with every rule
 # weighing in (4 of 6 seeds higher; benchmarks/sweep.py, benchmarks/RESULTS.md). Experience replay, minibatches of 32
-# at every step (issue 12, fifth round: tuning seeds 100-105 ended at 93.1 in the mean against 92.2 online, 5 of 6
-# seeds higher).
+# at every step (issue 12, fifth round: tuning seeds 100-105 ended at 93.1 in the mean against 92.2 online, 4 of 6
+# seeds higher, all six within 92.6-93.4).
 MountainCarContinuous-v0:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
