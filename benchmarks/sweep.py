@@ -43,6 +43,10 @@ def pendulum_angle(env: Any) -> Any:
     return CosSinToAngle(env, pairs=[[0, 1]])
 
 
+#: The acrobot's 9^4 grid over the 7^4 entry's ranges (angles, then the two angular velocities).
+ACROBOT_GRID9 = [grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)]
+
+
 #: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
 CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     # MountainCar-v0's candidates change friq.yml's entry: 13 x 13 cores since issue 12's third round, replay with
@@ -113,11 +117,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
                 ]
             )
         ),
-        "grid9": dict(
-            policy_kwargs=dict(
-                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)]
-            )
-        ),
+        "grid9": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9)),
         # Issue 12, fourth round: local interpolation (the rules within one core of the observation, as tile coding's
         # locality; every rule of the 7^4 grid weighs in otherwise), with and without replacing traces; advantage learning.
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
@@ -126,12 +126,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # On the adopted entry (neighbourhood=1): a more local Shepard power (default: 5, the antecedents), a longer horizon.
         "lam8": dict(policy_kwargs=dict(lam=8.0)),
         "gamma0.995": dict(gamma=0.995),
-        "grid9+neighbourhood1": dict(
-            policy_kwargs=dict(
-                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
-                neighbourhood=1,
-            )
-        ),
+        "grid9+neighbourhood1": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9, neighbourhood=1)),
         # Issue 12, fifth round: experience replay (minibatches from SB3's buffer, one per step, as DQN) on the adopted
         # entry; each transition is used about batch_size times instead of once.
         "replay8": dict(replay=True, batch_size=8),
@@ -142,27 +137,18 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "grid9+neighbourhood1+replay32": dict(
             replay=True,
             batch_size=32,
-            policy_kwargs=dict(
-                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
-                neighbourhood=1,
-            ),
+            policy_kwargs=dict(state_cores=ACROBOT_GRID9, neighbourhood=1),
         ),
         "grid9+neighbourhood1+replay32+gamma0.995": dict(
             replay=True,
             batch_size=32,
             gamma=0.995,
-            policy_kwargs=dict(
-                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
-                neighbourhood=1,
-            ),
+            policy_kwargs=dict(state_cores=ACROBOT_GRID9, neighbourhood=1),
         ),
         "grid9+neighbourhood1+replay8": dict(
             replay=True,
             batch_size=8,
-            policy_kwargs=dict(
-                state_cores=[grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)],
-                neighbourhood=1,
-            ),
+            policy_kwargs=dict(state_cores=ACROBOT_GRID9, neighbourhood=1),
         ),
     },
     "Pendulum-v1": {
