@@ -27,7 +27,7 @@ CartPole-v1:
 # 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules (issue 12: tuning seeds 100-105 ended at
 # -138.0 in the mean against -155.9 for the earlier 9 x 9 grid; benchmarks/sweep.py, benchmarks/RESULTS.md).
 # Experience replay, minibatches of 32 from SB3's buffer at every step (issue 12, fifth round: tuning seeds 100-102
-# ended at -124.2 in the mean against -139.9 online; batches of 8: -128.5).
+# ended at -124.2 in the mean against -139.9 online, 100-105 at -128.8 against -138.0; batches of 8 on 100-102: -128.5).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
