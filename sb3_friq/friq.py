@@ -1162,10 +1162,16 @@ class FRIQ(OffPolicyAlgorithm):
         data, params, pytorch_variables = read_model_file(
             source, device, custom_objects, trusted, print_system_info, skip={"lr_schedule"}
         )
-        # Settings given here replace the file's: they pass the constructor's checks (gamma=2.0 is refused as it is there).
-        kwargs.update(check_hyperparameters({key: value for key, value in kwargs.items() if key in HYPERPARAMETERS}))
         overridden = set(custom_objects or {}) | set(kwargs)
         data = check_model_data(cls, data, overridden, name)
+        # Settings given here replace the file's: they pass the constructor's checks (gamma=2.0 is refused as it is
+        # there), the rules between settings included, together with the file's settings they meet (replay=True on a
+        # model saved with trace_decay > 0 is refused).
+        given = {key: value for key, value in kwargs.items() if key in HYPERPARAMETERS}
+        if given:
+            kept = {key: value for key, value in data.items() if key in HYPERPARAMETERS and key not in given}
+            checked = check_hyperparameters({**kept, **given})
+            kwargs.update({key: checked[key] for key in given})
         if isinstance(data.get("policy_kwargs"), dict):
             data["policy_kwargs"] = {key: value for key, value in data["policy_kwargs"].items() if key != "device"}
         if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != data.get("policy_kwargs"):

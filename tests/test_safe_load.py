@@ -187,6 +187,24 @@ def test_settings_given_to_load_pass_the_constructors_checks(saved, override, ma
     assert FRIQ.load(path, gamma=0.5).gamma == 0.5  # a valid one replaces the file's
 
 
+@pytest.mark.parametrize(
+    "saved_settings, override, match",
+    [
+        (dict(trace_decay=0.9), dict(replay=True), "trace_decay > 0"),
+        (dict(qdiff_neg_boundary=-5.0, qdiff_pos_boundary=1.0), dict(qdiff_neg_boundary=3.0), "qdiff_neg_boundary <="),
+    ],
+)
+def test_settings_given_to_load_meet_the_files_settings_under_the_constructors_rules(
+    tmp_path, saved_settings, override, match
+):
+    path = tmp_path / "model.zip"
+    FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0, **saved_settings).save(path)
+    with pytest.raises(ValueError, match=match):
+        FRIQ.load(path, **override)
+    with pytest.raises(ValueError, match=match):  # the constructor refuses the same combination
+        FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), **{**saved_settings, **override})
+
+
 def state_with(model, **changes):
     state = {key: value.clone() for key, value in model.policy.state_dict().items()}
     state.update(changes)
