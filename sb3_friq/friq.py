@@ -1165,11 +1165,12 @@ class FRIQ(OffPolicyAlgorithm):
         overridden = set(custom_objects or {}) | set(kwargs)
         data = check_model_data(cls, data, overridden, name)
         # Settings given here replace the file's: they pass the constructor's checks (gamma=2.0 is refused as it is
-        # there), the rules between settings included, together with the file's settings they meet (replay=True on a
-        # model saved with trace_decay > 0 is refused).
+        # there), the rules between settings included, together with the file's checked settings they meet (replay=True
+        # on a model saved with trace_decay > 0 is refused). custom_objects stay unchecked, as in SB3 (rl_zoo3's enjoy
+        # passes learning_rate=0.0 there).
         given = {key: value for key, value in kwargs.items() if key in HYPERPARAMETERS}
         if given:
-            kept = {key: value for key, value in data.items() if key in HYPERPARAMETERS and key not in given}
+            kept = {key: value for key, value in data.items() if key in HYPERPARAMETERS and key not in overridden}
             checked = check_hyperparameters({**kept, **given})
             kwargs.update({key: checked[key] for key in given})
         if isinstance(data.get("policy_kwargs"), dict):
