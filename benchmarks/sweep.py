@@ -50,7 +50,8 @@ ACROBOT_GRID9 = [grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0,
 #: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
 CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     # MountainCar-v0's candidates change friq.yml's entry: 13 x 13 cores since issue 12's third round, replay with
-    # batches of 32 since its fifth (the rows before it ran online: add replay=False to repeat them). The committed
+    # batches of 32 since its fifth (the rows before it ran online: add replay=False to repeat them), gamma 1 since its
+    # sixth (the rows before it ran with gamma 0.99: add gamma=0.99 to repeat them). The committed
     # results of the second round (issue12/mountaincar_tuning_seeds.jsonl: yml, trace0.9, lam6, ...) ran on the 9 x 9
     # grid it held then; add policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 9), grid(-0.07, 0.07, 9)]) to repeat them.
     "MountainCar-v0": {
@@ -99,10 +100,16 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
                 scaling=["ruspini", "ruspini", 100.0],
             ),
         ),
+        # Issue 12, sixth round, on the replay entry: -1 per step until the goal makes the task a shortest path, whose
+        # return (the evaluated one) is undiscounted; gamma 0.99 values a 100- and a 120-step path from the start at -63.4
+        # and -70.1 (a difference of 6.7 instead of 20). Longer horizons, up to none (gamma 1, adopted in friq.yml).
+        "gamma0.999": dict(gamma=0.999),
+        "gamma1": dict(gamma=1.0),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
-    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them).
+    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them), gamma 0.999
+    # since the sixth (the rows before it ran with gamma 0.99: add gamma=0.99 to repeat them).
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
@@ -150,6 +157,10 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
             batch_size=8,
             policy_kwargs=dict(state_cores=ACROBOT_GRID9, neighbourhood=1),
         ),
+        # Issue 12, sixth round, on the replay entry: -1 per step until the goal, as the mountain car's (see there); gamma
+        # 0.999 adopted in friq.yml.
+        "gamma0.999": dict(gamma=0.999),
+        "gamma1": dict(gamma=1.0),
     },
     "Pendulum-v1": {
         "yml": {},
@@ -175,6 +186,18 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "replay32": dict(replay=True, batch_size=32, trace_decay=0.0),
         "replay8": dict(replay=True, batch_size=8, trace_decay=0.0),
         "replay32+lin0.2": dict(replay=True, batch_size=32, trace_decay=0.0, learning_rate="lin_0.2"),
+        # Issue 12, sixth round: a longer horizon, longer traces, and the same 13 x 9 cores placed more densely around
+        # the upright (angle 0, velocity 0), where balancing needs the resolution, and sparser where the pendulum swings.
+        "gamma0.99": dict(gamma=0.99),
+        "replacing0.95": dict(trace_decay=0.95),
+        "dense-upright": dict(
+            policy_kwargs=dict(
+                state_cores=[
+                    [-np.pi, -2.4, -1.6, -0.9, -0.45, -0.15, 0.0, 0.15, 0.45, 0.9, 1.6, 2.4, np.pi],
+                    [-8.0, -4.0, -2.0, -0.8, 0.0, 0.8, 2.0, 4.0, 8.0],
+                ]
+            )
+        ),
     },
     # MountainCarContinuous-v0's entry has neighbourhood=1 since issue 12's fourth round (the earlier rows ran without it),
     # replay with batches of 32 since the fifth (the rows before it ran online).
@@ -187,6 +210,10 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, fifth round: experience replay on the adopted entry.
         "replay32": dict(replay=True, batch_size=32),
         "replay8": dict(replay=True, batch_size=8),
+        # Issue 12, sixth round: the evaluated return is undiscounted (the goal's 100 less the energy spent); with gamma
+        # below 1 the goal's reward counts only 0.99^T of it after T steps.
+        "gamma0.999": dict(gamma=0.999),
+        "gamma1": dict(gamma=1.0),
     },
     "CartPole-v1": {
         "yml": {},

@@ -28,11 +28,16 @@ CartPole-v1:
 # -138.0 in the mean against -155.9 for the earlier 9 x 9 grid; benchmarks/sweep.py, benchmarks/RESULTS.md).
 # Experience replay, minibatches of 32 from SB3's buffer at every step (issue 12, fifth round: tuning seeds 100-102
 # ended at -124.2 in the mean against -139.9 online, 100-105 at -128.8 against -138.0; batches of 8 on 100-102: -128.5).
+# gamma 1: the reward is -1 per step until the goal, so the evaluated (undiscounted) return is minus the episode length
+# and the task a shortest path; gamma 0.99 values a 100- and a 120-step path from the start at -63.4 and -70.1, a
+# difference of 6.7 instead of 20 (issue 12, sixth round: tuning seeds 100-105 ended at -118.1 in the mean against
+# -128.8 with gamma 0.99, 4 of 6 seeds higher, every seed within -105.7 ... -129.7; gamma 0.999 on 100-102: -143.3,
+# seed 102 at -200).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
   learning_rate: lin_0.5
-  gamma: 0.99
+  gamma: 1.0
   replay: True
   batch_size: 32
   exploration_initial_eps: 0.0
@@ -49,6 +54,8 @@ MountainCar-v0:
 # -198.1 in the mean against -299.7 with every rule weighing in; benchmarks/sweep.py, benchmarks/RESULTS.md).
 # Experience replay, minibatches of 8 at every step (issue 12, fifth round: tuning seeds 100-105 ended at -159.3 in
 # the mean against -198.1 online on seeds 100-102; batches of 32 on 100-102: -173.8, at twice the time).
+# gamma 0.999: -1 per step until the goal, as the mountain car's (issue 12, sixth round: tuning seeds 100-105 ended at
+# -150.2 in the mean against -159.3 with gamma 0.99, 4 of 6 seeds higher; gamma 1: -157.8, seed 103 at -187.3).
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -56,7 +63,7 @@ Acrobot-v1:
     - sb3_friq.wrappers.CosSinToAngle:
         pairs: [[0, 1], [2, 3]]
   learning_rate: lin_0.5
-  gamma: 0.99
+  gamma: 0.999
   replay: True
   batch_size: 8
   exploration_initial_eps: 0.0
