@@ -115,7 +115,7 @@ class FRIQSampler:
         """
         trial.suggest_float("alpha", 0.05, 1.0, log=True)
         trial.suggest_categorical("alpha_schedule", ["constant", "linear"])
-        trial.suggest_float("one_minus_gamma", 0.002, 0.2, log=True)
+        trial.suggest_float("one_minus_gamma", 0.0005, 0.2, log=True)
         trial.suggest_float("exploration_fraction", 0.0, 0.5)
         trial.suggest_float("exploration_initial_eps", 0.0, 1.0)
         trial.suggest_float("exploration_final_eps", 0.0, 0.2)

@@ -234,6 +234,18 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
     assert seen_replay == {False, True}
 
 
+def test_sampler_reaches_the_horizons_of_shortest_path_tasks() -> None:
+    # Tasks with -1 per step until a goal (MountainCar-v0, Acrobot-v1) learnt best with gamma 0.999 or 1 (issue 12,
+    # sixth round): the sampled discount reaches 0.999 and stays below 1 (the optimistic q_init is 1 / (1 - gamma)).
+    sampler = FRIQSampler("MountainCar-v0")
+    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+    sampler(trial)
+    distribution = trial.distributions["one_minus_gamma"]
+    longest = sampler.convert({**trial.params, "one_minus_gamma": distribution.low, "q_init": "optimistic"})
+    assert 0.999 <= longest["gamma"] < 1.0
+    assert longest["policy_kwargs"]["q_init"] == pytest.approx(1.0 / distribution.low)
+
+
 def test_sampled_epsilon_never_rises_over_the_yml_settings() -> None:
     # MountainCar-v0's yml entry sets exploration_initial_eps: 0; rl_zoo3 puts the sampled values over the entry.
     entry = read_hyperparams(DEFAULT_CONF_FILE, "MountainCar-v0")["kwargs"]
