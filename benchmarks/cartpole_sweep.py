@@ -128,6 +128,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "defaults+x9": dict(policy_kwargs=dict(state_cores=[9, 5, 5, 5])),
     # Against late flips: the defaults with replay (batches of 32 from SB3's buffer, as DQN), on tuning seeds 106-111.
     "defaults+replay": dict(replay=True),
+    # Issue 12, sixth round: batches of 8 (the acrobot's best, at about half the time of 32), same tuning seeds 106-111.
+    "defaults+replay8": dict(replay=True, batch_size=8),
     # Issue 12, fourth round, against late flips: advantage learning (action_gap, Bellemare et al., 2016) widens the gap
     # between the greedy action's value and the others'; tuning seeds 100-105.
     "defaults+gap0.5": dict(action_gap=0.5),
