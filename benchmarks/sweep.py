@@ -108,8 +108,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
-    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them), gamma 0.999
-    # since the sixth (the rows before it ran with gamma 0.99: add gamma=0.99 to repeat them).
+    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them).
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
@@ -157,8 +156,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
             batch_size=8,
             policy_kwargs=dict(state_cores=ACROBOT_GRID9, neighbourhood=1),
         ),
-        # Issue 12, sixth round, on the replay entry: -1 per step until the goal, as the mountain car's (see there); gamma
-        # 0.999 adopted in friq.yml.
+        # Issue 12, sixth round, on the replay entry: -1 per step until the goal, as the mountain car's (see there). gamma
+        # 0.999 was adopted on its tuning seeds and taken back after evaluation seeds 0-4 (benchmarks/RESULTS.md).
         "gamma0.999": dict(gamma=0.999),
         "gamma1": dict(gamma=1.0),
     },
