@@ -105,6 +105,10 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # and -70.1 (a difference of 6.7 instead of 20). Longer horizons, up to none (gamma 1, adopted in friq.yml).
         "gamma0.999": dict(gamma=0.999),
         "gamma1": dict(gamma=1.0),
+        # With gamma 1 (sharper differences between paths): a finer grid, smaller batches, two minibatches per step.
+        "gamma1+grid17": dict(gamma=1.0, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])),
+        "gamma1+replay8": dict(gamma=1.0, batch_size=8),
+        "gamma1+steps2": dict(gamma=1.0, gradient_steps=2),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
@@ -160,6 +164,18 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # 0.999 was adopted on its tuning seeds and taken back after evaluation seeds 0-4 (benchmarks/RESULTS.md).
         "gamma0.999": dict(gamma=0.999),
         "gamma1": dict(gamma=1.0),
+        # Two minibatches of 8 per step (twice the updates per transition), and finer velocities only (7 x 7 x 9 x 9).
+        "replay8+steps2": dict(gradient_steps=2),
+        "velocities9": dict(
+            policy_kwargs=dict(
+                state_cores=[
+                    grid(-np.pi, np.pi, 7),
+                    grid(-np.pi, np.pi, 7),
+                    [-6.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 6.0],
+                    [-12.0, -8.0, -4.0, -2.0, 0.0, 2.0, 4.0, 8.0, 12.0],
+                ]
+            )
+        ),
     },
     "Pendulum-v1": {
         "yml": {},
