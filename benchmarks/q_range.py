@@ -1,0 +1,69 @@
+"""
+The range of a rule base's consequents while FRIQ learns (issue 12, sixth round): one line every --every steps with the
+smallest, largest and mean consequent and the mean length of the last 20 training episodes, for one benchmarks/sweep.py
+candidate on one seed. With rewards of -1 per step every true action value is negative; a consequent far above 0, or
+growing without bound, shows the updates drifting or diverging.
+
+    python benchmarks/q_range.py --env MountainCar-v0 --candidate gamma1+steps2 --seed 100
+    python benchmarks/q_range.py --env MountainCar-v0 --candidate yml --gamma 0.99 --seed 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_friq import FRIQ
+from sb3_friq.zoo import DEFAULT_CONF_FILE
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import ENVS
+from sweep import CANDIDATES, settings
+
+
+class ConsequentRange(BaseCallback):
+    """Prints one JSON line every ``every`` steps: the consequents' range and the recent episode lengths."""
+
+    def __init__(self, every: int, label: dict):
+        super().__init__()
+        self.every = every
+        self.label = label
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self.every == 0:
+            q = np.asarray(self.model.policy.q_array, dtype=np.float64)
+            lengths = [episode["l"] for episode in list(self.model.ep_info_buffer)[-20:]]
+            row = dict(self.label, step=self.num_timesteps, q_min=float(q.min()), q_max=float(q.max()),
+                       q_mean=float(q.mean()), episode_length=float(np.mean(lengths)) if lengths else None)  # fmt: skip
+            print(json.dumps(row), flush=True)
+        return True
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", required=True, choices=list(CANDIDATES))
+    parser.add_argument("--candidate", default="yml")
+    parser.add_argument("--gamma", type=float, default=None, help="replace the candidate's gamma")
+    parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--every", type=int, default=10_000)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    entry = settings(args.env, args.candidate, DEFAULT_CONF_FILE)
+    if args.gamma is not None:
+        entry["kwargs"]["gamma"] = args.gamma
+    make = dict(env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"])
+    env = make_vec_env(args.env, n_envs=entry["n_envs"], seed=args.seed, **make)
+    model = FRIQ(entry["policy"], env, seed=args.seed, **entry["kwargs"])
+    label = dict(env=args.env, candidate=args.candidate, gamma=model.gamma, seed=args.seed)
+    model.learn(ENVS[args.env]["budget"], callback=ConsequentRange(args.every, label))
+
+
+if __name__ == "__main__":
+    main()
