@@ -32,7 +32,8 @@ CartPole-v1:
 # and the task a shortest path; gamma 0.99 values a 100- and a 120-step path from the start at -63.4 and -70.1, a
 # difference of 6.7 instead of 20 (issue 12, sixth round: tuning seeds 100-105 ended at -118.1 in the mean against
 # -128.8 with gamma 0.99, 4 of 6 seeds higher, every seed within -105.7 ... -129.7; gamma 0.999 on 100-102: -143.3,
-# seed 102 at -200).
+# seed 102 at -200; evaluation seeds 0-4: -121.1 +- 5.3 against -128.2 +- 13.0). Nothing contracts the updates at
+# gamma 1: with two minibatches per step (gradient_steps: 2) the consequents diverged (benchmarks/q_range.py).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
