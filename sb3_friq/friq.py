@@ -50,6 +50,10 @@ DISCRETE_ACTION_FACTOR = 100.0
 
 #: Transitions whose FIVE weights the online update computes in one batch.
 _ONLINE_CHUNK = 512
+#: Every this many ``train()`` calls, the consequents are compared with the values the rewards allow (divergence check).
+DIVERGENCE_CHECK_EVERY = 1_000
+#: A consequent this many times beyond the largest value the rewards seen allow is taken for diverging updates.
+DIVERGENCE_FACTOR = 1_000.0
 
 
 def _flat_list(values: Any) -> list[Any]:
@@ -718,6 +722,37 @@ class FRIQ(OffPolicyAlgorithm):
             self._train_replay(gradient_steps, batch_size, alpha)
         else:
             self._train_online(alpha)
+        self._train_calls = getattr(self, "_train_calls", 0) + 1
+        if self._train_calls % DIVERGENCE_CHECK_EVERY == 0:
+            self._warn_if_diverging()
+
+    def value_bound(self) -> float:
+        """
+        The largest ``|Q|`` the rewards seen so far allow: ``|q_init|`` plus the largest ``|r|`` in the replay buffer
+        times the horizon, ``1 / (1 - gamma)`` (or, for gamma 1, the steps taken so far).
+        """
+        buffer = self.replay_buffer
+        filled = 0 if buffer is None else (buffer.buffer_size if buffer.full else buffer.pos)
+        reward_scale = float(np.abs(buffer.rewards[:filled]).max()) if filled else 0.0
+        horizon = 1.0 / (1.0 - self.gamma) if self.gamma < 1.0 else float(max(self.num_timesteps, 1))
+        return abs(self.policy.q_init) + reward_scale * horizon
+
+    def _warn_if_diverging(self) -> None:
+        """Warn once per model when a consequent lies :data:`DIVERGENCE_FACTOR` times beyond :meth:`value_bound`."""
+        if getattr(self, "_divergence_warned", False):
+            return
+        q = self.policy.q_array
+        largest = float(np.abs(q).max()) if isinstance(q, np.ndarray) else float(q.abs().max())
+        bound = self.value_bound()
+        if largest > DIVERGENCE_FACTOR * bound:
+            self._divergence_warned = True
+            warnings.warn(
+                f"FRIQ's updates are diverging: a consequent reached |q| = {largest:.3g} after {self.num_timesteps} steps, "
+                f"more than {DIVERGENCE_FACTOR:g} times the largest value the rewards seen allow ({bound:.3g}); the greedy "
+                "policy reads noise. Replay with gamma near 1 is prone to this: a smaller gamma, fewer gradient_steps, a "
+                "smaller learning rate or replay=False",
+                stacklevel=2,
+            )
 
     def _train_online(self, alpha: float) -> None:
         """
@@ -1259,6 +1294,7 @@ class FRIQ(OffPolicyAlgorithm):
         # The last step's done flags, exact reward and chosen next action belong to the env's current step (load() does
         # not bring the env back): transient.
         transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action", "_rules_seen"]
+        transient += ["_train_calls", "_divergence_warned"]  # the divergence check's counters start again after load()
         return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
