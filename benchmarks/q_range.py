@@ -18,14 +18,12 @@ from pathlib import Path
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_friq import FRIQ
 from sb3_friq.zoo import DEFAULT_CONF_FILE
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import ENVS
-from sweep import CANDIDATES, settings
+from sweep import CANDIDATES, build
 
 
 class ConsequentRange(BaseCallback):
@@ -55,12 +53,8 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10_000)
     args = parser.parse_args()
     th.set_num_threads(1)
-    entry = settings(args.env, args.candidate, DEFAULT_CONF_FILE)
-    if args.gamma is not None:
-        entry["kwargs"]["gamma"] = args.gamma
-    make = dict(env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"])
-    env = make_vec_env(args.env, n_envs=entry["n_envs"], seed=args.seed, **make)
-    model = FRIQ(entry["policy"], env, seed=args.seed, **entry["kwargs"])
+    replaced = {} if args.gamma is None else dict(gamma=args.gamma)
+    model, _ = build(args.env, args.candidate, args.seed, DEFAULT_CONF_FILE, **replaced)
     label = dict(env=args.env, candidate=args.candidate, gamma=model.gamma, seed=args.seed)
     model.learn(ENVS[args.env]["budget"], callback=ConsequentRange(args.every, label))
 

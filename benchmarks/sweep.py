@@ -250,14 +250,19 @@ def settings(env_id: str, candidate: str, conf_file: Path) -> dict[str, Any]:
     return dict(entry, kwargs=kwargs, wrapper_class=wrapper)
 
 
-def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path) -> dict[str, Any]:
+def build(env_id: str, candidate: str, seed: int, conf_file: Path, **replaced: Any) -> tuple[FRIQ, dict[str, Any]]:
+    """The candidate's FRIQ on its training env (``replaced``: keys over the candidate's), and make_vec_env's env keys."""
     entry = settings(env_id, candidate, conf_file)
     make = dict(env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"])
     env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, **make)
-    model = FRIQ(entry["policy"], env, seed=seed, **entry["kwargs"])
+    return FRIQ(entry["policy"], env, seed=seed, **{**entry["kwargs"], **replaced}), make
+
+
+def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path) -> dict[str, Any]:
+    model, make = build(env_id, candidate, seed, conf_file)
     eval_env = make_vec_env(env_id, n_envs=1, seed=10_000 + seed, **make)
     callback = TimedEvalCallback(
-        eval_env, n_eval_episodes=10, eval_freq=max(1, budget // 10 // entry["n_envs"]), log_path=tempfile.mkdtemp(),
+        eval_env, n_eval_episodes=10, eval_freq=max(1, budget // 10 // model.n_envs), log_path=tempfile.mkdtemp(),
         deterministic=True, verbose=0,
     )  # fmt: skip
     start = time.perf_counter()

@@ -322,6 +322,8 @@ class FRIQ(OffPolicyAlgorithm):
             self.policy_kwargs = {**self.policy_kwargs, **derived}
         self._derive_q_init = self._check_loose_bounds = False
         super()._setup_model()
+        # The divergence check's counters (not saved: load() calls this again, and the check starts over).
+        self._train_calls, self._divergence_warned = 0, False
         construction_defaults = (
             self.qdiff_pos_boundary, self.qdiff_neg_boundary, self.min_division, self.update_threshold, self.update_style,
             self.construction,
@@ -722,7 +724,7 @@ class FRIQ(OffPolicyAlgorithm):
             self._train_replay(gradient_steps, batch_size, alpha)
         else:
             self._train_online(alpha)
-        self._train_calls = getattr(self, "_train_calls", 0) + 1
+        self._train_calls += 1
         if self._train_calls % DIVERGENCE_CHECK_EVERY == 0:
             self._warn_if_diverging()
 
@@ -739,7 +741,7 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _warn_if_diverging(self) -> None:
         """Warn once per model when a consequent lies :data:`DIVERGENCE_FACTOR` times beyond :meth:`value_bound`."""
-        if getattr(self, "_divergence_warned", False):
+        if self._divergence_warned:
             return
         q = self.policy.q_array
         largest = float(np.abs(q).max()) if isinstance(q, np.ndarray) else float(q.abs().max())
@@ -1294,7 +1296,7 @@ class FRIQ(OffPolicyAlgorithm):
         # The last step's done flags, exact reward and chosen next action belong to the env's current step (load() does
         # not bring the env back): transient.
         transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action", "_rules_seen"]
-        transient += ["_train_calls", "_divergence_warned"]  # the divergence check's counters start again after load()
+        transient += ["_train_calls", "_divergence_warned"]  # set again by _setup_model()
         return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
