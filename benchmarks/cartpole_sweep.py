@@ -138,6 +138,17 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "preset+gap0.9": dict(preset("CartPole-v1"), action_gap=0.9),
     # Issue 12, fourth round: only the rules within one core of the observation (the acrobot's tuning seeds gained from it).
     "defaults+neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
+    # Issue 12, seventh round: against late flips, a target rule base (the bootstrap value from a copy of the consequents
+    # taken every N steps) and Double Q-learning's target on it.
+    "defaults+target500": dict(target_update_interval=500),
+    "defaults+double500": dict(target_update_interval=500, double_q=True),
+    "defaults+double100": dict(target_update_interval=100, double_q=True),
+    "defaults+double2000": dict(target_update_interval=2000, double_q=True),
+    "preset+double500": dict(preset("CartPole-v1"), target_update_interval=500, double_q=True),
+    # Replay on the defaults (every rule weighs in) diverges within 1,000 steps on seed 112 (consequents of 2e5 where
+    # the values lie within 0 ... 100); with the target rule base it stays within a few hundred.
+    "defaults+replay+target500": dict(replay=True, target_update_interval=500),
+    "defaults+replay+double500": dict(replay=True, target_update_interval=500, double_q=True),
     "preset+neighbourhood1": dict(
         preset("CartPole-v1"), policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], neighbourhood=1)
     ),

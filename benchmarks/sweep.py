@@ -109,6 +109,13 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "gamma1+grid17": dict(gamma=1.0, policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)])),
         "gamma1+replay8": dict(gamma=1.0, batch_size=8),
         "gamma1+steps2": dict(gamma=1.0, gradient_steps=2),
+        # Issue 12, seventh round: a target rule base (the bootstrap value from a copy of the consequents taken every N
+        # steps, DQN's target network) and Double Q-learning's target on top of it; with two minibatches per step, the
+        # run that diverged with gamma 1.
+        "target1000": dict(target_update_interval=1000),
+        "double1000": dict(target_update_interval=1000, double_q=True),
+        "double200": dict(target_update_interval=200, double_q=True),
+        "steps2+double1000": dict(gradient_steps=2, target_update_interval=1000, double_q=True),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
@@ -166,6 +173,10 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "gamma1": dict(gamma=1.0),
         # Two minibatches of 8 per step (twice the updates per transition), and finer velocities only (7 x 7 x 9 x 9).
         "replay8+steps2": dict(gradient_steps=2),
+        # Issue 12, seventh round: a target rule base and Double Q-learning's target (see MountainCar-v0).
+        "target1000": dict(target_update_interval=1000),
+        "double1000": dict(target_update_interval=1000, double_q=True),
+        "double200": dict(target_update_interval=200, double_q=True),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -229,6 +240,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # below 1 the goal's reward counts only 0.99^T of it after T steps.
         "gamma0.999": dict(gamma=0.999),
         "gamma1": dict(gamma=1.0),
+        # Issue 12, seventh round: Double Q-learning's target on a target rule base (see MountainCar-v0).
+        "double1000": dict(target_update_interval=1000, double_q=True),
     },
     "CartPole-v1": {
         "yml": {},

@@ -139,6 +139,15 @@ class FRIQ(OffPolicyAlgorithm):
         policy does not take are pushed down, which widens the gap between the best action and the others, so that a
         small update cannot flip the greedy choice where the learnt values are nearly flat (a late policy flip). The
         greedy policy of the fixed point is still optimal for beta < 1. Every mode except incremental construction
+    :param target_update_interval: ``None`` (default): the bootstrap value ``max_u Q~(s', A_u)`` of (11) is read from the
+        consequents being learnt, as in the paper. A number ``N``: from a target rule base, a copy of the consequents
+        taken every ``N`` environment steps (DQN's target network; Mnih et al., 2015), so that for ``N`` steps the
+        updates regress on fixed targets instead of chasing their own changes. With ``N = 1``, one env and one update
+        per step this is the paper's update bit for bit. Not with incremental construction (the rule base grows)
+    :param double_q: with a target rule base, Double Q-learning's target (van Hasselt et al., 2016): the action that the
+        learnt consequents rank first at ``s'``, valued by the target rule base, ``Q~_target(s', A_u*)`` with
+        ``u* = argmax_u Q~(s', A_u)``, instead of the target's own maximum, which overestimates where the conclusions
+        are noisy
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -189,6 +198,8 @@ class FRIQ(OffPolicyAlgorithm):
         trace_kind: str = "accumulating",
         alpha_half_visits: float | None = None,
         action_gap: float = 0.0,
+        target_update_interval: int | None = None,
+        double_q: bool = False,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -217,7 +228,8 @@ class FRIQ(OffPolicyAlgorithm):
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
                 seed=seed, trace_decay=trace_decay, construction=construction, alpha_half_visits=alpha_half_visits,
-                trace_kind=trace_kind, action_gap=action_gap,
+                trace_kind=trace_kind, action_gap=action_gap, target_update_interval=target_update_interval,
+                double_q=double_q,
             )
         )  # fmt: skip
         super().__init__(
@@ -250,6 +262,13 @@ class FRIQ(OffPolicyAlgorithm):
         self.trace_kind: str = checked["trace_kind"]
         self.alpha_half_visits: float | None = checked["alpha_half_visits"]
         self.action_gap: float = checked["action_gap"]
+        self.target_update_interval: int | None = checked["target_update_interval"]
+        self.double_q: bool = checked["double_q"]
+        # The target rule base's consequents (target_update_interval), the step they were copied at, and the rule base
+        # they were copied from (a replaced or reduced rule base takes a new copy before its next update).
+        self._target_q: Any = None
+        self._target_copied_at = 0
+        self._target_rules: tuple[int, int] | None = None
         # Per rule, the sum of its weights over the updates so far (alpha_half_visits; None until the first update).
         self.rule_visits: Any = None
         # The rule base (its id and rule_changes) that the traces and rule_visits belong to (None: adopt the current one).
@@ -346,6 +365,11 @@ class FRIQ(OffPolicyAlgorithm):
             raise ValueError(
                 "alpha_half_visits cannot be combined with incremental construction (construct=True): construction sets "
                 "its own update; use alpha_half_visits=None"
+            )
+        if self.policy.construct and self.target_update_interval is not None:
+            raise ValueError(
+                "target_update_interval cannot be combined with incremental construction (construct=True): the rule base "
+                "grows between copies; use target_update_interval=None"
             )
         if self.policy.construct and self.trace_decay > 0:
             raise ValueError(
@@ -676,6 +700,47 @@ class FRIQ(OffPolicyAlgorithm):
     def _on_step(self) -> None:
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
+        interval = self.target_update_interval
+        if interval is not None and (
+            self.num_timesteps - self._target_copied_at >= interval or self.num_timesteps < self._target_copied_at
+        ):  # (the second: learn() started the step count again)
+            self._copy_target(self.policy.q_array)
+
+    # ------------------------------------------------------------------ target rule base
+    def _copy_target(self, q: Any) -> None:
+        """Copy the consequents ``q`` into the target rule base (``target_update_interval``)."""
+        self._target_q = q.copy() if isinstance(q, np.ndarray) else q.clone()
+        self._target_copied_at = self.num_timesteps
+        self._target_rules = self._rule_base_revision()
+
+    def _target_consequents(self, q: Any) -> Any:
+        """
+        The consequents the bootstrap value of (11) is read from: ``None`` without a target rule base (read ``q``
+        itself), else the target copy, as an array of ``q``'s type. Rules replaced or reduced since the copy (or a copy
+        of another size) take a new copy of ``q`` first.
+        """
+        if self.target_update_interval is None:
+            return None
+        target = self._target_q
+        revision = self._rule_base_revision()
+        stale = self._target_rules is not None and self._target_rules != revision
+        if target is None or stale or tuple(target.shape) != tuple(q.shape):
+            self._copy_target(q)
+        else:  # a loaded file holds a NumPy array, and the backend can change between calls
+            self._target_q, self._target_rules = _like(target, q), revision
+        return self._target_q
+
+    def _next_value(self, next_plan: Any, q: Any, target: Any) -> float:
+        """
+        The bootstrap value of (11) at ``s'``: ``max_u Q~(s', A_u)`` from ``q``, or from the target consequents
+        ``target``; with ``double_q``, the target's value of the action that ``q`` ranks first (Double Q-learning).
+        """
+        if target is None:
+            return float(next_plan.q_values(q).max())
+        target_values = next_plan.q_values(target)
+        if self.double_q:
+            return float(target_values[int(next_plan.q_values(q).argmax())])
+        return float(target_values.max())
 
     # ------------------------------------------------------------------ learning
     def _new_transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -812,6 +877,7 @@ class FRIQ(OffPolicyAlgorithm):
         else:
             td_abs_sum, hit_count = 0.0, 0
             gap = self.action_gap
+            target = self._target_consequents(q)
             # The weights of (s, A_u) and (s', A_u) do not depend on q: planned (memoised) in one batch, then each update
             # only reads and writes q (on the CPU a NumPy view of rule_q). Chunks bound the memory when many transitions
             # are pending (warm-up).
@@ -821,7 +887,7 @@ class FRIQ(OffPolicyAlgorithm):
                 plans = policy.action_weight_plans(np.concatenate([obs[start:stop], next_obs[start:stop]]))
                 for j in range(size):
                     i, plan, action = start + j, plans[j], actions[start + j]
-                    next_q = float(plans[size + j].q_values(q).max())
+                    next_q = self._next_value(plans[size + j], q, target)
                     td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)  # r + gamma max - Q~(s,a)
                     if gap:
                         td_error -= gap * self._gap_of(plan, q, action)
@@ -857,7 +923,8 @@ class FRIQ(OffPolicyAlgorithm):
         terminated = float(buffer.dones[position, 0]) * (1.0 - float(buffer.timeouts[position, 0]))
         q = policy.q_array
         # r + gamma * max_u Q~(s', A_u) - Q~(s, a); truncation bootstraps (docs/method.md section 5).
-        td_error = float(buffer.rewards[position, 0]) + self.gamma * (1.0 - terminated) * float(next_plan.q_values(q).max())
+        next_q = self._next_value(next_plan, q, self._target_consequents(q))
+        td_error = float(buffer.rewards[position, 0]) + self.gamma * (1.0 - terminated) * next_q
         td_error -= plan.q_value(q, action)
         if self.action_gap:
             td_error -= self.action_gap * self._gap_of(plan, q, action)
@@ -893,6 +960,7 @@ class FRIQ(OffPolicyAlgorithm):
         explored = self._explored[positions].reshape(-1).tolist()
         episode_ends = buffer.dones[positions].reshape(-1).tolist()  # terminated or truncated
         q = policy.q_array
+        target = self._target_consequents(q)
         changes = self._rule_base_revision()
         if self._rules_seen is not None and self._rules_seen != changes:
             # The rules were replaced since the last update (set_rules, construction, reduction, set_parameters), even
@@ -947,7 +1015,7 @@ class FRIQ(OffPolicyAlgorithm):
                     maximum(trace, scratch, out=trace)
                 else:
                     plan.add(trace, action, 1.0)  # e += w(s, a)
-                next_q = float(plans[size + j].q_values(q).max())
+                next_q = self._next_value(plans[size + j], q, target)
                 td_error = reward_list[i] + bootstrap[i] * next_q - plan.q_value(q, action)
                 if gap:
                     td_error -= gap * self._gap_of(plan, q, action)
@@ -972,6 +1040,7 @@ class FRIQ(OffPolicyAlgorithm):
         """
         policy = self.policy
         q = policy.q_array
+        target = self._target_consequents(q)
         for _ in range(gradient_steps):
             observations, action_indices, next_observations, rewards_array, dones = self._sample_replay(batch_size)
             actions = action_indices.tolist()
@@ -982,11 +1051,11 @@ class FRIQ(OffPolicyAlgorithm):
             plans = policy.action_weight_plans(np.concatenate([observations, next_observations]))
             starts = np.fromiter((plan.start for plan in plans), dtype=np.int64, count=len(plans))
             if policy.plans_use_numpy and starts.min() >= 0:
-                self._replay_hits(starts, actions, rewards, bootstrap, alpha)
+                self._replay_hits(starts, actions, rewards, bootstrap, alpha, target)
                 continue
             steps = []
             for j in range(size):
-                next_q = float(plans[size + j].q_values(q).max())
+                next_q = self._next_value(plans[size + j], q, target)
                 td_error = rewards[j] + bootstrap[j] * next_q - plans[j].q_value(q, actions[j])
                 if self.action_gap:
                     td_error -= self.action_gap * self._gap_of(plans[j], q, actions[j])
@@ -1048,7 +1117,13 @@ class FRIQ(OffPolicyAlgorithm):
         )
 
     def _replay_hits(
-        self, starts: np.ndarray, actions: list[int], rewards: list[float], bootstrap: list[float], alpha: float
+        self,
+        starts: np.ndarray,
+        actions: list[int],
+        rewards: list[float],
+        bootstrap: list[float],
+        alpha: float,
+        target: np.ndarray | None = None,
     ) -> None:
         """:meth:`_train_replay`'s minibatch when every observation is an exact grid hit (tabular rows), vectorised:
         each hit rule moves by the mean of its samples' increments (11), as the general path computes it."""
@@ -1056,7 +1131,13 @@ class FRIQ(OffPolicyAlgorithm):
         q = policy.q_array
         size = len(actions)
         n_actions = policy.n_actions
-        next_q = q[starts[size:, None] + np.arange(n_actions)].max(axis=1)
+        next_rows = starts[size:, None] + np.arange(n_actions)
+        if target is None:
+            next_q = q[next_rows].max(axis=1)
+        elif self.double_q:  # the target's value of the action q ranks first (Double Q-learning)
+            next_q = target[next_rows][np.arange(size), q[next_rows].argmax(axis=1)]
+        else:
+            next_q = target[next_rows].max(axis=1)
         rules = starts[:size] + np.asarray(actions, dtype=np.int64)
         td_error = np.asarray(rewards) + np.asarray(bootstrap) * next_q - q[rules]
         if self.action_gap:  # advantage learning: minus beta * (max_u Q(s, u) - Q(s, a)) on the rows of s
@@ -1140,7 +1221,15 @@ class FRIQ(OffPolicyAlgorithm):
         self._saved_rng_state = np.random.get_state()
         # Traces and visit counts go into the file as NumPy arrays (the torch backend holds tensors, which the safe
         # loader would refuse to unpickle); the next update converts them back to the backend's type.
-        per_rule = {"rule_visits": self.rule_visits, "_traces": self._traces}
+        per_rule = {"rule_visits": self.rule_visits, "_traces": self._traces, "_target_q": self._target_q}
+        target = self._target_q
+        target_is_current = (
+            target is not None
+            and tuple(target.shape) == (self.policy.n_rules,)
+            and self._target_rules in (None, self._rule_base_revision())
+        )
+        # The target copy as well (a copy of replaced rules is taken again at the next update, so it is not saved).
+        self._target_q = _as_numpy(target) if target_is_current else None
         if self._per_rule_state_is_current():
             self.rule_visits = _as_numpy(self.rule_visits)
             self._traces = None if self._traces is None else [_as_numpy(trace) for trace in self._traces]
@@ -1150,6 +1239,7 @@ class FRIQ(OffPolicyAlgorithm):
             atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
         finally:
             self.rule_visits, self._traces = per_rule["rule_visits"], per_rule["_traces"]
+            self._target_q = per_rule["_target_q"]
 
     @classmethod
     def load(  # type: ignore[override]
@@ -1240,7 +1330,7 @@ class FRIQ(OffPolicyAlgorithm):
             raise ValueError(f"{name}: {error}") from error
         check_loaded_model(model, data, overridden, name)
         # Loading wrote the rules (set_parameters): the saved traces and visit counts belong to these rules.
-        model._rules_seen = model._rule_base_revision()
+        model._rules_seen = model._target_rules = model._rule_base_revision()  # the target copy too
         # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
         rng_state = getattr(model, "_saved_rng_state", None)
         if rng_state is not None:
@@ -1297,6 +1387,7 @@ class FRIQ(OffPolicyAlgorithm):
         # not bring the env back): transient.
         transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action", "_rules_seen"]
         transient += ["_train_calls", "_divergence_warned"]  # set again by _setup_model()
+        transient += ["_target_rules"]  # an object id: a loaded target copy belongs to the loaded rules
         return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

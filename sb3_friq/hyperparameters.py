@@ -146,6 +146,20 @@ def _alpha_half_visits(value: Any) -> float | None:
     return float(value)
 
 
+def _target_update_interval(value: Any) -> int | None:
+    if value is None:
+        return None
+    if not is_integral(value) or int(value) < 1:
+        raise ValueError(f"target_update_interval must be None or an integer number of steps >= 1, got {value!r}")
+    return int(value)
+
+
+def _double_q(value: Any) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"double_q must be True or False, got {value!r}")
+    return bool(value)
+
+
 _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_rate": _learning_rate,
     "gamma": lambda v: _fraction("gamma", v),
@@ -156,6 +170,8 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "alpha_half_visits": _alpha_half_visits,
     "action_gap": _action_gap,
     "trace_kind": _trace_kind,
+    "target_update_interval": _target_update_interval,
+    "double_q": _double_q,
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),
@@ -195,5 +211,9 @@ def check_hyperparameters(values: Mapping[str, Any]) -> dict[str, Any]:
     if checked.get("trace_decay", 0.0) > 0 and checked.get("replay"):
         raise ValueError(
             "trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False"
+        )
+    if checked.get("double_q") and checked.get("target_update_interval") is None:
+        raise ValueError(
+            "double_q=True reads the bootstrap value from the target rule base: set target_update_interval too (e.g. 1000)"
         )
     return checked

@@ -182,6 +182,17 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
         if not valid:
             _fail(name, "the eligibility traces (_traces) are not one finite number per rule for each env")
         model._traces = [np.asarray(a, dtype=np.float64) for a in arrays]  # the checked values (a file may hold lists)
+    # The target rule base's consequents (target_update_interval) are the bootstrap values of later updates.
+    target = getattr(model, "_target_q", None)
+    if "_target_q" not in overridden and target is not None:
+        try:
+            values = target.cpu().numpy() if hasattr(target, "cpu") else np.asarray(target, dtype=np.float64)
+            valid = values.shape == (policy.n_rules,) and bool(np.isfinite(values).all())
+        except (AttributeError, TypeError, ValueError):
+            valid = False
+        if not valid:
+            _fail(name, "the target rule base (_target_q) is not one finite consequent per rule")
+        model._target_q = np.asarray(values, dtype=np.float64)
     # The last observations are used only when learning continues without a reset (force_reset=False).
     for key in ("_last_obs", "_last_original_obs") if getattr(model, "_last_obs", None) is not None else ():
         value = getattr(model, key, None)
