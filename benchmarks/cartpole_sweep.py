@@ -143,6 +143,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "defaults+target500": dict(target_update_interval=500),
     "defaults+double500": dict(target_update_interval=500, double_q=True),
     "defaults+double100": dict(target_update_interval=100, double_q=True),
+    "defaults+double250": dict(target_update_interval=250, double_q=True),
     "defaults+double2000": dict(target_update_interval=2000, double_q=True),
     "preset+double500": dict(preset("CartPole-v1"), target_update_interval=500, double_q=True),
     # Replay on the defaults (every rule weighs in) diverges within 1,000 steps on seed 112 (consequents of 2e5 where

@@ -816,8 +816,8 @@ class FRIQ(OffPolicyAlgorithm):
             warnings.warn(
                 f"FRIQ's updates are diverging: a consequent reached |q| = {largest:.3g} after {self.num_timesteps} steps, "
                 f"more than {DIVERGENCE_FACTOR:g} times the largest value the rewards seen allow ({bound:.3g}); the greedy "
-                "policy reads noise. Replay with gamma near 1 is prone to this: a smaller gamma, fewer gradient_steps, a "
-                "smaller learning rate or replay=False",
+                "policy reads noise. Replay with gamma near 1 is prone to this: a target rule base (target_update_interval), "
+                "a smaller gamma, fewer gradient_steps, a smaller learning rate or replay=False",
                 stacklevel=2,
             )
 

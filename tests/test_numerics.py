@@ -1,6 +1,7 @@
 """Numerics of long runs: huge rewards and many consecutive updates keep the rule base finite and bounded."""
 
 import warnings
+from typing import Any
 
 import numpy as np
 import pytest
@@ -57,7 +58,7 @@ class _StopAt(BaseCallback):
         return self.num_timesteps < self.steps
 
 
-def _replay_mountain_car(gradient_steps: int) -> FRIQ:
+def _replay_mountain_car(gradient_steps: int, **kwargs: Any) -> FRIQ:
     # friq.yml's MountainCar-v0 entry of issue 12's sixth round, spelled out: 13 x 13 cores, minibatches of 32, gamma 1.
     return FRIQ(
         "FiveRuleBase",
@@ -75,6 +76,7 @@ def _replay_mountain_car(gradient_steps: int) -> FRIQ:
             q_init=0.0,
         ),
         seed=100,
+        **kwargs,
     )
 
 
@@ -87,6 +89,18 @@ def test_diverging_replay_updates_warn_once():
         model.learn(120_000, callback=_StopAt(5_000))
     assert sum("diverging" in str(warning.message) for warning in record) == 1
     assert float(np.abs(model.policy.q_array).max()) > DIVERGENCE_FACTOR * model.value_bound()
+
+
+@pytest.mark.slow
+def test_a_target_rule_base_keeps_the_diverging_updates_bounded():
+    # The same two minibatches per step, their bootstrap values read from a copy of the consequents taken every 200
+    # steps (target_update_interval): without it the consequents pass 1e8 by 5,000 steps (the test above).
+    model = _replay_mountain_car(gradient_steps=2, target_update_interval=200)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*diverging")
+        model.learn(120_000, callback=_StopAt(5_000))
+    assert model._train_calls >= DIVERGENCE_CHECK_EVERY
+    assert float(np.abs(model.policy.q_array).max()) < 0.1 * model.value_bound()
 
 
 def test_bounded_replay_updates_do_not_warn():
