@@ -116,6 +116,10 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "double1000": dict(target_update_interval=1000, double_q=True),
         "double200": dict(target_update_interval=200, double_q=True),
         "steps2+double1000": dict(gradient_steps=2, target_update_interval=1000, double_q=True),
+        # n-step returns from the replay buffer (SB3's NStepReplayBuffer, as DQN's n_steps): the goal's value travels n
+        # steps back per update instead of one.
+        "nstep3": dict(n_steps=3),
+        "nstep8": dict(n_steps=8),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
@@ -177,6 +181,9 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "target1000": dict(target_update_interval=1000),
         "double1000": dict(target_update_interval=1000, double_q=True),
         "double200": dict(target_update_interval=200, double_q=True),
+        # n-step returns from the replay buffer (see MountainCar-v0).
+        "nstep3": dict(n_steps=3),
+        "nstep8": dict(n_steps=8),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -242,6 +249,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "gamma1": dict(gamma=1.0),
         # Issue 12, seventh round: Double Q-learning's target on a target rule base (see MountainCar-v0).
         "double1000": dict(target_update_interval=1000, double_q=True),
+        "nstep3": dict(n_steps=3),
     },
     "CartPole-v1": {
         "yml": {},

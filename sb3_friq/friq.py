@@ -12,7 +12,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -117,6 +117,10 @@ class FRIQ(OffPolicyAlgorithm):
         any value except 0, which (as in SB3) disables training
     :param replay: ``False`` (the paper): the update (11) on each new transition, in the order they
         happened (envs in index order within a step). ``True``: minibatches sampled from the replay buffer
+    :param n_steps: with ``replay=True``: the target of (11) from ``n`` steps of the buffer, ``r_t + gamma r_{t+1} + ...
+        + gamma^{n-1} r_{t+n-1} + gamma^n max_u Q~(s_{t+n}, A_u)`` (fewer steps where the episode ends first), SB3's
+        :class:`~stable_baselines3.common.buffers.NStepReplayBuffer` as DQN's ``n_steps`` uses it; uncorrected for
+        the actions taken after ``t`` (as in DQN). 1 (default): the one-step target (11)
     :param trace_decay: lambda of Watkins's Q(lambda) over the rules, in [0, 1]; 0 (default) is the paper's update (11),
         bit for bit. With lambda > 0 every env keeps a trace ``e`` over the rules: per transition
         ``e_k <- gamma * lambda * e_k + w_k(s, a)`` (accumulating; ``e`` is first zeroed if ``a`` was exploratory, i.e.
@@ -194,6 +198,7 @@ class FRIQ(OffPolicyAlgorithm):
         train_freq: int | tuple[int, str] = 1,
         gradient_steps: int = 1,
         replay: bool = False,
+        n_steps: int = 1,
         trace_decay: float = 0.0,
         trace_kind: str = "accumulating",
         alpha_half_visits: float | None = None,
@@ -223,6 +228,7 @@ class FRIQ(OffPolicyAlgorithm):
             dict(
                 learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,
                 batch_size=batch_size, gamma=gamma, train_freq=train_freq, gradient_steps=gradient_steps, replay=replay,
+                n_steps=n_steps,
                 exploration_fraction=exploration_fraction, exploration_initial_eps=exploration_initial_eps,
                 exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
@@ -243,6 +249,7 @@ class FRIQ(OffPolicyAlgorithm):
             gamma=checked["gamma"],
             train_freq=checked["train_freq"],
             gradient_steps=checked["gradient_steps"],
+            n_steps=checked["n_steps"],
             policy_kwargs=policy_kwargs,
             stats_window_size=checked["stats_window_size"],
             tensorboard_log=tensorboard_log,
@@ -340,6 +347,9 @@ class FRIQ(OffPolicyAlgorithm):
             # written into it, so that a saved model rebuilds the same rule base without the env.
             self.policy_kwargs = {**self.policy_kwargs, **derived}
         self._derive_q_init = self._check_loose_bounds = False
+        if self.n_steps > 1 and self.replay_buffer_class is NStepReplayBuffer:
+            # load(): SB3 set this class up itself from n_steps, and warns that n_steps is ignored when it is given one.
+            self.replay_buffer_class = None
         super()._setup_model()
         # The divergence check's counters (not saved: load() calls this again, and the check starts over).
         self._train_calls, self._divergence_warned = 0, False
@@ -1042,10 +1052,11 @@ class FRIQ(OffPolicyAlgorithm):
         q = policy.q_array
         target = self._target_consequents(q)
         for _ in range(gradient_steps):
-            observations, action_indices, next_observations, rewards_array, dones = self._sample_replay(batch_size)
+            observations, action_indices, next_observations, rewards_array, dones, discounts = self._sample_replay(batch_size)
             actions = action_indices.tolist()
-            # The sample already turns timeouts into non-terminal dones, as SB3's does.
-            bootstrap = (self.gamma * (1.0 - dones)).tolist()
+            # The sample already turns timeouts into non-terminal dones, as SB3's does; n-step samples (n_steps > 1)
+            # bootstrap with gamma to the power of the steps they cover.
+            bootstrap = (discounts * (1.0 - dones)).tolist()
             rewards = rewards_array.tolist()
             size = len(actions)
             plans = policy.action_weight_plans(np.concatenate([observations, next_observations]))
@@ -1075,23 +1086,29 @@ class FRIQ(OffPolicyAlgorithm):
             self._stat_count += size
             self._n_updates += 1
 
-    def _sample_replay(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _sample_replay(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
-        A minibatch as NumPy arrays: observations, action-core indices, next observations, rewards (float64) and
-        dones without timeouts (float64). For SB3's plain ``ReplayBuffer`` the draws and the arithmetic are those of
-        ``ReplayBuffer.sample`` (the same transitions from the same random stream) without its torch tensors.
+        A minibatch as NumPy arrays: observations, action-core indices, next observations, rewards (float64), dones
+        without timeouts (float64) and the discounts of the bootstrap values (float64: gamma, or for n-step samples
+        gamma to the power of the steps each covers). For SB3's plain ``ReplayBuffer`` the draws and the arithmetic
+        are those of ``ReplayBuffer.sample`` (the same transitions from the same random stream) without its torch
+        tensors.
         """
         buffer = self.replay_buffer
         assert buffer is not None
         env = self._vec_normalize_env
         if type(buffer) is not ReplayBuffer or buffer.optimize_memory_usage:
             data = buffer.sample(batch_size, env=env)
+            discounts = getattr(data, "discounts", None)
             return (
                 data.observations.cpu().numpy(),
                 self._buffer_actions_to_indices(data.actions),
                 data.next_observations.cpu().numpy(),
                 data.rewards.reshape(-1).cpu().numpy().astype(np.float64),
                 data.dones.reshape(-1).cpu().numpy().astype(np.float64),
+                np.full(batch_size, self.gamma)
+                if discounts is None
+                else discounts.reshape(-1).cpu().numpy().astype(np.float64),
             )
         upper_bound = buffer.buffer_size if buffer.full else buffer.pos
         batch_inds = np.random.randint(0, upper_bound, size=batch_size)
@@ -1114,6 +1131,7 @@ class FRIQ(OffPolicyAlgorithm):
             next_observations,
             np.asarray(rewards).reshape(-1).astype(np.float64),
             np.asarray(dones).reshape(-1).astype(np.float64),
+            np.full(batch_size, self.gamma),
         )
 
     def _replay_hits(

@@ -177,6 +177,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_starts": lambda v: _count("learning_starts", v, 0),
     "train_freq": _train_freq,
     "gradient_steps": _gradient_steps,
+    "n_steps": lambda v: _count("n_steps", v, 1),
     "replay": _replay,
     "core_samples": lambda v: _count("core_samples", v, 1),
     "core_quantiles": _core_quantiles,
@@ -211,6 +212,11 @@ def check_hyperparameters(values: Mapping[str, Any]) -> dict[str, Any]:
     if checked.get("trace_decay", 0.0) > 0 and checked.get("replay"):
         raise ValueError(
             "trace_decay > 0 (Watkins's Q(lambda)) follows each env's transitions in order: it needs replay=False"
+        )
+    if checked.get("n_steps", 1) > 1 and not checked.get("replay"):
+        raise ValueError(
+            "n_steps > 1 (n-step returns from the replay buffer) needs replay=True; online updates get multi-step targets "
+            "from trace_decay (Watkins's Q(lambda))"
         )
     if checked.get("double_q") and checked.get("target_update_interval") is None:
         raise ValueError(

@@ -297,6 +297,7 @@ REFERENCED_CLASSES: frozenset[tuple[str, str]] = frozenset(
         ("sb3_friq.policies", "FiveRuleBase"),
         ("sb3_friq.policies", "TakagiSugenoRuleBase"),
         ("stable_baselines3.common.buffers", "ReplayBuffer"),
+        ("stable_baselines3.common.buffers", "NStepReplayBuffer"),
     ]
 )
 

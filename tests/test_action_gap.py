@@ -64,7 +64,7 @@ def test_replay_minibatches_reproduce_tabular_advantage_learning(backend):
     model.learn(300)
     # Tabular advantage learning over the same minibatches: each sampled (s, a) moves by the mean of its increments.
     q = np.zeros(SIZE * SIZE * 4)
-    for observations, actions, next_observations, rewards, dones in batches:
+    for observations, actions, next_observations, rewards, dones, _ in batches:
         rows = (observations[:, 0] * SIZE + observations[:, 1]).astype(int) * 4
         next_rows = (next_observations[:, 0] * SIZE + next_observations[:, 1]).astype(int) * 4
         values = q[rows[:, None] + np.arange(4)]

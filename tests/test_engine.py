@@ -373,6 +373,7 @@ def test_replay_samples_are_sb3s_samples():
     np.testing.assert_array_equal(ours[2], theirs.next_observations.numpy())
     np.testing.assert_array_equal(ours[3], theirs.rewards.reshape(-1).double().numpy())
     np.testing.assert_array_equal(ours[4], theirs.dones.reshape(-1).double().numpy())
+    np.testing.assert_array_equal(ours[5], np.full(16, model.gamma))  # one-step samples: gamma
 
 
 @pytest.mark.parametrize("case", ["grid hits", "continuous", "window"])
@@ -400,6 +401,7 @@ def test_replay_minibatch_update_equals_the_plain_update(case):
         batch.next_observations.numpy(),
         batch.rewards.reshape(-1).double().numpy(),
         batch.dones.reshape(-1).double().numpy(),
+        np.full(32, model.gamma),
     )
     model._sample_replay = lambda size: arrays
     model._train_replay(1, 32, 0.3)

@@ -106,7 +106,7 @@ def test_replay_minibatches_reproduce_tabular_q_learning_with_a_target_table(dou
     assert len(batches) == 300  # one minibatch per step from the first: minibatch i belongs to step i + 1
     q = np.zeros(SIZE * SIZE * 4)
     target, copied_at = None, 0
-    for step, (observations, actions, next_observations, rewards, dones) in enumerate(batches, start=1):
+    for step, (observations, actions, next_observations, rewards, dones, _) in enumerate(batches, start=1):
         if target is None or step - copied_at >= interval:
             target, copied_at = q.copy(), step
         rows = (observations[:, 0] * SIZE + observations[:, 1]).astype(int) * 4
