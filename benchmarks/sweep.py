@@ -120,6 +120,16 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # steps back per update instead of one.
         "nstep3": dict(n_steps=3),
         "nstep8": dict(n_steps=8),
+        # With gamma 1, n-step returns diverged (benchmarks/q_range.py: consequents of 6e8 at 5,000 steps on seed 100);
+        # with a target rule base copied every 200 steps, and with gamma 0.99.
+        "nstep3+target200": dict(n_steps=3, target_update_interval=200),
+        "nstep3+gamma0.99": dict(n_steps=3, gamma=0.99),
+        "nstep8+target200": dict(n_steps=8, target_update_interval=200),
+        "nstep3+target200+grid17": dict(
+            n_steps=3,
+            target_update_interval=200,
+            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)]),
+        ),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
