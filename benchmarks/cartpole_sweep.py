@@ -141,6 +141,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # Issue 12, seventh round: against late flips, a target rule base (the bootstrap value from a copy of the consequents
     # taken every N steps) and Double Q-learning's target on it.
     "defaults+target500": dict(target_update_interval=500),
+    # The preset's discount without its cores: q_init is derived from it (r_max / (1 - gamma) = 20).
+    "defaults+gamma0.95": dict(gamma=0.95),
     "defaults+double500": dict(target_update_interval=500, double_q=True),
     "defaults+double100": dict(target_update_interval=100, double_q=True),
     "defaults+double250": dict(target_update_interval=250, double_q=True),

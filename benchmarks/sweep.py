@@ -233,6 +233,11 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # the upright (angle 0, velocity 0), where balancing needs the resolution, and sparser where the pendulum swings.
         "gamma0.99": dict(gamma=0.99),
         "replacing0.95": dict(trace_decay=0.95),
+        # Issue 12, seventh round: replay with n-step returns instead of traces (a target rule base against the drift of
+        # replay with every rule weighing in), and Double Q-learning's target on the adopted traces.
+        "replay32+nstep3": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=3),
+        "replay32+nstep3+target200": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=3, target_update_interval=200),
+        "double200": dict(target_update_interval=200, double_q=True),
         "dense-upright": dict(
             policy_kwargs=dict(
                 state_cores=[
