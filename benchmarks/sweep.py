@@ -194,6 +194,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # n-step returns from the replay buffer (see MountainCar-v0).
         "nstep3": dict(n_steps=3),
         "nstep8": dict(n_steps=8),
+        "nstep16": dict(n_steps=16),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -226,17 +227,21 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, fourth round: only the rules within one core of the observation (local interpolation).
         "neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
         # Issue 12, fifth round: experience replay instead of replacing traces (replay needs trace_decay=0).
-        "replay32": dict(replay=True, batch_size=32, trace_decay=0.0),
-        "replay8": dict(replay=True, batch_size=8, trace_decay=0.0),
-        "replay32+lin0.2": dict(replay=True, batch_size=32, trace_decay=0.0, learning_rate="lin_0.2"),
+        "replay32": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=1),
+        "replay8": dict(replay=True, batch_size=8, trace_decay=0.0, n_steps=1),
+        "replay32+lin0.2": dict(replay=True, batch_size=32, trace_decay=0.0, learning_rate="lin_0.2", n_steps=1),
         # Issue 12, sixth round: a longer horizon, longer traces, and the same 13 x 9 cores placed more densely around
         # the upright (angle 0, velocity 0), where balancing needs the resolution, and sparser where the pendulum swings.
         "gamma0.99": dict(gamma=0.99),
         "replacing0.95": dict(trace_decay=0.95),
-        # Issue 12, seventh round: replay with n-step returns instead of traces (a target rule base against the drift of
-        # replay with every rule weighing in), and Double Q-learning's target on the adopted traces.
+        # Issue 12, seventh round: replay with n-step returns instead of traces, with a target rule base, and Double
+        # Q-learning's target on the entry. "replay32+nstep3" was adopted: it is the entry now. Every earlier row (the
+        # "yml" rows and the candidates above) ran on the entry with replacing Q(0.9) traces (add trace_decay=0.9,
+        # trace_kind="replacing", replay=False, n_steps=1 to repeat them); the fifth round's replay candidates say
+        # n_steps=1 themselves.
         "replay32+nstep3": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=3),
         "replay32+nstep3+target200": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=3, target_update_interval=200),
+        "replay32+nstep8": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=8),
         "double200": dict(target_update_interval=200, double_q=True),
         "dense-upright": dict(
             policy_kwargs=dict(

@@ -55,8 +55,9 @@ class FRIQSampler:
     epsilon, the final one at most the initial one, so that epsilon never rises), the number of cores
     per state dimension (one count for every dimension, capped so that the grid has at most ``max_rules``
     rules), the Shepard power lambda (as a multiple of the antecedent count), the initial consequent (0 or
-    optimistic ``1 / (1 - gamma)``), online updates or replay (with its batch size); for Discrete actions the
-    scaling factor of the action antecedent (1 or 100), for 1-D Box actions the number of action cores.
+    optimistic ``1 / (1 - gamma)``), online updates or replay (with its batch size and n-step returns); for
+    Discrete actions the scaling factor of the action antecedent (1 or 100), for 1-D Box actions the number of action
+    cores.
     Without an environment id the space-dependent entries are left to the hyperparameter file.
 
     :param env_id: Gymnasium id of the environment being tuned (its spaces bound the grid), or None
@@ -124,6 +125,7 @@ class FRIQSampler:
         trial.suggest_float("lam_factor", 0.5, 3.0)
         if trial.suggest_categorical("replay", [False, True]):
             trial.suggest_categorical("batch_size", [16, 32, 64, 128])
+            trial.suggest_categorical("n_steps", [1, 3, 8])
         if isinstance(self.action_space, spaces.Discrete):
             trial.suggest_categorical("action_factor", [1.0, 100.0])
         elif isinstance(self.action_space, spaces.Box):
@@ -173,6 +175,9 @@ class FRIQSampler:
             kwargs["learning_rate"] = f"lin_{alpha!r}" if schedule_as_string else LinearSchedule(alpha, 0.0, 1.0)
         if params["replay"]:
             kwargs["batch_size"] = int(params["batch_size"])
+        # Always given (1 for online trials, or trials stored before it was sampled): rl_zoo3 puts the sampled values
+        # over the yml entry, whose n_steps (Pendulum-v1: 3) would not fit an online trial.
+        kwargs["n_steps"] = int(params.get("n_steps", 1)) if params["replay"] else 1
         return kwargs
 
     def convert_for_rl_zoo3(self, params: dict[str, Any]) -> dict[str, Any]:

@@ -230,8 +230,25 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         if isinstance(env.action_space, gym.spaces.Box):
             assert len(model.policy.action_cores) == trial.params["action_cores"]
         seen_replay.add(model.replay)
+        assert model.n_steps == trial.params.get("n_steps", 1) and (model.replay or model.n_steps == 1)
         study.tell(trial, 0.0)
     assert seen_replay == {False, True}
+
+
+def test_sampled_trials_fit_an_n_step_entry() -> None:
+    # Pendulum-v1's entry has replay with n_steps: 3 (issue 12, seventh round); rl_zoo3 puts each trial's values over
+    # it, and an online trial must not inherit the n-step returns (FRIQ refuses n_steps > 1 without replay).
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "Pendulum-v1")
+    assert entry["kwargs"]["n_steps"] == 3 and entry["kwargs"]["replay"] is True
+    sampler = FRIQSampler("Pendulum-v1", wrapper_class=entry["wrapper_class"])
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1))
+    env = entry["wrapper_class"](gym.make("Pendulum-v1"))
+    seen = set()
+    for _ in range(16):
+        merged = {**entry["kwargs"], **sampler(study.ask())}
+        model = FRIQ("FiveRuleBase", env, seed=0, **merged)
+        seen.add((model.replay, model.n_steps))
+    assert (False, 1) in seen and any(replay and n > 1 for replay, n in seen)
 
 
 def test_sampler_reaches_the_horizons_of_shortest_path_tasks() -> None:

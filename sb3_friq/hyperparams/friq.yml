@@ -77,9 +77,11 @@ Acrobot-v1:
     neighbourhood=1)"
 
 # The angle instead of its cosine and sine (sb3_friq.wrappers.CosSinToAngle: the observation becomes theta, theta_dot;
-# most of a cos x sin grid is never visited), 13 x 9 cores, 1-D Box torque on 5 action cores: 585 rules; Watkins's
-# Q(lambda) with replacing traces (issue 12: tuning seeds 100-102 ended at -177 / -198 / -191 against -458 / -279 / -257
-# for the earlier 5 x 5 x 7 cos/sin grid without traces; benchmarks/sweep.py, benchmarks/RESULTS.md).
+# most of a cos x sin grid is never visited), 13 x 9 cores, 1-D Box torque on 5 action cores: 585 rules (issue 12:
+# tuning seeds 100-102 ended at -177 / -198 / -191 with replacing Q(0.9) traces against -458 / -279 / -257 for the
+# earlier 5 x 5 x 7 cos/sin grid without traces; benchmarks/sweep.py, benchmarks/RESULTS.md). Experience replay with
+# three-step returns, minibatches of 32 at every step (issue 12, seventh round: tuning seeds 100-105 ended at -154.0 in
+# the mean against -200.1 with the replacing Q(0.9) traces, every seed higher; one-step replay in the fifth round: -210.5).
 Pendulum-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
@@ -88,8 +90,9 @@ Pendulum-v1:
         pairs: [[0, 1]]
   learning_rate: lin_0.5
   gamma: 0.98
-  trace_decay: 0.9
-  trace_kind: replacing
+  replay: True
+  batch_size: 32
+  n_steps: 3
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
