@@ -191,7 +191,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "target1000": dict(target_update_interval=1000),
         "double1000": dict(target_update_interval=1000, double_q=True),
         "double200": dict(target_update_interval=200, double_q=True),
-        # n-step returns from the replay buffer (see MountainCar-v0).
+        # n-step returns from the replay buffer (see MountainCar-v0). "nstep8" was adopted: the entry has n_steps: 8
+        # since this round, and every earlier row ran with one-step targets (add n_steps=1 to repeat them).
         "nstep3": dict(n_steps=3),
         "nstep8": dict(n_steps=8),
         "nstep16": dict(n_steps=16),

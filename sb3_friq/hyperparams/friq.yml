@@ -57,6 +57,8 @@ MountainCar-v0:
 # the mean against -198.1 online on seeds 100-102; batches of 32 on 100-102: -173.8, at twice the time).
 # gamma 0.99 (issue 12, sixth round: gamma 0.999 ended at -150.2 in the mean against -159.3 on tuning seeds 100-105, 4
 # of 6 higher, but at -174.5 against -161.0 on evaluation seeds 0-4, 4 of 5 lower: not kept; gamma 1: -157.8 on 100-105).
+# Eight-step returns from the replay buffer (issue 12, seventh round: tuning seeds 100-105 ended at -152.0 in the mean
+# against -159.3 with one-step targets, 5 of 6 higher but seed 102 60.7 lower; three steps on 100-102: -168.6).
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -67,6 +69,7 @@ Acrobot-v1:
   gamma: 0.99
   replay: True
   batch_size: 8
+  n_steps: 8
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
