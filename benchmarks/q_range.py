@@ -6,6 +6,11 @@ growing without bound, shows the updates drifting or diverging.
 
     python benchmarks/q_range.py --env MountainCar-v0 --candidate gamma1+steps2 --seed 100
     python benchmarks/q_range.py --env MountainCar-v0 --candidate yml --gamma 0.99 --seed 100
+    python benchmarks/q_range.py --env MountainCar-v0 --candidate steps2+target200 --every 1000 --steps 5000
+    python benchmarks/q_range.py --env CartPole-v1 --cartpole-setting defaults+replay --seed 112 --every 250 --steps 1000
+
+--steps stops the run early (the schedules still follow the env's budget); --cartpole-setting takes CartPole-v1's
+model from benchmarks/cartpole_sweep.py's settings (the package defaults and their variants) instead of sweep.py's.
 """
 
 from __future__ import annotations
@@ -22,17 +27,21 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_friq.zoo import DEFAULT_CONF_FILE
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cartpole_sweep import SETTINGS as CARTPOLE_SETTINGS
 from run import ENVS
 from sweep import CANDIDATES, build
+
+from sb3_friq import FRIQ
 
 
 class ConsequentRange(BaseCallback):
     """Prints one JSON line every ``every`` steps: the consequents' range and the recent episode lengths."""
 
-    def __init__(self, every: int, label: dict):
+    def __init__(self, every: int, label: dict, stop: int | None = None):
         super().__init__()
         self.every = every
         self.label = label
+        self.stop = stop
 
     def _on_step(self) -> bool:
         if self.num_timesteps % self.every == 0:
@@ -41,7 +50,7 @@ class ConsequentRange(BaseCallback):
             row = dict(self.label, step=self.num_timesteps, q_min=float(q.min()), q_max=float(q.max()),
                        q_mean=float(q.mean()), episode_length=float(np.mean(lengths)) if lengths else None)  # fmt: skip
             print(json.dumps(row), flush=True)
-        return True
+        return self.stop is None or self.num_timesteps < self.stop
 
 
 def main() -> None:
@@ -51,12 +60,22 @@ def main() -> None:
     parser.add_argument("--gamma", type=float, default=None, help="replace the candidate's gamma")
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--every", type=int, default=10_000)
+    parser.add_argument("--steps", type=int, default=None, help="stop after this many steps (default: the budget)")
+    parser.add_argument("--cartpole-setting", choices=list(CARTPOLE_SETTINGS), default=None)
     args = parser.parse_args()
     th.set_num_threads(1)
     replaced = {} if args.gamma is None else dict(gamma=args.gamma)
-    model, _ = build(args.env, args.candidate, args.seed, DEFAULT_CONF_FILE, **replaced)
-    label = dict(env=args.env, candidate=args.candidate, gamma=model.gamma, seed=args.seed)
-    model.learn(ENVS[args.env]["budget"], callback=ConsequentRange(args.every, label))
+    if args.cartpole_setting is not None:
+        if args.env != "CartPole-v1":
+            parser.error("--cartpole-setting needs --env CartPole-v1")
+        settings = {**CARTPOLE_SETTINGS[args.cartpole_setting], **replaced}
+        model = FRIQ("FiveRuleBase", "CartPole-v1", seed=args.seed, **settings)
+        candidate = args.cartpole_setting
+    else:
+        model, _ = build(args.env, args.candidate, args.seed, DEFAULT_CONF_FILE, **replaced)
+        candidate = args.candidate
+    label = dict(env=args.env, candidate=candidate, gamma=model.gamma, seed=args.seed)
+    model.learn(ENVS[args.env]["budget"], callback=ConsequentRange(args.every, label, args.steps))
 
 
 if __name__ == "__main__":

@@ -116,6 +116,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "double1000": dict(target_update_interval=1000, double_q=True),
         "double200": dict(target_update_interval=200, double_q=True),
         "steps2+double1000": dict(gradient_steps=2, target_update_interval=1000, double_q=True),
+        "steps2+target200": dict(gradient_steps=2, target_update_interval=200),
+        "steps2+target1000": dict(gradient_steps=2, target_update_interval=1000),
         # n-step returns from the replay buffer (SB3's NStepReplayBuffer, as DQN's n_steps): the goal's value travels n
         # steps back per update instead of one.
         "nstep3": dict(n_steps=3),
