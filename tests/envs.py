@@ -88,3 +88,17 @@ class RandomRewardEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         reward = float(self.np_random.uniform(-self.reward_scale, self.reward_scale))
         return self._observation(), reward, False, False, {}
+
+
+def record_replay_batches(model: Any) -> list[tuple]:
+    """Make ``model`` keep, in order, every minibatch its replay updates sample (``FRIQ._sample_replay``)."""
+    batches: list[tuple] = []
+    sample = model._sample_replay
+
+    def recording_sample(batch_size: int) -> tuple:
+        batch = sample(batch_size)
+        batches.append(batch)
+        return batch
+
+    model._sample_replay = recording_sample
+    return batches

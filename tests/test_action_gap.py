@@ -6,7 +6,7 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_friq import FRIQ
-from tests.envs import GridWorld, ScriptedEnv
+from tests.envs import GridWorld, ScriptedEnv, record_replay_batches
 from tests.test_traces import MAX_STEPS, SIZE, RecordAllActions, tabular_watkins_q_lambda
 
 GAP = 0.5
@@ -52,15 +52,7 @@ def test_replay_minibatches_reproduce_tabular_advantage_learning(backend):
     alpha, gamma = 0.5, 0.9
     model = grid_model(replay=True, batch_size=8, action_gap=GAP, learning_rate=alpha, gamma=gamma)
     model.policy.use_backend(backend)
-    batches = []
-    sample = model._sample_replay
-
-    def recording_sample(batch_size):
-        batch = sample(batch_size)
-        batches.append(batch)
-        return batch
-
-    model._sample_replay = recording_sample
+    batches = record_replay_batches(model)
     model.learn(300)
     # Tabular advantage learning over the same minibatches: each sampled (s, a) moves by the mean of its increments.
     q = np.zeros(SIZE * SIZE * 4)

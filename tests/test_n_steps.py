@@ -8,7 +8,7 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
 
 from sb3_friq import FRIQ
-from tests.envs import GridWorld, ScriptedEnv
+from tests.envs import GridWorld, ScriptedEnv, record_replay_batches
 from tests.test_traces import MAX_STEPS, SIZE
 
 GAMMA = 0.5
@@ -52,15 +52,7 @@ def grid_model(**kwargs) -> FRIQ:
 def test_exact_hits_reproduce_tabular_n_step_q_learning(backend):
     model = grid_model(n_steps=3)
     model.policy.use_backend(backend)
-    batches = []
-    sample = model._sample_replay
-
-    def recording_sample(batch_size):
-        batch = sample(batch_size)
-        batches.append(batch)
-        return batch
-
-    model._sample_replay = recording_sample
+    batches = record_replay_batches(model)
     model.learn(300)
 
     def tabular(use_discounts: bool) -> np.ndarray:

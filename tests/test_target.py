@@ -8,7 +8,7 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_friq import FRIQ
-from tests.envs import GridWorld
+from tests.envs import GridWorld, record_replay_batches
 from tests.test_safe_load import rewrite
 from tests.test_traces import MAX_STEPS, SIZE, RecordAllActions
 
@@ -93,15 +93,7 @@ def test_replay_minibatches_reproduce_tabular_q_learning_with_a_target_table(dou
     interval = 20
     model = grid_model(replay=True, batch_size=8, target_update_interval=interval, double_q=double)
     model.policy.use_backend(backend)
-    batches = []
-    sample = model._sample_replay
-
-    def recording_sample(batch_size):
-        batch = sample(batch_size)
-        batches.append(batch)
-        return batch
-
-    model._sample_replay = recording_sample
+    batches = record_replay_batches(model)
     model.learn(300)
     assert len(batches) == 300  # one minibatch per step from the first: minibatch i belongs to step i + 1
     q = np.zeros(SIZE * SIZE * 4)
