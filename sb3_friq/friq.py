@@ -933,7 +933,10 @@ class FRIQ(OffPolicyAlgorithm):
         terminated = float(buffer.dones[position, 0]) * (1.0 - float(buffer.timeouts[position, 0]))
         q = policy.q_array
         # r + gamma * max_u Q~(s', A_u) - Q~(s, a); truncation bootstraps (docs/method.md section 5).
-        next_q = self._next_value(next_plan, q, self._target_consequents(q))
+        if self.target_update_interval is None:  # the paper's update, one transition per step: no call on the way
+            next_q = float(next_plan.q_values(q).max())
+        else:
+            next_q = self._next_value(next_plan, q, self._target_consequents(q))
         td_error = float(buffer.rewards[position, 0]) + self.gamma * (1.0 - terminated) * next_q
         td_error -= plan.q_value(q, action)
         if self.action_gap:

@@ -77,9 +77,9 @@ def _seed(value: Any) -> int | None:
     return int(value)
 
 
-def _replay(value: Any) -> bool:
+def _flag(name: str, value: Any) -> bool:
     if not isinstance(value, bool | np.bool_):
-        raise ValueError(f"replay must be True or False, got {value!r}")
+        raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
 
 
@@ -154,12 +154,6 @@ def _target_update_interval(value: Any) -> int | None:
     return int(value)
 
 
-def _double_q(value: Any) -> bool:
-    if not isinstance(value, bool | np.bool_):
-        raise ValueError(f"double_q must be True or False, got {value!r}")
-    return bool(value)
-
-
 _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_rate": _learning_rate,
     "gamma": lambda v: _fraction("gamma", v),
@@ -171,14 +165,14 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "action_gap": _action_gap,
     "trace_kind": _trace_kind,
     "target_update_interval": _target_update_interval,
-    "double_q": _double_q,
+    "double_q": lambda v: _flag("double_q", v),
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),
     "train_freq": _train_freq,
     "gradient_steps": _gradient_steps,
     "n_steps": lambda v: _count("n_steps", v, 1),
-    "replay": _replay,
+    "replay": lambda v: _flag("replay", v),
     "core_samples": lambda v: _count("core_samples", v, 1),
     "core_quantiles": _core_quantiles,
     "qdiff_pos_boundary": lambda v: _number("qdiff_pos_boundary", v),
