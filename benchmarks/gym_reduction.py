@@ -14,6 +14,10 @@ reduction never saw.
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 0 1 2
     python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 1 --least-used
+    python benchmarks/gym_reduction.py --env Pendulum-v1 --settings yml --seeds 0 --max-candidates 0 --least-used --refit
+
+--refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
+observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
 """
 
 from __future__ import annotations
@@ -31,7 +35,15 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_friq import FRIQ
-from sb3_friq.reduction import HALF_GROUP_REMOVAL, MIN_Q, GreedyValidator, KMeans, LeastUsedRemoval, reduce_rule_base
+from sb3_friq.reduction import (
+    HALF_GROUP_REMOVAL,
+    MIN_Q,
+    ConsequentRefit,
+    GreedyValidator,
+    KMeans,
+    LeastUsedRemoval,
+    reduce_rule_base,
+)
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -62,6 +74,7 @@ def run(
     max_candidates: int | None = 60,
     least_used: bool = False,
     validation_episodes: int = 10,
+    refit: bool = False,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -87,7 +100,12 @@ def run(
         strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
         if least_used:  # the rules the greedy path over the validation episodes weighs least go first
             strategies = (LeastUsedRemoval(), *strategies)
-        report = reduce_rule_base(model, validator, strategies=strategies, max_candidates=max_candidates)
+        # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
+        # seeds (25,000 + i) than the validation's and the held-out ones.
+        consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
+        report = reduce_rule_base(
+            model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit
+        )
         reduced_ok = True
     except ValueError as error:  # the unreduced rule base fails its own validation
         report, reduced_ok = str(error), False
@@ -111,10 +129,11 @@ def main() -> None:
     parser.add_argument("--max-candidates", type=int, default=60, help="candidates per strategy at most (0: no limit)")
     parser.add_argument("--least-used", action="store_true", help="least-used group removal first (LeastUsedRemoval)")
     parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
+    parser.add_argument("--refit", action="store_true", help="refit each candidate's consequents (ConsequentRefit)")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
-        options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes)
+        options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit)
         result = run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options)
         print(json.dumps(dict(result, **options)), flush=True)
 

@@ -246,6 +246,14 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "replay32+nstep3+target200": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=3, target_update_interval=200),
         "replay32+nstep8": dict(replay=True, batch_size=32, trace_decay=0.0, n_steps=8),
         "double200": dict(target_update_interval=200, double_q=True),
+        # Issue 12, eighth round, on the replay entry with three-step returns: other return lengths, larger and more
+        # minibatches, a longer horizon, a larger step size.
+        "nstep2": dict(n_steps=2),
+        "nstep4": dict(n_steps=4),
+        "batch64": dict(batch_size=64),
+        "steps2": dict(gradient_steps=2),
+        "nstep3+gamma0.99": dict(gamma=0.99),
+        "lin0.8": dict(learning_rate="lin_0.8"),
         "dense-upright": dict(
             policy_kwargs=dict(
                 state_cores=[

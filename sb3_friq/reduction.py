@@ -256,6 +256,7 @@ class Candidate:
     :param rules_after: rules the candidate rule base has
     :param accepted: whether it was kept
     :param note: why it was rejected (``"validation failed"``, ``"repeats a point"``), empty when accepted
+    :param refit: whether its consequents were refit (:class:`ConsequentRefit`) before validation
     """
 
     strategy: str
@@ -264,6 +265,7 @@ class Candidate:
     rules_after: int
     accepted: bool
     note: str = ""
+    refit: bool = False
 
 
 @dataclass
@@ -340,6 +342,120 @@ class ReductionReport:
         return self.table()
 
 
+# ---------------------------------------------------------------------------------------------------- refit
+@dataclass(frozen=True, eq=False)  # eq=False: an array field
+class ConsequentRefit:
+    """
+    Refit the consequents of every candidate rule base, before it is validated, to the conclusions of the unreduced
+    rule base (a least-squares distillation of the learnt Q-function into the candidate's antecedents).
+
+    The FIVE conclusion (9) is linear in the consequents: ``Q~(s, A_u) = sum_k w_k(s, A_u) q_k`` with the normalised
+    weights (10), which depend on the antecedents only. So the consequents with which a candidate's rules best
+    reproduce the unreduced conclusions ``Q0(s, A_u)`` at fit observations ``s`` and every action core ``u`` solve
+
+    ``min_q  sum_{s, u} (sum_k w_k(s, A_u) q_k - Q0(s, A_u))^2 + ridge * mean_k(G_kk) * sum_k (q_k - c_k)^2``
+
+    where ``c`` are the consequents the strategy proposed and ``G = W^T W``: a ridge pull towards them, relative to
+    the weights' scale, which keeps the rules that no fit observation weighs at their proposed values and the
+    solution unique. Removing a rule then moves its neighbours to take over its share of the conclusions, instead of
+    leaving a hole that the validation has to tolerate.
+
+    The fit observations are those given, or the observations of greedy episodes of the *unreduced* rule base
+    (:func:`greedy_observations`, in the env of ``env`` or of the validator, a :class:`GreedyValidator`), thinned to
+    ``max_observations`` evenly spaced ones. The targets are read once, before the first candidate.
+
+    :param observations: ``[N, D]`` fit observations; ``None``: from greedy episodes (below)
+    :param env: the env of those episodes, or a callable that makes it; ``None``: the validator's
+    :param episodes: greedy episodes (``None``: the validator's, else 5)
+    :param seed: reset seed of the first episode (``None``: the validator's, else 0); another seed than the
+        validator's keeps the fit and the validation on different episodes
+    :param max_steps: episodes are cut after this many steps (``None``: the validator's, else 10,000)
+    :param max_observations: at most this many fit observations
+    :param ridge: weight (> 0) of the pull towards the proposed consequents, relative to the mean diagonal of ``G``
+    :param max_rules: candidates with more rules are validated as proposed (the normal equations are ``R x R``)
+    """
+
+    observations: np.ndarray | None = None
+    env: Any = None
+    episodes: int | None = None
+    seed: int | None = None
+    max_steps: int | None = None
+    max_observations: int = 2_000
+    ridge: float = 1e-3
+    max_rules: int = 2_000
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.ridge, int | float) and math.isfinite(self.ridge) and self.ridge > 0):
+            raise ValueError(
+                f"ConsequentRefit's ridge must be a finite number > 0 (it keeps the consequents of rules that no fit "
+                f"observation weighs), got {self.ridge!r}"
+            )
+        for name in ("max_observations", "max_rules"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"ConsequentRefit's {name} must be an integer >= 1, got {value!r}")
+
+    def targets(self, policy: FiveRuleBase, validator: Any) -> _RefitTargets:
+        """
+        The fit observations and the unreduced rule base's conclusions at them (call before any change).
+
+        :param policy: the unreduced rule base
+        :param validator: the reduction's validator (its env and episodes, unless given here)
+        """
+        if self.observations is None:
+            env, episodes, seed, max_steps = _episode_settings(
+                "ConsequentRefit", self.env, self.episodes, self.seed, self.max_steps, validator
+            )
+            observations = greedy_observations(policy, env, episodes, seed, max_steps)
+        else:
+            observations = np.asarray(self.observations, dtype=np.float64)
+            if observations.ndim == 1:
+                observations = observations.reshape(1, -1)
+            if observations.ndim != 2 or observations.shape[1] != policy.n_state_dims or len(observations) == 0:
+                raise ValueError(
+                    f"ConsequentRefit's observations must be a non-empty [N, {policy.n_state_dims}] array, "
+                    f"got shape {observations.shape}"
+                )
+            if not np.all(np.isfinite(observations)):
+                raise ValueError("ConsequentRefit's observations must be finite (found NaN or inf)")
+        if len(observations) > self.max_observations:
+            keep = np.unique(np.linspace(0, len(observations) - 1, self.max_observations).round().astype(np.int64))
+            observations = observations[keep]
+        conclusions = policy.q_values(observations).detach().cpu().numpy().astype(np.float64)
+        return _RefitTargets(observations, conclusions, float(self.ridge), self.max_rules)
+
+
+@dataclass
+class _RefitTargets:
+    """What :class:`ConsequentRefit` fits to: ``[N, D]`` observations and the unreduced ``[N, U]`` conclusions."""
+
+    observations: np.ndarray
+    conclusions: np.ndarray
+    ridge: float
+    max_rules: int
+    chunk: int = 256
+
+    def fit(self, policy: FiveRuleBase, proposed: np.ndarray) -> np.ndarray:
+        """
+        The refit consequents of the rules in ``policy`` (the candidate's antecedents are in place).
+
+        :param proposed: ``[R]`` the candidate's consequents, the ridge's centre
+        :return: ``[R]`` float64 consequents
+        """
+        n_rules = policy.n_rules
+        gram = np.zeros((n_rules, n_rules))
+        moment = np.zeros(n_rules)
+        for start in range(0, len(self.observations), self.chunk):
+            weights, _ = policy.all_action_weights(self.observations[start : start + self.chunk])  # [B, U, R] (10)
+            design = weights.detach().cpu().numpy().reshape(-1, n_rules)
+            gram += design.T @ design
+            moment += design.T @ self.conclusions[start : start + self.chunk].reshape(-1)
+        pull = self.ridge * max(float(np.mean(np.diag(gram))), np.finfo(np.float64).tiny)
+        gram[np.diag_indices(n_rules)] += pull
+        solution = np.linalg.solve(gram, moment + pull * proposed)
+        return solution if np.all(np.isfinite(solution)) else np.array(proposed, dtype=np.float64)
+
+
 # ---------------------------------------------------------------------------------------------------- session
 class _BudgetExhausted(Exception):
     """A strategy used up its ``max_candidates``."""
@@ -360,8 +476,9 @@ class _Session:
     accepted rules except while a candidate is being validated.
     """
 
-    def __init__(self, policy: FiveRuleBase, validator: Validator, verbose: int) -> None:
+    def __init__(self, policy: FiveRuleBase, validator: Validator, verbose: int, refit: _RefitTargets | None = None) -> None:
         self.policy = policy
+        self.refit = refit
         self.validator = validator
         self.verbose = verbose
         self.points = policy.rule_points.detach().cpu().numpy().copy()
@@ -400,20 +517,24 @@ class _Session:
         points = np.array(points, dtype=np.float64)
         q = np.array(q, dtype=np.float64)
         before = self.n_rules
-        note = ""
+        note, refit = "", False
         if len(q) == 0:
             accepted, note = False, "no rule left"
         elif len(set(_keys(points))) != len(points):
             accepted, note = False, "repeats a point"
         else:
             self._apply(points, q)
+            if self.refit is not None and len(q) <= self.refit.max_rules:
+                q = self.refit.fit(self.policy, q)
+                self._apply(points, q)
+                refit = True
             accepted = self.validate()
             if accepted:
                 self.points, self.q = points, q
             else:
                 self.restore()
                 note = "validation failed"
-        self.candidates.append(Candidate(self.strategy, description, before, len(q), accepted, note))
+        self.candidates.append(Candidate(self.strategy, description, before, len(q), accepted, note, refit))
         if self.verbose >= 2:
             outcome = "accepted" if accepted else f"rejected ({note})"
             print(f"[{self.strategy}] {description}: {before} -> {len(q)} rules, {outcome}")
@@ -593,14 +714,12 @@ class HalfGroupRemoval(ReductionStrategy):
                 group //= 2
 
 
-def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
+def greedy_observations(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
     """
-    How much the greedy policy leans on each rule: the update weights (10) of the greedy ``(s, A_a)``, summed over
-    the observations of ``episodes`` greedy episodes (episode ``i`` reset with ``seed + i``, cut at ``max_steps``).
-    On exact hits this counts the visits of each (state, greedy action) rule; a rule the greedy path never weighs
-    gets 0.
+    The observations the greedy policy acts on in ``episodes`` episodes (episode ``i`` reset with ``seed + i``, cut
+    at ``max_steps``), in order.
 
-    :return: ``[R]`` non-negative usage per rule
+    :return: ``[T, N]`` float64 observations
     """
     observations = []
     for episode in range(episodes):
@@ -611,13 +730,53 @@ def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
+    return np.array(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
+
+
+def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
+    """
+    How much the greedy policy leans on each rule: the update weights (10) of the greedy ``(s, A_a)``, summed over
+    the observations of ``episodes`` greedy episodes (:func:`greedy_observations`). On exact hits this counts the
+    visits of each (state, greedy action) rule; a rule the greedy path never weighs gets 0.
+
+    :return: ``[R]`` non-negative usage per rule
+    """
     usage = np.zeros(policy.n_rules)
-    states = np.array(observations).reshape(-1, policy.n_state_dims)
+    states = greedy_observations(policy, env, episodes, seed, max_steps)
     for start in range(0, len(states), 1024):  # [B, R] weights per chunk, not for the whole path at once
         chunk = states[start : start + 1024]
         weights = policy.rule_weights(chunk, policy.greedy_indices(chunk))
         usage += weights.detach().cpu().numpy().sum(axis=0)
     return usage
+
+
+def _episode_settings(
+    owner: str, env: Any, episodes: int | None, seed: int | None, max_steps: int | None, validator: Any
+) -> tuple[gym.Env, int, int, int]:
+    """
+    The env, episodes, first reset seed and step limit of greedy episodes that ``owner`` runs itself: those given,
+    else the validator's (a :class:`GreedyValidator`), else 5 episodes from seed 0 cut at 10,000 steps.
+
+    :param env: a Gymnasium env, a callable that makes one, or ``None`` for the validator's
+    """
+    if env is None:
+        if not isinstance(validator, GreedyValidator):
+            raise ValueError(
+                f"{owner} needs an env for its greedy episodes: pass {owner}(env=...) or validate with a GreedyValidator"
+            )
+        made = validator.env
+    else:
+        made = env if isinstance(env, gym.Env) else env()
+        if not isinstance(made, gym.Env):
+            raise ValueError(f"{owner}'s env factory must return a gymnasium.Env, got {made!r}")
+    from_validator = isinstance(validator, GreedyValidator)
+    episodes = episodes if episodes is not None else (validator.episodes if from_validator else 5)
+    seed = seed if seed is not None else (validator.seed if from_validator else 0)
+    max_steps = max_steps if max_steps is not None else (validator.max_steps if from_validator else 10_000)
+    for name, value in (("episodes", episodes), ("max_steps", max_steps)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{owner}'s {name} must be an integer >= 1, got {value!r}")
+    return made, episodes, int(seed), max_steps
 
 
 @dataclass(frozen=True)
@@ -645,29 +804,10 @@ class LeastUsedRemoval(ReductionStrategy):
     def label(self) -> str:
         return "least_used_removal"
 
-    def _settings(self, validator: Any) -> tuple[gym.Env, int, int, int]:
-        if self.env is None:
-            if not isinstance(validator, GreedyValidator):
-                raise ValueError(
-                    "least_used_removal needs an env for its usage episodes: pass LeastUsedRemoval(env=...) or validate "
-                    "with a GreedyValidator"
-                )
-            env = validator.env
-        else:
-            env = self.env if isinstance(self.env, gym.Env) else self.env()
-            if not isinstance(env, gym.Env):
-                raise ValueError(f"LeastUsedRemoval's env factory must return a gymnasium.Env, got {env!r}")
-        from_validator = isinstance(validator, GreedyValidator)
-        episodes = self.episodes if self.episodes is not None else (validator.episodes if from_validator else 5)
-        seed = self.seed if self.seed is not None else (validator.seed if from_validator else 0)
-        max_steps = self.max_steps if self.max_steps is not None else (validator.max_steps if from_validator else 10_000)
-        for name, value in (("episodes", episodes), ("max_steps", max_steps)):
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"LeastUsedRemoval's {name} must be an integer >= 1, got {value!r}")
-        return env, episodes, int(seed), max_steps
-
     def run(self, session: _Session) -> None:
-        env, episodes, seed, max_steps = self._settings(session.validator)
+        env, episodes, seed, max_steps = _episode_settings(
+            "LeastUsedRemoval", self.env, self.episodes, self.seed, self.max_steps, session.validator
+        )
         group = session.n_rules // 2
         usage = None
         while group >= 1 and session.n_rules > 1:
@@ -1082,6 +1222,7 @@ def reduce_rule_base(
     strategies: Sequence[ReductionStrategy | str] = DEFAULT_STRATEGIES,
     max_candidates: int | None = None,
     verbose: int = 0,
+    refit: ConsequentRefit | bool | None = None,
 ) -> ReductionReport:
     """
     Reduce a rule base: run the strategies in order, each proposing candidate rule bases that are kept only when
@@ -1096,6 +1237,9 @@ def reduce_rule_base(
         ``STRATEGIES``
     :param max_candidates: most candidates each strategy may try (``None``: no limit)
     :param verbose: 1: a line per strategy; 2: a line per candidate too
+    :param refit: refit every candidate's consequents to the unreduced conclusions before validating it
+        (:class:`ConsequentRefit`; ``True``: ``ConsequentRefit()`` with its defaults; ``None``/``False``: validate the
+        candidates as the strategies propose them)
     :raises ValueError: when the unreduced rule base fails validation (there is nothing to keep it within)
     :return: the report
     """
@@ -1103,12 +1247,16 @@ def reduce_rule_base(
     resolved = [_resolve(strategy) for strategy in strategies]
     if max_candidates is not None and not (isinstance(max_candidates, int) and max_candidates >= 0):
         raise ValueError(f"max_candidates must be None or an integer >= 0, got {max_candidates!r}")
+    if refit is True:
+        refit = ConsequentRefit()
+    if not (refit is None or refit is False or isinstance(refit, ConsequentRefit)):
+        raise ValueError(f"refit must be a ConsequentRefit, True, False or None, got {refit!r}")
     start = time.perf_counter()
     window = rule_base.neighbourhood is not None and rule_base.engine.grid is not None
     with warnings.catch_warnings():
         # Each candidate that is not the full grid would warn that the neighbourhood window stops acting: once, below.
         warnings.filterwarnings("ignore", message=WINDOW_LOST_WARNING, category=UserWarning)
-        report = _reduce(rule_base, validator, resolved, max_candidates, verbose)
+        report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None)
     if window and rule_base.engine.grid is None:
         warnings.warn(
             f"{WINDOW_LOST_WARNING}: the reduced {report.rules_after} rules are not one, so every conclusion now comes from "
@@ -1125,9 +1273,11 @@ def _reduce(
     resolved: list[ReductionStrategy],
     max_candidates: int | None,
     verbose: int,
+    refit: ConsequentRefit | None,
 ) -> ReductionReport:
     """:func:`reduce_rule_base`'s loop over the strategies (arguments checked); restores the accepted rules on errors."""
-    session = _Session(rule_base, validator, verbose)
+    targets = refit.targets(rule_base, validator) if refit is not None else None  # read from the unreduced rules
+    session = _Session(rule_base, validator, verbose, targets)
     report = ReductionReport(rules_before=session.n_rules, rules_after=session.n_rules)
     try:
         calibrate = getattr(validator, "calibrate", None)
@@ -1182,6 +1332,7 @@ __all__ = [
     "AntecedentRedundancy",
     "BuildUp",
     "Candidate",
+    "ConsequentRefit",
     "Evaluation",
     "GreedyValidator",
     "HalfGroupRemoval",
@@ -1194,6 +1345,7 @@ __all__ = [
     "SimilarRules",
     "StrategyResult",
     "Validator",
+    "greedy_observations",
     "reduce_rule_base",
     "rule_base_of",
     "rule_usage",
