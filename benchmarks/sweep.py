@@ -198,6 +198,11 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "nstep3": dict(n_steps=3),
         "nstep8": dict(n_steps=8),
         "nstep16": dict(n_steps=16),
+        # Issue 12, eighth round, on the eight-step entry: step sizes, larger minibatches, a longer horizon.
+        "nstep8+lin0.3": dict(learning_rate="lin_0.3"),
+        "nstep8+lin0.8": dict(learning_rate="lin_0.8"),
+        "nstep8+batch32": dict(batch_size=32),
+        "nstep8+gamma0.995": dict(gamma=0.995),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[

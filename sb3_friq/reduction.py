@@ -256,7 +256,7 @@ class Candidate:
     :param rules_after: rules the candidate rule base has
     :param accepted: whether it was kept
     :param note: why it was rejected (``"validation failed"``, ``"repeats a point"``), empty when accepted
-    :param refit: whether its consequents were refit (:class:`ConsequentRefit`) before validation
+    :param refit: whether it was validated (last) with refit consequents (:class:`ConsequentRefit`)
     """
 
     strategy: str
@@ -373,6 +373,8 @@ class ConsequentRefit:
     :param max_observations: at most this many fit observations
     :param ridge: weight (> 0) of the pull towards the proposed consequents, relative to the mean diagonal of ``G``
     :param max_rules: candidates with more rules are validated as proposed (the normal equations are ``R x R``)
+    :param fallback: when a refit candidate fails validation, validate it once more with the consequents the strategy
+        proposed (so a refit never loses a candidate that would pass without it; up to two validations per candidate)
     """
 
     observations: np.ndarray | None = None
@@ -383,6 +385,7 @@ class ConsequentRefit:
     max_observations: int = 2_000
     ridge: float = 1e-3
     max_rules: int = 2_000
+    fallback: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.ridge, int | float) and math.isfinite(self.ridge) and self.ridge > 0):
@@ -422,7 +425,7 @@ class ConsequentRefit:
             keep = np.unique(np.linspace(0, len(observations) - 1, self.max_observations).round().astype(np.int64))
             observations = observations[keep]
         conclusions = policy.q_values(observations).detach().cpu().numpy().astype(np.float64)
-        return _RefitTargets(observations, conclusions, float(self.ridge), self.max_rules)
+        return _RefitTargets(observations, conclusions, float(self.ridge), self.max_rules, bool(self.fallback))
 
 
 @dataclass
@@ -433,6 +436,7 @@ class _RefitTargets:
     conclusions: np.ndarray
     ridge: float
     max_rules: int
+    fallback: bool
     chunk: int = 256
 
     def fit(self, policy: FiveRuleBase, proposed: np.ndarray) -> np.ndarray:
@@ -525,10 +529,16 @@ class _Session:
         else:
             self._apply(points, q)
             if self.refit is not None and len(q) <= self.refit.max_rules:
-                q = self.refit.fit(self.policy, q)
+                proposed, q = q, self.refit.fit(self.policy, q)
                 self._apply(points, q)
                 refit = True
-            accepted = self.validate()
+                accepted = self.validate()
+                if not accepted and self.refit.fallback:  # the candidate as proposed, as without a refit
+                    q, refit = proposed, False
+                    self._apply(points, q)
+                    accepted = self.validate()
+            else:
+                accepted = self.validate()
             if accepted:
                 self.points, self.q = points, q
             else:

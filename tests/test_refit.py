@@ -178,3 +178,30 @@ def test_bad_observations_and_arguments_leave_the_rules_untouched():
         with pytest.raises(ValueError, match=match):
             reduce_rule_base(policy, lambda p: True, strategies=(MIN_Q,), refit=refit)
         assert same_rules(rules_of(policy), original)
+
+
+def test_fallback_validates_the_proposed_consequents_after_a_failed_refit():
+    # A validator that accepts only consequents taken unchanged from the unreduced rule base: every refit fails.
+    unreduced = {
+        tuple(row): value for row, value in zip(curved_policy().rule_points.numpy().tolist(), curved_policy().rule_q.numpy())
+    }
+
+    def unchanged(points: np.ndarray, q: np.ndarray) -> bool:
+        return len(q) >= 12 and all(unreduced[tuple(row)] == value for row, value in zip(points.tolist(), q))
+
+    plain = curved_policy()
+    plain_report = reduce_rule_base(plain, Recorder(unchanged), strategies=(MIN_Q,))
+    observations = fit_observations()
+    without = curved_policy()
+    report = reduce_rule_base(
+        without, Recorder(unchanged), strategies=(MIN_Q,), refit=ConsequentRefit(observations=observations)
+    )
+    assert report.accepted == 0 and without.n_rules == 18
+    with_fallback = curved_policy()
+    recorder = Recorder(unchanged)
+    report = reduce_rule_base(
+        with_fallback, recorder, strategies=(MIN_Q,), refit=ConsequentRefit(observations=observations, fallback=True)
+    )
+    assert plain.n_rules == 12 and same_rules(rules_of(with_fallback), rules_of(plain))
+    assert report.validations == 1 + 2 * report.tried == 1 + 2 * plain_report.tried
+    assert not any(candidate.refit for candidate in report.candidates)
