@@ -8,8 +8,8 @@ for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 gre
 on reset seeds 20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's.
 Strategies: k-means over the rules (halving, then bisection), then half-group removal and removal by smallest |q|
 (with --least-used, first the group removal of the rules the greedy validation episodes weigh least). The unreduced
-and the reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i), which the
-reduction never saw.
+and the reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i;
+--held-out-episodes for more), which the reduction never saw.
 
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 0 1 2
     python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0
@@ -75,6 +75,7 @@ def run(
     least_used: bool = False,
     validation_episodes: int = 10,
     refit: bool = False,
+    held_out_episodes: int = 20,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -92,7 +93,8 @@ def run(
     model.learn(budget or ENVS[env_id]["budget"])
     train_s = time.perf_counter() - start
     rules_before = model.policy.n_rules
-    before = greedy_returns(model, make_env, range(30_000, 30_020))
+    held_out = range(30_000, 30_000 + held_out_episodes)
+    before = greedy_returns(model, make_env, held_out)
     validator = GreedyValidator(make_env, episodes=validation_episodes, seed=20_000, success="reward", reward_tolerance=0.05,
                                 relative_tolerance=True, max_steps=1_000)  # fmt: skip
     start = time.perf_counter()
@@ -101,7 +103,7 @@ def run(
         if least_used:  # the rules the greedy path over the validation episodes weighs least go first
             strategies = (LeastUsedRemoval(), *strategies)
         # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
-        # seeds (25,000 + i) than the validation's and the held-out ones.
+        # seeds (25,000 + i) than the validation's and the held-out ones; ConsequentRefit's defaults otherwise.
         consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
         report = reduce_rule_base(
             model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit
@@ -110,10 +112,11 @@ def run(
     except ValueError as error:  # the unreduced rule base fails its own validation
         report, reduced_ok = str(error), False
     reduce_s = time.perf_counter() - start
-    after = greedy_returns(model, make_env, range(30_000, 30_020))
+    after = greedy_returns(model, make_env, held_out)
     return dict(
         env=env_id, settings=settings, seed=seed, rules_before=rules_before, rules_after=model.policy.n_rules,
-        return_before=float(np.mean(before)), return_after=float(np.mean(after)), reduced=reduced_ok,
+        return_before=float(np.mean(before[:20])), return_after=float(np.mean(after[:20])), reduced=reduced_ok,
+        held_out_episodes=held_out_episodes, held_out_before=float(np.mean(before)), held_out_after=float(np.mean(after)),
         within_max_rules=model.policy.n_rules <= max_rules, train_s=round(train_s, 1), reduce_s=round(reduce_s, 1),
         report=str(report).splitlines()[:12],
     )  # fmt: skip
@@ -130,10 +133,12 @@ def main() -> None:
     parser.add_argument("--least-used", action="store_true", help="least-used group removal first (LeastUsedRemoval)")
     parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
     parser.add_argument("--refit", action="store_true", help="refit each candidate's consequents (ConsequentRefit)")
+    parser.add_argument("--held-out-episodes", type=int, default=20, help="held-out greedy episodes (return_*: the first 20)")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
-        options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit)
+        options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit,
+                       held_out_episodes=args.held_out_episodes)  # fmt: skip
         result = run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options)
         print(json.dumps(dict(result, **options)), flush=True)
 

@@ -364,6 +364,10 @@ class ConsequentRefit:
     (:func:`greedy_observations`, in the env of ``env`` or of the validator, a :class:`GreedyValidator`), thinned to
     ``max_observations`` evenly spaced ones. The targets are read once, before the first candidate.
 
+    With ``level_weight`` below 1 the loss weighs the differences between the action cores' conclusions (which decide
+    the greedy action) more than their level: per observation, the residuals' deviations from their mean over the
+    ``U`` action cores count fully and ``U`` times the squared mean counts ``level_weight`` times.
+
     :param observations: ``[N, D]`` fit observations; ``None``: from greedy episodes (below)
     :param env: the env of those episodes, or a callable that makes it; ``None``: the validator's
     :param episodes: greedy episodes (``None``: the validator's, else 5)
@@ -373,6 +377,10 @@ class ConsequentRefit:
     :param max_observations: at most this many fit observations
     :param ridge: weight (> 0) of the pull towards the proposed consequents, relative to the mean diagonal of ``G``
     :param max_rules: candidates with more rules are validated as proposed (the normal equations are ``R x R``)
+    :param level_weight: weight (> 0) of each observation's mean residual over the action cores against the
+        residuals' differences between actions, which decide the greedy action: 1 is the plain sum of squares above;
+        below 1 the fit keeps the action gaps before the level. The default 0.01 was chosen on Pendulum-v1's seed 0
+        (issue 12, eighth round: least-used removal went from 585 to 120 rules with it, to 459 with 1)
     :param fallback: when a refit candidate fails validation, validate it once more with the consequents the strategy
         proposed (so a refit never loses a candidate that would pass without it; up to two validations per candidate)
     """
@@ -385,9 +393,12 @@ class ConsequentRefit:
     max_observations: int = 2_000
     ridge: float = 1e-3
     max_rules: int = 2_000
-    fallback: bool = False
+    fallback: bool = True
+    level_weight: float = 0.01
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.level_weight, int | float) and math.isfinite(self.level_weight) and self.level_weight > 0):
+            raise ValueError(f"ConsequentRefit's level_weight must be a finite number > 0, got {self.level_weight!r}")
         if not (isinstance(self.ridge, int | float) and math.isfinite(self.ridge) and self.ridge > 0):
             raise ValueError(
                 f"ConsequentRefit's ridge must be a finite number > 0 (it keeps the consequents of rules that no fit "
@@ -425,7 +436,9 @@ class ConsequentRefit:
             keep = np.unique(np.linspace(0, len(observations) - 1, self.max_observations).round().astype(np.int64))
             observations = observations[keep]
         conclusions = policy.q_values(observations).detach().cpu().numpy().astype(np.float64)
-        return _RefitTargets(observations, conclusions, float(self.ridge), self.max_rules, bool(self.fallback))
+        return _RefitTargets(
+            observations, conclusions, float(self.ridge), self.max_rules, bool(self.fallback), float(self.level_weight)
+        )
 
 
 @dataclass
@@ -437,6 +450,7 @@ class _RefitTargets:
     ridge: float
     max_rules: int
     fallback: bool
+    level_weight: float = 1.0
     chunk: int = 256
 
     def fit(self, policy: FiveRuleBase, proposed: np.ndarray) -> np.ndarray:
@@ -449,11 +463,17 @@ class _RefitTargets:
         n_rules = policy.n_rules
         gram = np.zeros((n_rules, n_rules))
         moment = np.zeros(n_rules)
+        level = math.sqrt(self.level_weight * policy.n_actions)
         for start in range(0, len(self.observations), self.chunk):
             weights, _ = policy.all_action_weights(self.observations[start : start + self.chunk])  # [B, U, R] (10)
-            design = weights.detach().cpu().numpy().reshape(-1, n_rules)
-            gram += design.T @ design
-            moment += design.T @ self.conclusions[start : start + self.chunk].reshape(-1)
+            weights = weights.detach().cpu().numpy()
+            targets = self.conclusions[start : start + self.chunk]
+            # Per observation, |v|^2 = |v - mean(v)|^2 + U mean(v)^2 for the residuals v over the U action cores: the
+            # differences between actions (the greedy choice) and the level, the latter weighed by level_weight.
+            mean_weights, mean_targets = weights.mean(axis=1), targets.mean(axis=1)
+            design = (weights - mean_weights[:, None, :]).reshape(-1, n_rules)
+            gram += design.T @ design + level**2 * (mean_weights.T @ mean_weights)
+            moment += design.T @ (targets - mean_targets[:, None]).reshape(-1) + level**2 * (mean_weights.T @ mean_targets)
         pull = self.ridge * max(float(np.mean(np.diag(gram))), np.finfo(np.float64).tiny)
         gram[np.diag_indices(n_rules)] += pull
         solution = np.linalg.solve(gram, moment + pull * proposed)

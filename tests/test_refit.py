@@ -41,11 +41,18 @@ def squared_error(policy: FiveRuleBase, observations: np.ndarray, conclusions: n
     return float(((policy.q_values(observations).numpy() - conclusions) ** 2).sum())
 
 
-def reference_fit(policy: FiveRuleBase, observations: np.ndarray, conclusions: np.ndarray, proposed: np.ndarray, ridge: float):
-    """The ridge problem as one stacked least-squares system, from the per-action update weights (10)."""
-    rows = [policy.rule_weights(observations, np.full(len(observations), u)).numpy() for u in range(policy.n_actions)]
-    design = np.concatenate(rows)  # [U * N, R], action-major
-    targets = np.concatenate([conclusions[:, u] for u in range(policy.n_actions)])
+def reference_fit(
+    policy: FiveRuleBase, observations: np.ndarray, conclusions: np.ndarray, proposed: np.ndarray, ridge: float, level: float
+):
+    """
+    The ridge problem as one stacked least-squares system, from the per-action update weights (10): per observation
+    the U residuals less their mean, and sqrt(level * U) times their mean.
+    """
+    per_action = np.stack([policy.rule_weights(observations, np.full(len(observations), u)).numpy() for u in range(2)], 1)
+    mean_weights, mean_targets = per_action.mean(axis=1), conclusions.mean(axis=1)
+    scale = np.sqrt(level * policy.n_actions)
+    design = np.concatenate([(per_action - mean_weights[:, None]).reshape(-1, policy.n_rules), scale * mean_weights])
+    targets = np.concatenate([(conclusions - mean_targets[:, None]).reshape(-1), scale * mean_targets])
     pull = ridge * float(np.mean((design**2).sum(axis=0)))
     stacked = np.concatenate([design, np.sqrt(pull) * np.eye(policy.n_rules)])
     return np.linalg.lstsq(stacked, np.concatenate([targets, np.sqrt(pull) * proposed]), rcond=None)[0]
@@ -60,17 +67,33 @@ def first_candidate(
     return recorder.calls[1][0], recorder.calls[1][1]
 
 
-def test_the_refit_consequents_solve_the_ridge_least_squares_problem():
+@pytest.mark.parametrize("level", [0.01, 0.3])
+def test_the_refit_consequents_solve_the_weighted_least_squares_problem(level):
     policy = curved_policy()
     observations = fit_observations()
     conclusions = policy.q_values(observations).numpy()
     proposed_points, proposed_q = first_candidate(curved_policy(), None)
-    points, q = first_candidate(policy, ConsequentRefit(observations=observations, ridge=1e-4))
+    points, q = first_candidate(policy, ConsequentRefit(observations=observations, ridge=1e-4, level_weight=level))
     assert np.array_equal(points, proposed_points) and len(q) == 9 and not np.allclose(q, proposed_q)
-
     candidate = curved_policy()
     candidate.set_rules(th.as_tensor(points), th.as_tensor(proposed_q))
-    expected = reference_fit(candidate, observations, conclusions, proposed_q, ridge=1e-4)
+    expected = reference_fit(candidate, observations, conclusions, proposed_q, ridge=1e-4, level=level)
+    np.testing.assert_allclose(q, expected, rtol=1e-7, atol=1e-9)
+
+
+def test_level_weight_1_is_the_plain_ridge_least_squares_fit():
+    policy = curved_policy()
+    observations = fit_observations()
+    conclusions = policy.q_values(observations).numpy()
+    _, proposed_q = first_candidate(curved_policy(), None)
+    points, q = first_candidate(policy, ConsequentRefit(observations=observations, ridge=1e-4, level_weight=1.0))
+    candidate = curved_policy()
+    candidate.set_rules(th.as_tensor(points), th.as_tensor(proposed_q))
+    rows = [candidate.rule_weights(observations, np.full(len(observations), u)).numpy() for u in range(2)]
+    design, targets = np.concatenate(rows), conclusions.T.reshape(-1)  # [U * N, R], action-major
+    pull = 1e-4 * float(np.mean((design**2).sum(axis=0)))
+    stacked = np.concatenate([design, np.sqrt(pull) * np.eye(9)])
+    expected = np.linalg.lstsq(stacked, np.concatenate([targets, np.sqrt(pull) * proposed_q]), rcond=None)[0]
     np.testing.assert_allclose(q, expected, rtol=1e-7, atol=1e-9)
     # It is the least-squares optimum: lower error than the proposed consequents and than a nudge of the fit.
     error_proposed = squared_error(candidate, observations, conclusions)
@@ -114,7 +137,10 @@ def test_refit_lets_a_reduction_go_further_and_keeps_the_accepted_rules_exact():
     refit_policy = curved_policy()
     recorder = Recorder(close)
     report = reduce_rule_base(
-        refit_policy, recorder, strategies=(HALF_GROUP_REMOVAL, MIN_Q), refit=ConsequentRefit(observations=observations)
+        refit_policy,
+        recorder,
+        strategies=(HALF_GROUP_REMOVAL, MIN_Q),
+        refit=ConsequentRefit(observations=observations, level_weight=1.0, fallback=False),
     )
     assert refit_policy.n_rules < plain.n_rules < 18  # 10 and 14 rules
     assert all(candidate.refit for candidate in report.candidates)
@@ -145,7 +171,7 @@ def test_fit_observations_from_greedy_episodes_of_the_unreduced_rule_base():
     np.testing.assert_array_equal(targets.conclusions, policy.q_values(targets.observations).numpy())
     validator = GreedyValidator(grid_env)
     report = reduce_rule_base(policy, validator, strategies=(HALF_GROUP_REMOVAL, MIN_Q), refit=True)
-    assert report.rules_after < 64 and all(c.refit for c in report.candidates)
+    assert report.rules_after < 64 and any(c.refit and c.accepted for c in report.candidates)
     assert validator.evaluate(policy).rewards == validator.reference.rewards
     thinned = ConsequentRefit(episodes=1, seed=0, max_observations=3).targets(grid_policy(), GreedyValidator(grid_env))
     np.testing.assert_array_equal(thinned.observations, targets.observations[[0, 2, 5]])
@@ -158,6 +184,7 @@ def test_fit_observations_from_greedy_episodes_of_the_unreduced_rule_base():
         (dict(ridge=float("nan")), "ridge must be a finite number > 0"),
         (dict(max_rules=0), "max_rules must be an integer >= 1"),
         (dict(max_observations=1.5), "max_observations must be an integer >= 1"),
+        (dict(level_weight=0.0), "level_weight must be a finite number > 0"),
     ],
 )
 def test_bad_settings_are_refused(refit, match):
@@ -193,9 +220,8 @@ def test_fallback_validates_the_proposed_consequents_after_a_failed_refit():
     plain_report = reduce_rule_base(plain, Recorder(unchanged), strategies=(MIN_Q,))
     observations = fit_observations()
     without = curved_policy()
-    report = reduce_rule_base(
-        without, Recorder(unchanged), strategies=(MIN_Q,), refit=ConsequentRefit(observations=observations)
-    )
+    refit = ConsequentRefit(observations=observations, fallback=False)
+    report = reduce_rule_base(without, Recorder(unchanged), strategies=(MIN_Q,), refit=refit)
     assert report.accepted == 0 and without.n_rules == 18
     with_fallback = curved_policy()
     recorder = Recorder(unchanged)
