@@ -382,7 +382,7 @@ class ConsequentRefit:
         below 1 the fit keeps the action gaps before the level. The default 0.01 was chosen on Pendulum-v1's seed 0
         (issue 12, eighth round: least-used removal went from 585 to 120 rules with it, to 459 with 1)
     :param fallback: when a refit candidate fails validation, validate it once more with the consequents the strategy
-        proposed (so a refit never loses a candidate that would pass without it; up to two validations per candidate)
+        proposed (so a refit never rejects a candidate that passes as proposed; up to two validations per candidate)
     """
 
     observations: np.ndarray | None = None
@@ -436,9 +436,7 @@ class ConsequentRefit:
             keep = np.unique(np.linspace(0, len(observations) - 1, self.max_observations).round().astype(np.int64))
             observations = observations[keep]
         conclusions = policy.q_values(observations).detach().cpu().numpy().astype(np.float64)
-        return _RefitTargets(
-            observations, conclusions, float(self.ridge), self.max_rules, bool(self.fallback), float(self.level_weight)
-        )
+        return _RefitTargets(observations, conclusions, self)
 
 
 @dataclass
@@ -447,10 +445,7 @@ class _RefitTargets:
 
     observations: np.ndarray
     conclusions: np.ndarray
-    ridge: float
-    max_rules: int
-    fallback: bool
-    level_weight: float = 1.0
+    settings: ConsequentRefit
     chunk: int = 256
 
     def fit(self, policy: FiveRuleBase, proposed: np.ndarray) -> np.ndarray:
@@ -463,7 +458,7 @@ class _RefitTargets:
         n_rules = policy.n_rules
         gram = np.zeros((n_rules, n_rules))
         moment = np.zeros(n_rules)
-        level = math.sqrt(self.level_weight * policy.n_actions)
+        level = math.sqrt(self.settings.level_weight * policy.n_actions)
         for start in range(0, len(self.observations), self.chunk):
             weights, _ = policy.all_action_weights(self.observations[start : start + self.chunk])  # [B, U, R] (10)
             weights = weights.detach().cpu().numpy()
@@ -474,7 +469,7 @@ class _RefitTargets:
             design = (weights - mean_weights[:, None, :]).reshape(-1, n_rules)
             gram += design.T @ design + level**2 * (mean_weights.T @ mean_weights)
             moment += design.T @ (targets - mean_targets[:, None]).reshape(-1) + level**2 * (mean_weights.T @ mean_targets)
-        pull = self.ridge * max(float(np.mean(np.diag(gram))), np.finfo(np.float64).tiny)
+        pull = self.settings.ridge * max(float(np.mean(np.diag(gram))), np.finfo(np.float64).tiny)
         gram[np.diag_indices(n_rules)] += pull
         solution = np.linalg.solve(gram, moment + pull * proposed)
         return solution if np.all(np.isfinite(solution)) else np.array(proposed, dtype=np.float64)
@@ -548,12 +543,12 @@ class _Session:
             accepted, note = False, "repeats a point"
         else:
             self._apply(points, q)
-            if self.refit is not None and len(q) <= self.refit.max_rules:
+            if self.refit is not None and len(q) <= self.refit.settings.max_rules:
                 proposed, q = q, self.refit.fit(self.policy, q)
                 self._apply(points, q)
                 refit = True
                 accepted = self.validate()
-                if not accepted and self.refit.fallback:  # the candidate as proposed, as without a refit
+                if not accepted and self.refit.settings.fallback:  # the candidate as proposed, as without a refit
                     q, refit = proposed, False
                     self._apply(points, q)
                     accepted = self.validate()
