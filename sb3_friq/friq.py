@@ -45,6 +45,10 @@ SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 #: The default alpha: 0.5 decaying linearly to 0 over learn() (a schedule of the remaining progress; it holds no state).
 DEFAULT_LEARNING_RATE = LinearSchedule(0.5, 0.0, 1.0)
 
+#: averaging_start="auto" with the default alpha: the consequents after learn() are their mean over its last half
+#: (issue 12, ninth round: chosen among 0.5, 0.75 and 0.9 on CartPole-v1's tuning seeds 106-139, benchmarks/RESULTS.md).
+DEFAULT_AVERAGING_START = 0.5
+
 #: The default scaling factor of a Discrete action antecedent (the neighbouring action core is 100 units away).
 DISCRETE_ACTION_FACTOR = 100.0
 
@@ -152,6 +156,14 @@ class FRIQ(OffPolicyAlgorithm):
         learnt consequents rank first at ``s'``, valued by the target rule base, ``Q~_target(s', A_u*)`` with
         ``u* = argmax_u Q~(s', A_u)``, instead of the target's own maximum, which overestimates where the conclusions
         are noisy
+    :param averaging_start: ``None``: ``learn()`` leaves the consequents of its last update. A fraction ``f`` in
+        ``[0, 1)``: Polyak-Ruppert iterate averaging (Polyak & Juditsky, 1992): from ``f`` of ``learn()``'s progress on (as
+        the learning-rate schedule counts it), the running mean of the consequents after each ``train()`` call is kept,
+        and when ``learn()`` returns the rule base takes that mean. The noise of the last updates, which can flip the
+        greedy choice where the learnt values of two actions are nearly equal, averages out; the updates themselves and
+        the evaluations during ``learn()`` are unchanged. The mean restarts when the rules change (construction, a
+        reduction or ``set_rules`` during ``learn()``). ``"auto"`` (default): :data:`DEFAULT_AVERAGING_START` with the
+        default ``learning_rate``, part of its schedule; ``None`` with any other ``learning_rate``
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -205,6 +217,7 @@ class FRIQ(OffPolicyAlgorithm):
         action_gap: float = 0.0,
         target_update_interval: int | None = None,
         double_q: bool = False,
+        averaging_start: float | str | None = "auto",
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -224,6 +237,9 @@ class FRIQ(OffPolicyAlgorithm):
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        if isinstance(averaging_start, str) and averaging_start == "auto":
+            # Part of the default alpha schedule (decaying to 0 over learn()); a chosen alpha averages only when asked.
+            averaging_start = DEFAULT_AVERAGING_START if learning_rate is DEFAULT_LEARNING_RATE else None
         checked = check_hyperparameters(
             dict(
                 learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,
@@ -235,7 +251,7 @@ class FRIQ(OffPolicyAlgorithm):
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
                 seed=seed, trace_decay=trace_decay, construction=construction, alpha_half_visits=alpha_half_visits,
                 trace_kind=trace_kind, action_gap=action_gap, target_update_interval=target_update_interval,
-                double_q=double_q,
+                double_q=double_q, averaging_start=averaging_start,
             )
         )  # fmt: skip
         super().__init__(
@@ -271,6 +287,12 @@ class FRIQ(OffPolicyAlgorithm):
         self.action_gap: float = checked["action_gap"]
         self.target_update_interval: int | None = checked["target_update_interval"]
         self.double_q: bool = checked["double_q"]
+        self.averaging_start: float | None = checked["averaging_start"]
+        # averaging_start: the sum of the consequents after each train() call of the averaging window, how many calls it
+        # holds, and the rule base they belong to (transient: each learn() call starts a new window).
+        self._q_average_sum: Any = None
+        self._q_average_count = 0
+        self._q_average_rules: tuple[int, int] | None = None
         # The target rule base's consequents (target_update_interval), the step they were copied at, and the rule base
         # they were copied from (a replaced or reduced rule base takes a new copy before its next update).
         self._target_q: Any = None
@@ -799,9 +821,34 @@ class FRIQ(OffPolicyAlgorithm):
             self._train_replay(gradient_steps, batch_size, alpha)
         else:
             self._train_online(alpha)
+        if self.averaging_start is not None and 1.0 - self._current_progress_remaining >= self.averaging_start:
+            self._accumulate_average()
         self._train_calls += 1
         if self._train_calls % DIVERGENCE_CHECK_EVERY == 0:
             self._warn_if_diverging()
+
+    def _accumulate_average(self) -> None:
+        """Add the consequents left by this ``train()`` call to the running mean of ``averaging_start``."""
+        q = self.policy.q_array
+        rules = self._rule_base_revision()
+        if self._q_average_rules != rules or self._q_average_sum is None or self._q_average_sum.shape != q.shape:
+            # New rules (or the first call of the window): the mean of other rules' consequents does not apply to these.
+            self._q_average_sum = q.copy() if isinstance(q, np.ndarray) else q.clone()
+            self._q_average_count = 1
+            self._q_average_rules = rules
+            return
+        self._q_average_sum += q
+        self._q_average_count += 1
+
+    def _apply_average(self) -> None:
+        """At the end of ``learn()``: the rule base takes the mean of the window's consequents (``averaging_start``)."""
+        q = self.policy.q_array
+        same_rules = self._q_average_rules == self._rule_base_revision()
+        if self._q_average_count and same_rules and self._q_average_sum.shape == q.shape:
+            q[...] = self._q_average_sum / self._q_average_count
+            if self.verbose >= 1:
+                print(f"FRIQ: the consequents are the mean of their last {self._q_average_count} updates (averaging_start)")
+        self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
 
     def value_bound(self) -> float:
         """
@@ -1213,7 +1260,8 @@ class FRIQ(OffPolicyAlgorithm):
     ) -> SelfFRIQ:
         if reset_num_timesteps or self._last_obs is None:
             self._traces = None  # the env is reset: every episode starts with empty traces
-        return super().learn(
+        self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
+        super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
             log_interval=log_interval,
@@ -1221,6 +1269,8 @@ class FRIQ(OffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+        self._apply_average()
+        return self
 
     def save(
         self,
@@ -1337,6 +1387,8 @@ class FRIQ(OffPolicyAlgorithm):
         if pytorch_variables:
             raise ValueError(f"{name} holds PyTorch variables {sorted(pytorch_variables)}, which a FRIQ model has none of")
         model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)  # type: ignore[call-arg]
+        # Files saved before averaging_start existed learnt without it: so does the loaded model.
+        data.setdefault("averaging_start", None)
         model.__dict__.update(data)
         model.__dict__.update(kwargs)
         try:
@@ -1409,6 +1461,7 @@ class FRIQ(OffPolicyAlgorithm):
         transient = ["_last_plan", "_last_dones", "_last_exact_reward", "_reference_next_action", "_rules_seen"]
         transient += ["_train_calls", "_divergence_warned"]  # set again by _setup_model()
         transient += ["_target_rules"]  # an object id: a loaded target copy belongs to the loaded rules
+        transient += ["_q_average_sum", "_q_average_count", "_q_average_rules"]  # one learn() call's averaging window
         return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -154,6 +154,16 @@ def _target_update_interval(value: Any) -> int | None:
     return int(value)
 
 
+def _averaging_start(value: Any) -> float | None:
+    if value is None:
+        return None
+    if not is_real(value) or not 0 <= float(value) < 1:
+        raise ValueError(
+            f"averaging_start must be None or a fraction of learn()'s progress in [0, 1) (e.g. 0.75), got {value!r}"
+        )
+    return float(value)
+
+
 _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_rate": _learning_rate,
     "gamma": lambda v: _fraction("gamma", v),
@@ -166,6 +176,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "trace_kind": _trace_kind,
     "target_update_interval": _target_update_interval,
     "double_q": lambda v: _flag("double_q", v),
+    "averaging_start": _averaging_start,
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),
