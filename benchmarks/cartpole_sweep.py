@@ -152,6 +152,12 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # the values lie within 0 ... 100); with the target rule base it stays within a few hundred.
     "defaults+replay+target500": dict(replay=True, target_update_interval=500),
     "defaults+replay+double500": dict(replay=True, target_update_interval=500, double_q=True),
+    # Issue 12, ninth round: Polyak-Ruppert averaging, the consequents' mean over the last 50 / 25 / 10 % of learn().
+    "defaults+avg0.5": dict(averaging_start=0.5),
+    "defaults+avg0.75": dict(averaging_start=0.75),
+    "defaults+avg0.9": dict(averaging_start=0.9),
+    # The defaults before averaging_start="auto" (the mean over the last half of learn(), adopted in that round).
+    "defaults+no-averaging": dict(averaging_start=None),
     "preset+neighbourhood1": dict(
         preset("CartPole-v1"), policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], neighbourhood=1)
     ),

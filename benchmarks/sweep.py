@@ -132,6 +132,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
             target_update_interval=200,
             policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 17), grid(-0.07, 0.07, 17)]),
         ),
+        # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
+        "avg0.75": dict(averaging_start=0.75),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
@@ -203,6 +205,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "nstep8+lin0.8": dict(learning_rate="lin_0.8"),
         "nstep8+batch32": dict(batch_size=32),
         "nstep8+gamma0.995": dict(gamma=0.995),
+        # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
+        "avg0.75": dict(averaging_start=0.75),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -259,6 +263,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "steps2": dict(gradient_steps=2),
         "nstep3+gamma0.99": dict(gamma=0.99),
         "lin0.8": dict(learning_rate="lin_0.8"),
+        # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
+        "avg0.75": dict(averaging_start=0.75),
         "dense-upright": dict(
             policy_kwargs=dict(
                 state_cores=[
