@@ -54,7 +54,8 @@ def test_online_learning_equals_the_plain_dense_update(case):
     make_env, kwargs = CASES[case]
     runs = []
     for cls in (FRIQ, PlainFRIQ):
-        model = cls("FiveRuleBase", make_env(), exploration_fraction=0.5, seed=3, **kwargs)
+        # PlainFRIQ's train() is the update alone: compare the updates, without the default's averaging at the end.
+        model = cls("FiveRuleBase", make_env(), exploration_fraction=0.5, seed=3, averaging_start=None, **kwargs)
         model.learn(600)
         runs.append(model)
     fast, plain = runs
