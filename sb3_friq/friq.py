@@ -162,8 +162,9 @@ class FRIQ(OffPolicyAlgorithm):
         and when ``learn()`` returns the rule base takes that mean. The noise of the last updates, which can flip the
         greedy choice where the learnt values of two actions are nearly equal, averages out; the updates themselves and
         the evaluations during ``learn()`` are unchanged. The mean restarts when the rules change (construction, a
-        reduction or ``set_rules`` during ``learn()``). ``"auto"`` (default): :data:`DEFAULT_AVERAGING_START` with the
-        default ``learning_rate``, part of its schedule; ``None`` with any other ``learning_rate``
+        reduction or ``set_rules`` during ``learn()``). TensorBoard: ``train/averaged_updates``, the updates in the mean
+        so far. ``"auto"`` (default): :data:`DEFAULT_AVERAGING_START` with the default ``learning_rate``, part of its
+        schedule; ``None`` with any other ``learning_rate``
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -836,9 +837,11 @@ class FRIQ(OffPolicyAlgorithm):
             self._q_average_sum = q.copy() if isinstance(q, np.ndarray) else q.clone()
             self._q_average_count = 1
             self._q_average_rules = rules
+            self.logger.record("train/averaged_updates", 1)
             return
         self._q_average_sum += q
         self._q_average_count += 1
+        self.logger.record("train/averaged_updates", self._q_average_count)
 
     def _apply_average(self) -> None:
         """At the end of ``learn()``: the rule base takes the mean of the window's consequents (``averaging_start``)."""

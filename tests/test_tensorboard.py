@@ -33,6 +33,9 @@ def test_tensorboard_keys_and_continuation(tmp_path):
     n_rules = events.Scalars("train/n_rules")
     assert n_rules[-1].value == 3**4 * 2
     last_step = events.Scalars("train/n_updates")[-1].step
+    # The defaults average the consequents over the last half of learn() (averaging_start="auto"): 150 updates by its end.
+    averaged = events.Scalars("train/averaged_updates")
+    assert 0 < averaged[-1].value <= 150 and averaged[-1].step > 150
 
     model.learn(300, log_interval=1, reset_num_timesteps=False)
     assert not (tmp_path / "FRIQ_2").exists()
