@@ -130,6 +130,8 @@ class FRIQSampler:
             trial.suggest_categorical("action_factor", [1.0, 100.0])
         elif isinstance(self.action_space, spaces.Box):
             trial.suggest_int("action_cores", 3, 21)
+        # Last, so that the draws before it stay those of studies sampled before it existed.
+        trial.suggest_categorical("averaging_start", ["none", "0.5", "0.75"])
         return self.convert(trial.params)
 
     def convert(self, params: dict[str, Any], schedule_as_string: bool = False) -> dict[str, Any]:
@@ -178,6 +180,9 @@ class FRIQSampler:
         # Always given (1 for online trials, or trials stored before it was sampled): rl_zoo3 puts the sampled values
         # over the yml entry, whose n_steps (Pendulum-v1: 3) would not fit an online trial.
         kwargs["n_steps"] = int(params.get("n_steps", 1)) if params["replay"] else 1
+        # Polyak-Ruppert averaging over the end of learn() (FRIQ's averaging_start); none for trials stored before it.
+        averaging = params.get("averaging_start", "none")
+        kwargs["averaging_start"] = None if averaging == "none" else float(averaging)
         return kwargs
 
     def convert_for_rl_zoo3(self, params: dict[str, Any]) -> dict[str, Any]:

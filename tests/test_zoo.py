@@ -214,7 +214,7 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
     sampler = FRIQSampler(env_id)
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
     env = gym.make(env_id or "CartPole-v1")
-    seen_replay = set()
+    seen_replay, seen_averaging = set(), set()
     for _ in range(12):
         trial = study.ask()
         kwargs = sampler(trial, 0, 1, {})
@@ -231,8 +231,10 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
             assert len(model.policy.action_cores) == trial.params["action_cores"]
         seen_replay.add(model.replay)
         assert model.n_steps == trial.params.get("n_steps", 1) and (model.replay or model.n_steps == 1)
+        seen_averaging.add(model.averaging_start)
         study.tell(trial, 0.0)
     assert seen_replay == {False, True}
+    assert seen_averaging == {None, 0.5, 0.75}
 
 
 def test_sampled_trials_fit_an_n_step_entry() -> None:
@@ -275,6 +277,10 @@ def test_sampled_epsilon_never_rises_over_the_yml_settings() -> None:
     # A trial stored before the initial epsilon was sampled converts as it ran (the yml's initial epsilon).
     old = {key: value for key, value in study.trials[0].params.items() if key != "exploration_initial_eps"}
     assert "exploration_initial_eps" not in sampler.convert(old)
+    # ... and one stored before averaging was sampled, without averaging (as it ran).
+    older = {key: value for key, value in old.items() if key != "averaging_start"}
+    assert sampler.convert(older)["averaging_start"] is None
+    assert sampler.convert({**old, "averaging_start": "0.5"})["averaging_start"] == 0.5
 
 
 def test_sampler_caps_the_grid() -> None:
