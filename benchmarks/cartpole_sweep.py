@@ -156,6 +156,14 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "defaults+avg0.5": dict(averaging_start=0.5),
     "defaults+avg0.75": dict(averaging_start=0.75),
     "defaults+avg0.9": dict(averaging_start=0.9),
+    # Issue 12, tenth round: the tuning seeds' mean rose as the window grew (0.9 < 0.75 < 0.5), and most failing seeds
+    # were good early and worse over the whole last half; windows of the last 75 % and 90 %.
+    "defaults+avg0.25": dict(averaging_start=0.25),
+    "defaults+avg0.1": dict(averaging_start=0.1),
+    # The default alpha's start (0.5) was chosen in the second round on seeds 100-102 alone; with the mean over the last
+    # half, a smaller step may settle earlier (seed 111: 500 at 5,000-15,000 steps, then about 200 to the end).
+    "defaults+decay0.3+avg0.5": dict(learning_rate=decay(0.3), averaging_start=0.5),
+    "defaults+decay0.2+avg0.5": dict(learning_rate=decay(0.2), averaging_start=0.5),
     # The defaults before averaging_start="auto" (the mean over the last half of learn(), adopted in that round).
     "defaults+no-averaging": dict(averaging_start=None),
     "preset+neighbourhood1": dict(
