@@ -59,3 +59,28 @@ def test_run_resume_keeps_earlier_runs_and_refuses_another_protocol(tmp_path, mo
     with pytest.raises(SystemExit, match="use another --out"):
         run.main()
     assert len(json.loads((tmp_path / "CartPole-v1.json").read_text())["rows"]) == 2
+
+
+def test_summarize_sweep_keeps_the_first_row_and_compares_seed_by_seed(tmp_path, capsys, monkeypatch):
+    import json
+    import sys
+
+    summarize = load("summarize_sweep")
+    assert summarize.parse_seeds("0-2,140,150-151") == [0, 1, 2, 140, 150, 151]
+    rows = [
+        dict(setting="base", seed=1, final20=400.0),
+        dict(setting="base", seed=2, final20=500.0),
+        dict(setting="new", seed=1, final20=480.0),
+        dict(setting="new", seed=2, final20=450.0),
+        dict(setting="new", seed=3, final=490.0),  # sweep.py's key; seed 3 has no baseline row
+    ]
+    first = tmp_path / "first.jsonl"
+    first.write_text("\n".join(json.dumps(row) for row in rows) + "\nnot a row\n")
+    later = tmp_path / "later.jsonl"
+    later.write_text(json.dumps(dict(setting="new", seed=1, final20=0.0)) + "\n")  # a repeat: the first row wins
+    assert summarize.load_finals([first, later])["new"] == {1: 480.0, 2: 450.0, 3: 490.0}
+    monkeypatch.setattr(sys, "argv", ["summarize_sweep.py", str(first), str(later), "--seeds", "1-3", "--baseline", "base"])
+    summarize.main()
+    lines = capsys.readouterr().out.splitlines()
+    assert "| base | 2 (of 3) | 1 | 450.0 |  |" in lines
+    assert "| new | 3 | 2 | 473.3 | 1 / 1 |" in lines
