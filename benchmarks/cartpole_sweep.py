@@ -164,6 +164,9 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # half, a smaller step may settle earlier (seed 111: 500 at 5,000-15,000 steps, then about 200 to the end).
     "defaults+decay0.3+avg0.5": dict(learning_rate=decay(0.3), averaging_start=0.5),
     "defaults+decay0.2+avg0.5": dict(learning_rate=decay(0.2), averaging_start=0.5),
+    # Local interpolation with the averaged defaults (the fourth round's "defaults+neighbourhood1" ran before averaging):
+    # an update moves only the rules within one core, so balancing near the centre does not drag the edge rules along.
+    "defaults+avg0.5+neighbourhood1": dict(averaging_start=0.5, policy_kwargs=dict(neighbourhood=1)),
     # The defaults before averaging_start="auto" (the mean over the last half of learn(), adopted in that round).
     "defaults+no-averaging": dict(averaging_start=None),
     "preset+neighbourhood1": dict(
