@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import pathlib
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -160,11 +161,13 @@ class FRIQ(OffPolicyAlgorithm):
         ``[0, 1)``: Polyak-Ruppert iterate averaging (Polyak & Juditsky, 1992): from ``f`` of ``learn()``'s progress on (as
         the learning-rate schedule counts it), the running mean of the consequents after each ``train()`` call is kept,
         and when ``learn()`` returns the rule base takes that mean. The noise of the last updates, which can flip the
-        greedy choice where the learnt values of two actions are nearly equal, averages out; the updates themselves and
-        the evaluations during ``learn()`` are unchanged. The mean restarts when the rules change (construction, a
-        reduction or ``set_rules`` during ``learn()``). TensorBoard: ``train/averaged_updates``, the updates in the mean
-        so far. ``"auto"`` (default): :data:`DEFAULT_AVERAGING_START` with the default ``learning_rate``, part of its
-        schedule; ``None`` with any other ``learning_rate``
+        greedy choice where the learnt values of two actions are nearly equal, averages out; the updates themselves are
+        unchanged. Within the window, :meth:`predict` and :meth:`save` answer from the mean so far, the rule base
+        ``learn()`` would return if it stopped there (so an ``EvalCallback`` evaluates, and its ``best_model`` keeps,
+        what a user would get), while the updates go on from the last consequents. The mean restarts when the rules
+        change (construction, a reduction or ``set_rules`` during ``learn()``). TensorBoard: ``train/averaged_updates``,
+        the updates in the mean so far. ``"auto"`` (default): :data:`DEFAULT_AVERAGING_START` with the default
+        ``learning_rate``, part of its schedule; ``None`` with any other ``learning_rate``
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -590,7 +593,8 @@ class FRIQ(OffPolicyAlgorithm):
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """
-        Epsilon-greedy action among the action cores (greedy when ``deterministic``).
+        Epsilon-greedy action among the action cores (greedy when ``deterministic``). Within the averaging window of
+        ``averaging_start`` (during ``learn()``), from the mean consequents so far.
 
         :param observation: one observation or a batch
         :param state: unused (no recurrent state)
@@ -598,8 +602,13 @@ class FRIQ(OffPolicyAlgorithm):
         :param deterministic: greedy if True
         :return: the actions and ``None``
         """
-        if deterministic or self.exploration_rate <= 0:
-            return self.policy.predict(observation, state, episode_start, deterministic=True)
+        with self._showing_window_mean():
+            if deterministic or self.exploration_rate <= 0:
+                return self.policy.predict(observation, state, episode_start, deterministic=True)
+            return self._epsilon_greedy_predict(observation)
+
+    def _epsilon_greedy_predict(self, observation: np.ndarray | dict[str, np.ndarray]) -> tuple[np.ndarray, None]:
+        """:meth:`predict` with exploration: an epsilon-greedy action core for each observation."""
         obs = np.asarray(observation)
         # SB3's own shape check (the deterministic path's, through policy.predict): one observation or a batch.
         vectorized = is_vectorized_observation(obs, self.observation_space)
@@ -842,6 +851,33 @@ class FRIQ(OffPolicyAlgorithm):
         self._q_average_sum += q
         self._q_average_count += 1
         self.logger.record("train/averaged_updates", self._q_average_count)
+
+    def _window_mean(self) -> Any:
+        """The mean of the averaging window so far (``averaging_start``), or ``None`` outside a window of these rules."""
+        if not self._q_average_count or self._q_average_rules != self._rule_base_revision():
+            return None
+        if self._q_average_sum.shape != self.policy.q_array.shape:
+            return None
+        return self._q_average_sum / self._q_average_count
+
+    @contextlib.contextmanager
+    def _showing_window_mean(self) -> Iterator[None]:
+        """
+        Within the averaging window, the rule base holds the mean so far for the duration of the block: what ``learn()``
+        would return if it stopped now. ``predict`` and ``save`` answer from it, so that an ``EvalCallback`` evaluates,
+        and its ``best_model`` keeps, the rule base a user would get; the updates keep learning the last consequents.
+        """
+        mean = self._window_mean()
+        if mean is None:
+            yield
+            return
+        q = self.policy.q_array
+        last = q.copy() if isinstance(q, np.ndarray) else q.clone()
+        q[...] = mean
+        try:
+            yield
+        finally:
+            q[...] = last
 
     def _apply_average(self) -> None:
         """At the end of ``learn()``: the rule base takes the mean of the window's consequents (``averaging_start``)."""
@@ -1264,14 +1300,20 @@ class FRIQ(OffPolicyAlgorithm):
         if reset_num_timesteps or self._last_obs is None:
             self._traces = None  # the env is reset: every episode starts with empty traces
         self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
-        super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        try:
+            super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
+        except BaseException:
+            # A learn() that raises (a refused step, an interrupt) leaves its last update's consequents, and predict
+            # answers from them afterwards, not from a window that was never applied.
+            self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
+            raise
         self._apply_average()
         return self
 
@@ -1310,7 +1352,8 @@ class FRIQ(OffPolicyAlgorithm):
         else:  # they belong to rules replaced since (a reduction): the next update would start afresh anyway
             self.rule_visits, self._traces = None, None
         try:
-            atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
+            with self._showing_window_mean():  # during learn(): the rule base learn() would return now, as predict
+                atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
         finally:
             self.rule_visits, self._traces = per_rule["rule_visits"], per_rule["_traces"]
             self._target_q = per_rule["_target_q"]

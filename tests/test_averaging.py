@@ -2,11 +2,13 @@
 the consequents left by the ``train()`` calls of the window, the updates themselves are unchanged, and the window
 restarts with each ``learn()`` call and whenever the rules change."""
 
+import copy
 import json
 import zipfile
 
 import numpy as np
 import pytest
+import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import LinearSchedule
@@ -148,3 +150,79 @@ def test_files_from_before_averaging_load_without_it(tmp_path):
             archive.writestr(name, content)
     assert FRIQ.load(tmp_path / "averaged.zip").averaging_start == 0.5
     assert FRIQ.load(tmp_path / "old.zip").averaging_start is None
+
+
+#: Observations across the grid (between and on the cells) at which the greedy actions are compared.
+PROBES = np.random.default_rng(0).uniform(0.0, 3.0, size=(200, 2)).astype(np.float32)
+
+
+class WindowProbe(BaseCallback):
+    """
+    At ``at_step`` (inside the window): records ``model.predict`` at the probes, the online rule base's own choice, how
+    many ``train()`` calls came before, and a copy of the policy to give the mean to later; saves the model if asked.
+    """
+
+    def __init__(self, at_step: int, save_to=None) -> None:
+        super().__init__()
+        self.at_step, self.save_to = at_step, save_to
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps == self.at_step:
+            self.predicted = self.model.predict(PROBES, deterministic=True)[0]
+            self.online = self.model.policy.predict(PROBES, deterministic=True)[0]
+            self.online_q = consequents(self.model)
+            self.train_calls = len(self.model.records)
+            self.policy_copy = copy.deepcopy(self.model.policy)
+            if self.save_to is not None:
+                self.model.save(self.save_to)
+        return True
+
+
+def mean_policy_actions(probe: WindowProbe, mean: np.ndarray) -> np.ndarray:
+    probe.policy_copy.rule_q[...] = th.as_tensor(mean, dtype=probe.policy_copy.rule_q.dtype)
+    return probe.policy_copy.predict(PROBES, deterministic=True)[0]
+
+
+@pytest.mark.parametrize("backend", [None, "torch"])
+def test_predict_and_save_within_the_window_answer_from_the_mean_so_far(tmp_path, backend):
+    probe = WindowProbe(at_step=300, save_to=tmp_path / "during.zip")
+    model = grid_model(RecordingFRIQ, backend, averaging_start=0.5)
+    model.learn(STEPS, callback=probe)
+    mean_so_far = window_mean(model.records[: probe.train_calls], STEPS * 0.5)
+    # predict answered from the mean of the updates so far, which chooses otherwise than the last consequents somewhere.
+    np.testing.assert_array_equal(probe.predicted, mean_policy_actions(probe, mean_so_far))
+    assert not np.array_equal(probe.predicted, probe.online)
+    # The file holds that mean; the rule base went on learning from the last consequents.
+    np.testing.assert_allclose(consequents(FRIQ.load(tmp_path / "during.zip")), mean_so_far, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(probe.online_q, model.records[probe.train_calls - 1][2])
+    plain = grid_model(RecordingFRIQ, backend, averaging_start=0.5)
+    plain.learn(STEPS)
+    np.testing.assert_array_equal(consequents(plain), consequents(model))
+
+
+def test_before_the_window_predict_answers_from_the_last_consequents():
+    probe = WindowProbe(at_step=100)
+    model = grid_model(RecordingFRIQ, averaging_start=0.5)
+    model.learn(STEPS, callback=probe)
+    np.testing.assert_array_equal(probe.predicted, probe.online)
+
+
+class StopAt(BaseCallback):
+    def __init__(self, at_step: int) -> None:
+        super().__init__()
+        self.at_step = at_step
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps == self.at_step:
+            raise KeyboardInterrupt
+        return True
+
+
+def test_an_interrupted_learn_leaves_and_predicts_from_its_last_consequents():
+    model = grid_model(RecordingFRIQ, averaging_start=0.5)
+    with pytest.raises(KeyboardInterrupt):
+        model.learn(STEPS, callback=StopAt(at_step=300))
+    np.testing.assert_array_equal(consequents(model), model.records[-1][2])
+    assert model._q_average_count == 0
+    online = model.policy.predict(PROBES, deterministic=True)[0]
+    np.testing.assert_array_equal(model.predict(PROBES, deterministic=True)[0], online)
