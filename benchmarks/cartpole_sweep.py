@@ -172,6 +172,9 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "preset+neighbourhood1": dict(
         preset("CartPole-v1"), policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], neighbourhood=1)
     ),
+    # Issue 12, eleventh round, against the preset's drops below 475 after first reaching it: alpha reaching 0 at three
+    # quarters of learn() (the rule base is frozen for the last 12,500 steps) instead of at its end.
+    "preset+alpha0-at0.75": dict(preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75)),
 }
 
 

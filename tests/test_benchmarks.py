@@ -84,3 +84,23 @@ def test_summarize_sweep_keeps_the_first_row_and_compares_seed_by_seed(tmp_path,
     lines = capsys.readouterr().out.splitlines()
     assert "| base | 2 (of 3) | 1 | 450.0 |  |" in lines
     assert "| new | 3 | 2 | 473.3 | 1 / 1 |" in lines
+
+
+def test_averaged_evals_counts_drops_and_restores_the_rule_base(monkeypatch):
+    import numpy as np
+
+    from sb3_friq import FRIQ
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))  # the script imports cartpole_sweep's settings, as when run from there
+    averaged = load("averaged_evals")
+    assert averaged.no_drop([100.0, 480.0, 500.0], 490.0)
+    assert not averaged.no_drop([100.0, 480.0, 470.0], 500.0)  # a drop after the first 475
+    assert not averaged.no_drop([500.0, 500.0], 474.0)  # the final return counts
+    assert not averaged.no_drop([100.0, 200.0], 300.0)  # never reached
+    assert averaged.no_drop([100.0, 200.0], 480.0)  # reached at the end only
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    before = np.array(model.policy.q_array, copy=True)
+    # Consequents that make action 1 win everywhere: the cart drifts and the pole falls fast.
+    pushing_right = np.tile([0.0, 1.0], model.policy.n_rules // 2)
+    assert averaged.evaluate_with(model, pushing_right, seed=0, episodes=2) < 50
+    np.testing.assert_array_equal(model.policy.q_array, before)

@@ -1,0 +1,122 @@
+"""
+Issue 12, eleventh round: would evaluations of the *mean* consequents stay at 475 on CartPole-v1 where the online rule
+base's evaluations drop?
+
+One FRIQ run per (setting, seed) of ``cartpole_sweep.py``'s settings, 50,000 steps. The learning is the setting's own
+(nothing here changes an update). Alongside it, running means of the consequents are kept, each from its own fraction
+``f`` of the run on (``--starts``; the mean of every step's consequents since then, the Polyak-Ruppert mean that
+``FRIQ(averaging_start=f)`` gives at the end of ``learn()``). Every 5,000 steps the online rule base and every mean that
+has started are evaluated on the same 10 deterministic episodes (a fresh env seeded ``1000 + seed + 7919 k`` at the
+``k``-th evaluation), and after the run on the same 20 (seed ``5000 + seed``). A mean that has not started yet is the
+online rule base. One JSON line per run:
+
+- ``evals``: curve name (``online``, ``mean0.25``, ...) -> the evaluations, ``final20``: name -> the final return;
+- ``no_drop``: name -> whether, after the first evaluation >= 475, every later one and the final return are >= 475.
+
+    python benchmarks/averaged_evals.py --settings preset --seeds 300 301 302 --starts 0.1 0.25 0.5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import numpy as np
+import torch as th
+from cartpole_sweep import SETTINGS
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from sb3_friq import FRIQ
+
+THRESHOLD = 475.0
+
+
+def evaluate_with(model: FRIQ, consequents: np.ndarray | None, seed: int, episodes: int) -> float:
+    """The mean return of ``episodes`` greedy episodes with ``consequents`` in the rule base (restored afterwards)."""
+    q = model.policy.q_array
+    saved = np.array(q, copy=True)
+    if consequents is not None:
+        q[...] = consequents
+    try:
+        env = make_vec_env("CartPole-v1", n_envs=1, seed=seed)
+        mean, _ = evaluate_policy(model, env, n_eval_episodes=episodes)
+    finally:
+        q[...] = saved
+    return float(mean)
+
+
+class AveragedEvaluations(BaseCallback):
+    """Keeps the running means from ``starts`` and evaluates them with the online rule base every ``eval_freq`` steps."""
+
+    def __init__(self, starts: list[float], total: int, seed: int, eval_freq: int = 5000) -> None:
+        super().__init__()
+        self.starts, self.total, self.seed, self.eval_freq = starts, total, seed, eval_freq
+        self.sums: dict[float, np.ndarray] = {}
+        self.counts = dict.fromkeys(starts, 0)
+        self.curves: dict[str, list[float]] = {"online": [], **{f"mean{f:g}": [] for f in starts}}
+
+    def means(self) -> dict[str, np.ndarray | None]:
+        return {f"mean{f:g}": (self.sums[f] / self.counts[f] if self.counts[f] else None) for f in self.starts}
+
+    def _on_step(self) -> bool:
+        q = np.asarray(self.model.policy.q_array, dtype=np.float64)
+        for f in self.starts:
+            if self.num_timesteps >= f * self.total:
+                if self.counts[f] == 0:
+                    self.sums[f] = q.copy()
+                else:
+                    self.sums[f] += q
+                self.counts[f] += 1
+        if self.num_timesteps % self.eval_freq == 0:
+            episode_seed = 1000 + self.seed + 7919 * (self.num_timesteps // self.eval_freq)
+            self.curves["online"].append(evaluate_with(self.model, None, episode_seed, 10))
+            for name, mean in self.means().items():
+                self.curves[name].append(evaluate_with(self.model, mean, episode_seed, 10))
+        return True
+
+
+def no_drop(curve: list[float], final: float) -> bool:
+    """After the first evaluation at >= 475, every later evaluation and the final return stay at >= 475."""
+    values = [*curve, final]
+    first = next((i for i, value in enumerate(values) if value >= THRESHOLD), None)
+    return first is not None and all(value >= THRESHOLD for value in values[first:])
+
+
+def run(name: str, seed: int, steps: int, starts: list[float]) -> dict[str, Any]:
+    model = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, **dict(SETTINGS[name]))
+    callback = AveragedEvaluations(starts, steps, seed)
+    start = time.perf_counter()
+    model.learn(steps, callback=callback)
+    wall = time.perf_counter() - start
+    finals = {"online": evaluate_with(model, None, 5000 + seed, 20)}
+    for curve, mean in callback.means().items():
+        finals[curve] = evaluate_with(model, mean, 5000 + seed, 20)
+    return dict(
+        setting=name,
+        seed=seed,
+        evals={curve: [round(v, 1) for v in values] for curve, values in callback.curves.items()},
+        final20=finals,
+        no_drop={curve: no_drop(callback.curves[curve], finals[curve]) for curve in finals},
+        wall=round(wall),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--settings", nargs="+", default=["preset"])
+    parser.add_argument("--seeds", type=int, nargs="+", required=True)
+    parser.add_argument("--starts", type=float, nargs="+", default=[0.1, 0.25, 0.5])
+    parser.add_argument("--steps", type=int, default=50_000)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    for name in args.settings:
+        for seed in args.seeds:
+            print(json.dumps(run(name, seed, args.steps, args.starts)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
