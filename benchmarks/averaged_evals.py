@@ -10,7 +10,9 @@ has started are evaluated on the same 10 deterministic episodes (a fresh env see
 ``k``-th evaluation), and after the run on the same 20 (seed ``5000 + seed``). A mean that has not started yet is the
 online rule base. One JSON line per run:
 
-- ``evals``: curve name (``online``, ``mean0.25``, ...) -> the evaluations, ``final20``: name -> the final return;
+- ``evals``: curve name (``online``, ``mean0.25``, ...; ``predict`` for a setting with its own ``averaging_start``:
+  ``FRIQ.predict``, which answers from the package's mean within its window) -> the evaluations, ``final20``: name ->
+  the final return (a setting with its own averaging has none for ``online``: ``learn()`` replaced those consequents);
 - ``no_drop``: name -> whether, after the first evaluation >= 475, every later one and the final return are >= 475.
 
     python benchmarks/averaged_evals.py --settings preset --seeds 300 301 302 --starts 0.1 0.25 0.5
@@ -36,14 +38,18 @@ THRESHOLD = 475.0
 
 
 def evaluate_with(model: FRIQ, consequents: np.ndarray | None, seed: int, episodes: int) -> float:
-    """The mean return of ``episodes`` greedy episodes with ``consequents`` in the rule base (restored afterwards)."""
+    """
+    The mean return of ``episodes`` greedy episodes of the policy with ``consequents`` in its rule base (restored
+    afterwards), or with its own (the last update's: the policy, not ``FRIQ.predict``, which answers from the package's
+    own mean within an ``averaging_start`` window).
+    """
     q = model.policy.q_array
     saved = np.array(q, copy=True)
     if consequents is not None:
         q[...] = consequents
     try:
         env = make_vec_env("CartPole-v1", n_envs=1, seed=seed)
-        mean, _ = evaluate_policy(model, env, n_eval_episodes=episodes)
+        mean, _ = evaluate_policy(model.policy, env, n_eval_episodes=episodes)
     finally:
         q[...] = saved
     return float(mean)
@@ -58,9 +64,15 @@ class AveragedEvaluations(BaseCallback):
         self.sums: dict[float, np.ndarray] = {}
         self.counts = dict.fromkeys(starts, 0)
         self.curves: dict[str, list[float]] = {"online": [], **{f"mean{f:g}": [] for f in starts}}
+        self.averaging = False  # set in _on_training_start: the setting's own averaging_start adds a "predict" curve
 
     def means(self) -> dict[str, np.ndarray | None]:
         return {f"mean{f:g}": (self.sums[f] / self.counts[f] if self.counts[f] else None) for f in self.starts}
+
+    def _on_training_start(self) -> None:
+        self.averaging = self.model.averaging_start is not None
+        if self.averaging:
+            self.curves["predict"] = []
 
     def _on_step(self) -> bool:
         q = np.asarray(self.model.policy.q_array, dtype=np.float64)
@@ -76,6 +88,9 @@ class AveragedEvaluations(BaseCallback):
             self.curves["online"].append(evaluate_with(self.model, None, episode_seed, 10))
             for name, mean in self.means().items():
                 self.curves[name].append(evaluate_with(self.model, mean, episode_seed, 10))
+            if self.averaging:  # FRIQ.predict: the package's own mean within its window, as an EvalCallback sees it
+                env = make_vec_env("CartPole-v1", n_envs=1, seed=episode_seed)
+                self.curves["predict"].append(float(evaluate_policy(self.model, env, n_eval_episodes=10)[0]))
         return True
 
 
@@ -92,7 +107,10 @@ def run(name: str, seed: int, steps: int, starts: list[float]) -> dict[str, Any]
     start = time.perf_counter()
     model.learn(steps, callback=callback)
     wall = time.perf_counter() - start
-    finals = {"online": evaluate_with(model, None, 5000 + seed, 20)}
+    # With the setting's own averaging, learn() has replaced the last update's consequents by its mean: the rule base
+    # it returns is the "predict" curve's, and the online rule base has no final return.
+    returned = evaluate_with(model, None, 5000 + seed, 20)
+    finals: dict[str, float | None] = {"online": None, "predict": returned} if callback.averaging else {"online": returned}
     for curve, mean in callback.means().items():
         finals[curve] = evaluate_with(model, mean, 5000 + seed, 20)
     return dict(
@@ -100,7 +118,7 @@ def run(name: str, seed: int, steps: int, starts: list[float]) -> dict[str, Any]
         seed=seed,
         evals={curve: [round(v, 1) for v in values] for curve, values in callback.curves.items()},
         final20=finals,
-        no_drop={curve: no_drop(callback.curves[curve], finals[curve]) for curve in finals},
+        no_drop={curve: no_drop(callback.curves[curve], final) for curve, final in finals.items() if final is not None},
         wall=round(wall),
     )
 
