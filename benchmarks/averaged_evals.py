@@ -16,6 +16,7 @@ online rule base. One JSON line per run:
 - ``no_drop``: name -> whether, after the first evaluation >= 475, every later one and the final return are >= 475.
 
     python benchmarks/averaged_evals.py --settings preset --seeds 300 301 302 --starts 0.1 0.25 0.5
+    python benchmarks/averaged_evals.py --summarize runs.jsonl --seeds 300 301 302 --baseline preset:online
 """
 
 from __future__ import annotations
@@ -123,13 +124,58 @@ def run(name: str, seed: int, steps: int, starts: list[float]) -> dict[str, Any]
     )
 
 
+def summarize(paths: list[str], seeds: list[int], baseline: str) -> list[str]:
+    """
+    A Markdown table of the runs in ``paths`` (JSON lines of this script) on ``seeds``: per setting and curve, the
+    runs without a drop, the final returns at >= 475 and their mean, and the seeds where ``baseline``
+    (``"setting:curve"``) ends higher or lower. The first row of a setting and seed wins.
+    """
+    runs: dict[str, dict[int, dict[str, Any]]] = {}
+    for path in paths:
+        with open(path) as file:
+            for line in file:
+                if line.strip().startswith("{"):
+                    row = json.loads(line)
+                    runs.setdefault(row["setting"], {}).setdefault(int(row["seed"]), row)
+    base_setting, _, base_curve = baseline.partition(":")
+    base = {seed: row["final20"][base_curve] for seed, row in runs.get(base_setting, {}).items()}
+    lines = [
+        f"| setting | curve | seeds | no drop | final >= {THRESHOLD:g} | final mean | seeds higher / lower than {baseline} |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for setting, by_seed in runs.items():
+        chosen = [seed for seed in seeds if seed in by_seed]
+        if not chosen:
+            continue
+        for curve in by_seed[chosen[0]]["final20"]:
+            finals = [by_seed[seed]["final20"][curve] for seed in chosen]
+            if any(final is None for final in finals):
+                continue
+            drops = sum(by_seed[seed]["no_drop"][curve] for seed in chosen)
+            passed = sum(final >= THRESHOLD for final in finals)
+            paired = [(final, base[seed]) for seed, final in zip(chosen, finals) if seed in base]
+            comparison = (
+                ""
+                if (setting, curve) == (base_setting, base_curve) or not paired
+                else (f"{sum(a > b for a, b in paired)} / {sum(a < b for a, b in paired)}")
+            )
+            mean = sum(finals) / len(finals)
+            lines.append(f"| {setting} | {curve} | {len(chosen)} | {drops} | {passed} | {mean:.1f} | {comparison} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--settings", nargs="+", default=["preset"])
     parser.add_argument("--seeds", type=int, nargs="+", required=True)
+    parser.add_argument("--summarize", nargs="+", metavar="FILE", help="print the table of these runs on --seeds instead")
+    parser.add_argument("--baseline", default="preset:online", help="setting:curve that --summarize compares with")
     parser.add_argument("--starts", type=float, nargs="+", default=[0.1, 0.25, 0.5])
     parser.add_argument("--steps", type=int, default=50_000)
     args = parser.parse_args()
+    if args.summarize:
+        print("\n".join(summarize(args.summarize, args.seeds, args.baseline)))
+        return
     th.set_num_threads(1)
     for name in args.settings:
         for seed in args.seeds:

@@ -104,3 +104,23 @@ def test_averaged_evals_counts_drops_and_restores_the_rule_base(monkeypatch):
     pushing_right = np.tile([0.0, 1.0], model.policy.n_rules // 2)
     assert averaged.evaluate_with(model, pushing_right, seed=0, episodes=2) < 50
     np.testing.assert_array_equal(model.policy.q_array, before)
+
+
+def test_averaged_evals_summary_counts_runs_without_a_drop(tmp_path, monkeypatch):
+    import json
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    averaged = load("averaged_evals")
+    rows = [
+        dict(setting="base", seed=1, final20=dict(online=500.0), no_drop=dict(online=False)),
+        dict(setting="base", seed=2, final20=dict(online=400.0), no_drop=dict(online=False)),
+        dict(setting="new", seed=1, final20=dict(online=None, predict=480.0), no_drop=dict(predict=True)),
+        dict(setting="new", seed=2, final20=dict(online=None, predict=490.0), no_drop=dict(predict=True)),
+        dict(setting="new", seed=9, final20=dict(online=None, predict=0.0), no_drop=dict(predict=False)),  # not chosen
+    ]
+    path = tmp_path / "runs.jsonl"
+    path.write_text("\n".join(json.dumps(row) for row in rows) + "\n")
+    lines = averaged.summarize([str(path)], seeds=[1, 2], baseline="base:online")
+    assert "| base | online | 2 | 0 | 1 | 450.0 |  |" in lines
+    assert "| new | predict | 2 | 2 | 2 | 485.0 | 1 / 1 |" in lines
+    assert not any("| new | online |" in line for line in lines)  # no final return: no row
