@@ -175,9 +175,12 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # Issue 12, eleventh round, against the preset's drops below 475 after first reaching it: alpha reaching 0 at three
     # quarters of learn() (the rule base is frozen for the last 12,500 steps) instead of at its end.
     "preset+alpha0-at0.75": dict(preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75)),
-    # ... and with the package's mean over the last half (averaging_start=0.5: predict answers from it from then on).
+    # ... and with the package's mean over the last half or three quarters (averaging_start: predict answers from it).
     "preset+alpha0-at0.75+avg0.5": dict(
         preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.5
+    ),
+    "preset+alpha0-at0.75+avg0.25": dict(
+        preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.25
     ),
 }
 
