@@ -168,6 +168,11 @@ class FRIQ(OffPolicyAlgorithm):
         change (construction, a reduction or ``set_rules`` during ``learn()``). TensorBoard: ``train/averaged_updates``,
         the updates in the mean so far. ``"auto"`` (default): :data:`DEFAULT_AVERAGING_START` with the default
         ``learning_rate``, part of its schedule; ``None`` with any other ``learning_rate``
+    :param learning_rate_fraction: fraction of ``learn()`` over which the learning-rate schedule runs (as
+        ``exploration_fraction`` for epsilon), compressed into it; afterwards alpha keeps the schedule's last value,
+        so a decaying alpha (``lin_0.5``) reaches 0 there and the rule base stays fixed for the rest of ``learn()``.
+        1 (default): the schedule over the whole of ``learn()``, as SB3 runs it. Lets an rl_zoo3 file, which knows
+        only ``lin_<alpha>``, say ``LinearSchedule(alpha, 0.0, f)``
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -222,6 +227,7 @@ class FRIQ(OffPolicyAlgorithm):
         target_update_interval: int | None = None,
         double_q: bool = False,
         averaging_start: float | str | None = "auto",
+        learning_rate_fraction: float = 1.0,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -255,7 +261,7 @@ class FRIQ(OffPolicyAlgorithm):
                 update_threshold=update_threshold, update_style=update_style, stats_window_size=stats_window_size,
                 seed=seed, trace_decay=trace_decay, construction=construction, alpha_half_visits=alpha_half_visits,
                 trace_kind=trace_kind, action_gap=action_gap, target_update_interval=target_update_interval,
-                double_q=double_q, averaging_start=averaging_start,
+                double_q=double_q, averaging_start=averaging_start, learning_rate_fraction=learning_rate_fraction,
             )
         )  # fmt: skip
         super().__init__(
@@ -292,6 +298,7 @@ class FRIQ(OffPolicyAlgorithm):
         self.target_update_interval: int | None = checked["target_update_interval"]
         self.double_q: bool = checked["double_q"]
         self.averaging_start: float | None = checked["averaging_start"]
+        self.learning_rate_fraction: float = checked["learning_rate_fraction"]
         # averaging_start: the sum of the consequents after each train() call of the averaging window, how many calls it
         # holds, and the rule base they belong to (transient: each learn() call starts a new window).
         self._q_average_sum: Any = None
@@ -823,7 +830,7 @@ class FRIQ(OffPolicyAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int) -> None:
         self.policy.set_training_mode(True)
-        alpha = self.lr_schedule(self._current_progress_remaining)
+        alpha = self.lr_schedule(self._learning_progress_remaining())
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"the learning-rate schedule gave alpha = {alpha}, outside [0, 1]: no rule was updated")
         self.logger.record("train/learning_rate", alpha)
@@ -836,6 +843,17 @@ class FRIQ(OffPolicyAlgorithm):
         self._train_calls += 1
         if self._train_calls % DIVERGENCE_CHECK_EVERY == 0:
             self._warn_if_diverging()
+
+    def _learning_progress_remaining(self) -> float:
+        """
+        The progress remaining that the learning-rate schedule reads: ``learn()``'s own, or with
+        ``learning_rate_fraction`` ``f < 1`` that of the schedule run over the first ``f`` of ``learn()``,
+        ``1 - progress / f`` and 0 from then on (so ``lin_0.5`` with ``f = 0.75`` is ``LinearSchedule(0.5, 0.0, 0.75)``).
+        """
+        remaining = self._current_progress_remaining
+        if self.learning_rate_fraction == 1.0:
+            return remaining  # the schedule exactly as SB3 calls it
+        return max(0.0, 1.0 - (1.0 - remaining) / self.learning_rate_fraction)
 
     def _accumulate_average(self) -> None:
         """Add the consequents left by this ``train()`` call to the running mean of ``averaging_start``."""
@@ -1435,6 +1453,7 @@ class FRIQ(OffPolicyAlgorithm):
         model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)  # type: ignore[call-arg]
         # Files saved before averaging_start existed learnt without it: so does the loaded model.
         data.setdefault("averaging_start", None)
+        data.setdefault("learning_rate_fraction", 1.0)  # files from before it ran the schedule over the whole of learn()
         model.__dict__.update(data)
         model.__dict__.update(kwargs)
         try:

@@ -164,6 +164,14 @@ def _averaging_start(value: Any) -> float | None:
     return float(value)
 
 
+def _learning_rate_fraction(value: Any) -> float:
+    if not is_real(value) or not 0 < float(value) <= 1:
+        raise ValueError(
+            f"learning_rate_fraction must be a fraction of learn()'s progress in (0, 1] (e.g. 0.75), got {value!r}"
+        )
+    return float(value)
+
+
 _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_rate": _learning_rate,
     "gamma": lambda v: _fraction("gamma", v),
@@ -177,6 +185,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "target_update_interval": _target_update_interval,
     "double_q": lambda v: _flag("double_q", v),
     "averaging_start": _averaging_start,
+    "learning_rate_fraction": _learning_rate_fraction,
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),

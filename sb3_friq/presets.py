@@ -15,12 +15,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     # outer ones; 7 cores for the pole (theta, theta_dot), 5 for the cart: 5 * 5 * 7 * 7 * 2 = 2450 rules that
     # read as "if theta is slightly positive and theta_dot is ...". The action antecedent gets a factor of 100
     # so that the two discrete actions never interpolate into each other. q_init = 1 / (1 - gamma) is optimistic
-    # (systematic exploration); alpha decays linearly from 0.5 to 0 over training so that the greedy policy settles.
+    # (systematic exploration); alpha decays linearly from 0.5 to 0 so that the greedy policy settles.
     # gamma 0.95 keeps the Q-values of "safe" states apart from "doomed" ones. gamma 0.99 with q_init 100 (the package
     # defaults of issue 12) ended at 500 on 6 of 6 of its tuning seeds but not better on fresh seeds 200-204 (4/5 >= 475
     # against 5/5 for these settings): not adopted (benchmarks/RESULTS.md, "Issue 12, second round").
+    # Since issue 12's eleventh round alpha reaches 0 at three quarters of learn() (the rule base is fixed for the last
+    # 12,500 of 50,000 steps), and the consequents are averaged from a quarter on (averaging_start: predict, save and
+    # the rule base learn() returns are the mean): on tuning seeds 300-319, 14 runs of 20 never dropped below 475 after
+    # first reaching it (7 before) and 18 ended >= 475 (17); on held-out seeds 0-4 and 320-339, 15 and 19 of 25 (9
+    # and 15 before). benchmarks/averaged_evals.py, benchmarks/RESULTS.md ("Issue 12, eleventh round").
     "CartPole-v1": dict(
-        learning_rate=LinearSchedule(0.5, 0.0, 1.0),
+        learning_rate=LinearSchedule(0.5, 0.0, 0.75),
+        averaging_start=0.25,
         gamma=0.95,
         policy_kwargs=dict(
             state_cores=[

@@ -186,9 +186,17 @@ def test_yml_cartpole_entry_mirrors_the_preset() -> None:
     assert entry["n_timesteps"] == 50_000 and entry["policy"] == "FiveRuleBase"
     assert kwargs["policy_kwargs"] == expected["policy_kwargs"]
     assert kwargs["gamma"] == expected["gamma"]
-    assert set(kwargs) == set(expected)
-    for progress in (1.0, 0.7, 0.25, 0.0):
-        assert kwargs["learning_rate"](progress) == pytest.approx(expected["learning_rate"](progress))
+    assert kwargs["averaging_start"] == expected["averaging_start"]
+    assert set(kwargs) - {"learning_rate_fraction"} == set(expected) - {"learning_rate_fraction"}
+    # The same alpha at every point of learn(): the yml's lin_<alpha> over its learning_rate_fraction, the preset's
+    # schedule as it is (each through the model, which applies the fraction).
+    env = gym.make("CartPole-v1")
+    from_yml, from_preset = FRIQ("FiveRuleBase", env, **kwargs), FRIQ("FiveRuleBase", env, **expected)
+    for remaining in (1.0, 0.7, 0.4, 0.26, 0.25, 0.1, 0.0):
+        from_yml._current_progress_remaining = from_preset._current_progress_remaining = remaining
+        alpha = from_preset.lr_schedule(from_preset._learning_progress_remaining())
+        assert from_yml.lr_schedule(from_yml._learning_progress_remaining()) == pytest.approx(alpha, abs=1e-12)
+    assert alpha == 0.0 and from_yml.lr_schedule(from_yml._learning_progress_remaining()) == 0.0
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

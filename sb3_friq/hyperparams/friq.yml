@@ -12,11 +12,16 @@ default:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
 
-# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): 2450 rules.
+# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): 2450 rules. alpha decays from 0.5 to 0
+# over the first three quarters of learn() (learning_rate_fraction: rl_zoo3 knows only lin_<alpha>; the preset's
+# LinearSchedule(0.5, 0.0, 0.75) up to rounding), and the consequents are averaged from a quarter on (issue 12, eleventh
+# round: held-out seeds 0-4 and 320-339, 15 of 25 runs never dropped below 475 after first reaching it, 9 before).
 CartPole-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
   learning_rate: lin_0.5
+  learning_rate_fraction: 0.75
+  averaging_start: 0.25
   gamma: 0.95
   policy_kwargs: "dict(
     state_cores=[[-2.4, -0.8, 0.0, 0.8, 2.4], [-2.0, -0.5, 0.0, 0.5, 2.0],
