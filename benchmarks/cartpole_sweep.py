@@ -167,6 +167,9 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # Local interpolation with the averaged defaults (the fourth round's "defaults+neighbourhood1" ran before averaging):
     # an update moves only the rules within one core, so balancing near the centre does not drag the edge rules along.
     "defaults+avg0.5+neighbourhood1": dict(averaging_start=0.5, policy_kwargs=dict(neighbourhood=1)),
+    # Issue 12, eleventh round: the new preset's schedule on the defaults, alpha reaching 0 at three quarters of learn()
+    # and the mean from a quarter on.
+    "defaults+fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
     # The defaults before averaging_start="auto" (the mean over the last half of learn(), adopted in that round).
     "defaults+no-averaging": dict(averaging_start=None),
     "preset+neighbourhood1": dict(
