@@ -7,8 +7,8 @@ Example (issue 12, tenth round)::
         benchmarks/results/issue12/cartpole_round10_averaging_tuning_seeds106-139.jsonl \
         --seeds 106-139 --baseline defaults+avg0.5 --threshold 475
 
-A setting that appears in several files keeps its first row per seed (files in the order given). A row's return is its
-``final20`` (``cartpole_sweep.py``) or ``final`` (``sweep.py``).
+A setting that appears in several files keeps its first row per seed (files in the order given). A row's setting is its
+``setting`` (``cartpole_sweep.py``) or ``candidate`` (``sweep.py``), its return ``final20`` (both) or else ``final``.
 """
 
 from __future__ import annotations
@@ -36,8 +36,9 @@ def load_finals(paths: list[Path]) -> dict[str, dict[int, float]]:
                 continue
             row = json.loads(line)
             value = row.get("final20", row.get("final"))
-            if "setting" in row and "seed" in row and value is not None:
-                finals.setdefault(row["setting"], {}).setdefault(int(row["seed"]), float(value))
+            setting = row.get("setting", row.get("candidate"))  # sweep.py names a row's setting "candidate"
+            if setting is not None and "seed" in row and value is not None:
+                finals.setdefault(setting, {}).setdefault(int(row["seed"]), float(value))
     return finals
 
 

@@ -207,6 +207,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "nstep8+gamma0.995": dict(gamma=0.995),
         # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
         "avg0.75": dict(averaging_start=0.75),
+        # Issue 12, eleventh round: the new CartPole-v1 preset's schedule (see Pendulum-v1).
+        "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -265,6 +267,9 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "lin0.8": dict(learning_rate="lin_0.8"),
         # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
         "avg0.75": dict(averaging_start=0.75),
+        # Issue 12, eleventh round: the new CartPole-v1 preset's schedule, alpha reaching 0 at three quarters of learn()
+        # and the mean from a quarter on.
+        "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
         "dense-upright": dict(
             policy_kwargs=dict(
                 state_cores=[

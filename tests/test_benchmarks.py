@@ -72,7 +72,7 @@ def test_summarize_sweep_keeps_the_first_row_and_compares_seed_by_seed(tmp_path,
         dict(setting="base", seed=2, final20=500.0),
         dict(setting="new", seed=1, final20=480.0),
         dict(setting="new", seed=2, final20=450.0),
-        dict(setting="new", seed=3, final=490.0),  # sweep.py's key; seed 3 has no baseline row
+        dict(candidate="new", seed=3, final=490.0),  # sweep.py's keys; seed 3 has no baseline row
     ]
     first = tmp_path / "first.jsonl"
     first.write_text("\n".join(json.dumps(row) for row in rows) + "\nnot a row\n")
