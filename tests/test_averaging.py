@@ -3,8 +3,6 @@ the consequents left by the ``train()`` calls of the window, the updates themsel
 restarts with each ``learn()`` call and whenever the rules change."""
 
 import copy
-import json
-import zipfile
 
 import numpy as np
 import pytest
@@ -140,14 +138,7 @@ def test_files_from_before_averaging_load_without_it(tmp_path):
     model = grid_model(averaging_start=0.5)
     model.learn(50)
     model.save(tmp_path / "averaged.zip")
-    with zipfile.ZipFile(tmp_path / "averaged.zip") as archive:
-        contents = {name: archive.read(name) for name in archive.namelist()}
-    stored = json.loads(contents["data"])
-    del stored["averaging_start"]
-    contents["data"] = json.dumps(stored).encode()
-    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
-        for name, content in contents.items():
-            archive.writestr(name, content)
+    rewrite(tmp_path / "averaged.zip", tmp_path / "old.zip", dropped=["averaging_start"])
     assert FRIQ.load(tmp_path / "averaged.zip").averaging_start == 0.5
     assert FRIQ.load(tmp_path / "old.zip").averaging_start is None
 

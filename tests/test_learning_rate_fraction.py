@@ -1,15 +1,13 @@
 """``learning_rate_fraction``: the learning-rate schedule runs over the first fraction of ``learn()`` and keeps its last
 value afterwards, so that an rl_zoo3 file's ``lin_<alpha>`` can stand for ``LinearSchedule(alpha, 0.0, f)``."""
 
-import json
-import zipfile
-
 import numpy as np
 import pytest
 from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_friq import FRIQ
 from tests.test_averaging import consequents, grid_model
+from tests.test_safe_load import rewrite
 
 STEPS = 400
 
@@ -65,12 +63,5 @@ def test_the_fraction_is_saved_and_older_files_load_with_the_whole_of_learn(tmp_
     model.learn(50)
     model.save(tmp_path / "model.zip")
     assert FRIQ.load(tmp_path / "model.zip").learning_rate_fraction == 0.75
-    with zipfile.ZipFile(tmp_path / "model.zip") as archive:
-        contents = {name: archive.read(name) for name in archive.namelist()}
-    stored = json.loads(contents["data"])
-    del stored["learning_rate_fraction"]
-    contents["data"] = json.dumps(stored).encode()
-    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
-        for name, content in contents.items():
-            archive.writestr(name, content)
+    rewrite(tmp_path / "model.zip", tmp_path / "old.zip", dropped=["learning_rate_fraction"])
     assert FRIQ.load(tmp_path / "old.zip").learning_rate_fraction == 1.0

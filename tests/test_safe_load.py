@@ -38,12 +38,15 @@ def serialized(value, **shown) -> dict:
     return {":type:": "<class 'object'>", ":serialized:": base64.b64encode(pickle.dumps(value)).decode(), **shown}
 
 
-def rewrite(source, target, data=None, members=None):
-    """A copy of a model archive with some ``data`` entries and some members replaced."""
+def rewrite(source, target, data=None, members=None, dropped=()):
+    """A copy of a model archive with some ``data`` entries and some members replaced, and the ``dropped`` data keys
+    removed (a file from before they existed)."""
     with zipfile.ZipFile(source) as archive:
         contents = {name: archive.read(name) for name in archive.namelist()}
     stored = json.loads(contents["data"])
     stored.update(data or {})
+    for key in dropped:
+        del stored[key]
     contents["data"] = json.dumps(stored).encode()
     contents.update(members or {})
     with zipfile.ZipFile(target, "w") as archive:
