@@ -899,12 +899,15 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _apply_average(self) -> None:
         """At the end of ``learn()``: the rule base takes the mean of the window's consequents (``averaging_start``)."""
-        q = self.policy.q_array
-        same_rules = self._q_average_rules == self._rule_base_revision()
-        if self._q_average_count and same_rules and self._q_average_sum.shape == q.shape:
-            q[...] = self._q_average_sum / self._q_average_count
+        mean = self._window_mean()
+        if mean is not None:
+            self.policy.q_array[...] = mean
             if self.verbose >= 1:
                 print(f"FRIQ: the consequents are the mean of their last {self._q_average_count} updates (averaging_start)")
+        self._drop_window()
+
+    def _drop_window(self) -> None:
+        """Forget the averaging window (``averaging_start``): its sum, its count and the rule base it belongs to."""
         self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
 
     def value_bound(self) -> float:
@@ -1317,7 +1320,7 @@ class FRIQ(OffPolicyAlgorithm):
     ) -> SelfFRIQ:
         if reset_num_timesteps or self._last_obs is None:
             self._traces = None  # the env is reset: every episode starts with empty traces
-        self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
+        self._drop_window()
         try:
             super().learn(
                 total_timesteps=total_timesteps,
@@ -1330,7 +1333,7 @@ class FRIQ(OffPolicyAlgorithm):
         except BaseException:
             # A learn() that raises (a refused step, an interrupt) leaves its last update's consequents, and predict
             # answers from them afterwards, not from a window that was never applied.
-            self._q_average_sum, self._q_average_count, self._q_average_rules = None, 0, None
+            self._drop_window()
             raise
         self._apply_average()
         return self
