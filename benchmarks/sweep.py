@@ -134,6 +134,11 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         ),
         # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
         "avg0.75": dict(averaging_start=0.75),
+        # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1), over every rule and over a window; the new
+        # CartPole-v1 preset's schedule.
+        "lam2": dict(policy_kwargs=dict(lam=2.0)),
+        "neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
+        "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
@@ -209,6 +214,15 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "avg0.75": dict(averaging_start=0.75),
         # Issue 12, eleventh round: the new CartPole-v1 preset's schedule (see Pendulum-v1).
         "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
+        # Issue 12, twelfth round: a smoother Shepard power than the default (5, the antecedents). With lambda 5 a point
+        # 0.3 of a core spacing from one core weighs that core (0.7 / 0.3)^5 = 69 times its neighbour's, so the
+        # conclusion is nearly a 7^4 table; neighbourhood=1 keeps far rules out at any lambda.
+        "lam3": dict(policy_kwargs=dict(lam=3.0)),
+        "lam2": dict(policy_kwargs=dict(lam=2.0)),
+        "lam1": dict(policy_kwargs=dict(lam=1.0)),
+        # The smoother conclusions generalise over more of the grid: a finer grid with them.
+        "grid9+lam2": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9, lam=2.0)),
+        "grid9+lam1": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9, lam=1.0)),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -270,6 +284,9 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, eleventh round: the new CartPole-v1 preset's schedule, alpha reaching 0 at three quarters of learn()
         # and the mean from a quarter on.
         "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
+        # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1), over every rule and over a window.
+        "lam2": dict(policy_kwargs=dict(lam=2.0)),
+        "neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
         "dense-upright": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -297,6 +314,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, seventh round: Double Q-learning's target on a target rule base (see MountainCar-v0).
         "double1000": dict(target_update_interval=1000, double_q=True),
         "nstep3": dict(n_steps=3),
+        # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1; the default is 3, the antecedents).
+        "lam2": dict(policy_kwargs=dict(lam=2.0)),
     },
     "CartPole-v1": {
         "yml": {},

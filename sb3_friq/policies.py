@@ -97,6 +97,8 @@ def _is_number(value: Any) -> bool:
 
 #: How the warning starts when a rule base built with ``neighbourhood`` stops being a full grid (then exact FIVE answers).
 WINDOW_LOST_WARNING = "neighbourhood acts on full grids only"
+#: Why a Shepard power well below the number of antecedents is doubtful over every rule.
+LOW_LAMBDA_WARNING = "Shepard interpolation then lets distant rules weigh on every conclusion"
 
 
 class FiveRuleBase(BasePolicy):
@@ -180,10 +182,12 @@ class FiveRuleBase(BasePolicy):
         self.lam = float(self.n_antecedents if lam is None else lam)
         if not (math.isfinite(self.lam) and self.lam > 0):
             raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
-        if self.lam < self.n_antecedents / 2:
+        if self.lam < self.n_antecedents / 2 and self.neighbourhood is None:
+            # With a neighbourhood only the window's rules weigh in, so a small lam smooths within it (issue 12, twelfth
+            # round: lam 2 on the acrobot's 7^4 grid with neighbourhood=1); over every rule it lets far rules dominate.
             warnings.warn(
                 f"lam={self.lam} is well below the number of antecedents ({self.n_antecedents}, the default): "
-                "Shepard interpolation then lets distant rules weigh on every conclusion",
+                f"{LOW_LAMBDA_WARNING}",
                 stacklevel=2,
             )
 
@@ -256,11 +260,17 @@ class FiveRuleBase(BasePolicy):
             self._window_acts = False
             warnings.warn(
                 f"{WINDOW_LOST_WARNING}: these {self.n_rules} rules are not one, so every conclusion now comes from every "
-                "rule (exact FIVE)",
+                f"rule (exact FIVE){self._low_lambda_note()}",
                 stacklevel=3,
             )
         elif self.neighbourhood is not None and self.engine.grid is not None:
             self._window_acts = True
+
+    def _low_lambda_note(self) -> str:
+        """The low-lambda warning's text for a rule base whose window stops acting (empty if lam is not low)."""
+        if self.lam < self.n_antecedents / 2:
+            return f", and with lam={self.lam} (below {self.n_antecedents} / 2) {LOW_LAMBDA_WARNING}"
+        return ""
 
     def use_torch_plans(self, enabled: bool = True) -> None:
         """

@@ -1285,7 +1285,7 @@ def reduce_rule_base(
     if window and rule_base.engine.grid is None:
         warnings.warn(
             f"{WINDOW_LOST_WARNING}: the reduced {report.rules_after} rules are not one, so every conclusion now comes from "
-            "every rule (exact FIVE); the validator judged them that way",
+            f"every rule (exact FIVE){rule_base._low_lambda_note()}; the validator judged them that way",
             stacklevel=2,
         )
     report.seconds = time.perf_counter() - start

@@ -1,5 +1,6 @@
 """Bad input gets a clear error that names the problem, and nothing is half-built or half-written."""
 
+import warnings
 import zipfile
 
 import gymnasium as gym
@@ -209,6 +210,19 @@ def test_learning_rate_schedule_out_of_range_updates_nothing():
 def test_doubtful_lambda_warns():
     with pytest.warns(UserWarning, match="well below the number of antecedents"):
         FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, lam=1.0)
+
+
+def test_low_lambda_within_a_neighbourhood_does_not_warn_until_the_window_is_lost():
+    # Within a window only its rules weigh in, so a small lam only smooths there; once the rule base stops being a full
+    # grid every rule weighs in, and the window-lost warning says that the small lam now reaches every rule.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        policy = FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, lam=1.0, neighbourhood=1)
+    with pytest.warns(UserWarning, match=r"exact FIVE\), and with lam=1.0 \(below 3 / 2\) Shepard interpolation then lets"):
+        policy.remove_rules([0])
+    with pytest.warns(UserWarning) as caught:
+        FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, neighbourhood=1).remove_rules([0])
+    assert "lam=" not in str(caught[0].message)
 
 
 @pytest.mark.parametrize(
