@@ -185,6 +185,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "preset+alpha0-at0.75+avg0.25": dict(
         preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.25
     ),
+    # Issue 12, twelfth round: a smooth window (neighbourhood=1 with Shepard power 2 instead of 5), which lifted the
+    # acrobot by about 20 on its tuning seeds, and with a finer grid by about 55 (benchmarks/RESULTS.md).
+    "defaults+neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
+    "defaults+cores7+neighbourhood1+lam2": dict(policy_kwargs=dict(state_cores=7, neighbourhood=1, lam=2.0)),
 }
 
 

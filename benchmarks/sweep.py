@@ -43,8 +43,19 @@ def pendulum_angle(env: Any) -> Any:
     return CosSinToAngle(env, pairs=[[0, 1]])
 
 
-#: The acrobot's 9^4 grid over the 7^4 entry's ranges (angles, then the two angular velocities).
-ACROBOT_GRID9 = [grid(-np.pi, np.pi, 9), grid(-np.pi, np.pi, 9), grid(-6.0, 6.0, 9), grid(-12.0, 12.0, 9)]
+def acrobot_grid(n: int) -> list[list[float]]:
+    """The acrobot's n^4 grid over the 7^4 entry's ranges (angles, then the two angular velocities)."""
+    return [grid(-np.pi, np.pi, n), grid(-np.pi, np.pi, n), grid(-6.0, 6.0, n), grid(-12.0, 12.0, n)]
+
+
+ACROBOT_GRID9 = acrobot_grid(9)
+#: The acrobot entry's 7^4 cores before issue 12's twelfth round (finer velocity cores near 0).
+ACROBOT_GRID7 = [
+    grid(-np.pi, np.pi, 7),
+    grid(-np.pi, np.pi, 7),
+    [-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0],
+    [-12.0, -6.0, -2.0, 0.0, 2.0, 6.0, 12.0],
+]
 
 
 #: Per env: candidate name -> keys replacing the yml entry's ("policy_kwargs" entries replace single policy keys).
@@ -138,11 +149,20 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # CartPole-v1 preset's schedule.
         "lam2": dict(policy_kwargs=dict(lam=2.0)),
         "neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
+        "grid19+neighbourhood1+lam2": dict(
+            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 19), grid(-0.07, 0.07, 19)], neighbourhood=1, lam=2.0)
+        ),
+        "grid25+neighbourhood1+lam2": dict(
+            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 25), grid(-0.07, 0.07, 25)], neighbourhood=1, lam=2.0)
+        ),
         "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
     },
     # Acrobot-v1's entry has neighbourhood=1 since issue 12's fourth round: the earlier committed rows (yml, replacing0.9,
     # grid5, grid9, gap0.5) ran without it; add policy_kwargs=dict(neighbourhood=None) to repeat them. It has replay with
-    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them).
+    # batches of 8 since the fifth round (the rows before it ran online: add replay=False to repeat them). Since the
+    # twelfth round it has 13 cores per dimension and lam=2 ("grid13+lam2"): every earlier row, and the twelfth round's
+    # other candidates, ran on the 7^4 grid with the default lam 5 (add policy_kwargs=dict(state_cores=ACROBOT_GRID7,
+    # lam=None) to repeat them; the twelfth round's candidates name their cores and lam).
     "Acrobot-v1": {
         "yml": {},
         "replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
@@ -217,12 +237,15 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, twelfth round: a smoother Shepard power than the default (5, the antecedents). With lambda 5 a point
         # 0.3 of a core spacing from one core weighs that core (0.7 / 0.3)^5 = 69 times its neighbour's, so the
         # conclusion is nearly a 7^4 table; neighbourhood=1 keeps far rules out at any lambda.
-        "lam3": dict(policy_kwargs=dict(lam=3.0)),
-        "lam2": dict(policy_kwargs=dict(lam=2.0)),
-        "lam1": dict(policy_kwargs=dict(lam=1.0)),
+        "lam3": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID7, lam=3.0)),
+        "lam2": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID7, lam=2.0)),
+        "lam1": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID7, lam=1.0)),
         # The smoother conclusions generalise over more of the grid: a finer grid with them.
         "grid9+lam2": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9, lam=2.0)),
         "grid9+lam1": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9, lam=1.0)),
+        "grid9+lam1.5": dict(policy_kwargs=dict(state_cores=ACROBOT_GRID9, lam=1.5)),
+        "grid11+lam2": dict(policy_kwargs=dict(state_cores=acrobot_grid(11), lam=2.0)),
+        "grid13+lam2": dict(policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
@@ -287,6 +310,13 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1), over every rule and over a window.
         "lam2": dict(policy_kwargs=dict(lam=2.0)),
         "neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
+        # Finer grids with the smooth window (the acrobot's gain came from both together).
+        "grid19x13+neighbourhood1+lam2": dict(
+            policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 19), grid(-8, 8, 13)], neighbourhood=1, lam=2.0)
+        ),
+        "grid25x17+neighbourhood1+lam2": dict(
+            policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 25), grid(-8, 8, 17)], neighbourhood=1, lam=2.0)
+        ),
         "dense-upright": dict(
             policy_kwargs=dict(
                 state_cores=[

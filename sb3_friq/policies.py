@@ -124,7 +124,10 @@ class FiveRuleBase(BasePolicy):
         ``"ruspini"``, a constant factor ``> 0``, or piecewise-linear ``{"points": [...], "values": [...]}``;
         or ``{"state": spec, "action": spec}`` (either key optional, default ``"ruspini"``), e.g.
         ``{"action": 100.0}`` to keep discrete actions from interpolating into each other
-    :param lam: Shepard power lambda (default: ``m``, the number of antecedents)
+    :param lam: Shepard power lambda (default: ``m``, the number of antecedents). Over every rule a lambda well
+        below ``m`` lets far rules weigh on every conclusion (it warns); with ``neighbourhood`` only the window's rules
+        weigh in, and a small lambda (e.g. 2) makes the conclusion a smooth blend of them instead of nearly the
+        nearest rule's value
     :param q_init: initial consequent of every generated rule
     :param rules: an explicit (sparse) rule base ``{"points": [[...] * m] * R, "q": [...] * R}`` in original
         units instead of the full grid (``q`` optional, default ``q_init``)
@@ -137,6 +140,8 @@ class FiveRuleBase(BasePolicy):
         conclusions and weights (every path: :meth:`q_values`, ``predict``, the updates, ``explain``) use only the
         rules within ``h`` cores of the observation's nearest core in every dimension (with all action cores), an
         approximation for very large rule bases whose error is bounded in :meth:`sb3_friq.grid.GridIndex.window`
+        (the bound grows as ``lam`` falls); with a small ``lam`` it is a local interpolation of its own, not an
+        approximation of exact FIVE
     """
 
     rule_points: th.Tensor

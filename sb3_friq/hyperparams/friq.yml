@@ -54,7 +54,8 @@ MountainCar-v0:
     q_init=0.0)"
 
 # The link angles instead of their cosines and sines (sb3_friq.wrappers.CosSinToAngle: the observation becomes
-# theta1, theta2, dtheta1, dtheta2), 7 cores each, 3 actions: 7203 rules. (On the raw cos/sin observation with
+# theta1, theta2, dtheta1, dtheta2), 3 actions; 7 cores each (7203 rules) until the twelfth round, 13 now (the last
+# lines here). The rounds before it below ran on the 7^4 grid with lam 5. (On the raw cos/sin observation with
 # 3 cores per cos/sin the greedy policy never swung up within 100k steps in brief trials.) neighbourhood=1: each
 # conclusion from the 3^4 x 3 rules around the observation only (issue 12, fourth round: tuning seeds 100-102 ended at
 # -198.1 in the mean against -299.7 with every rule weighing in; benchmarks/sweep.py, benchmarks/RESULTS.md).
@@ -64,6 +65,10 @@ MountainCar-v0:
 # of 6 higher, but at -174.5 against -161.0 on evaluation seeds 0-4, 4 of 5 lower: not kept; gamma 1: -157.8 on 100-105).
 # Eight-step returns from the replay buffer (issue 12, seventh round: tuning seeds 100-105 ended at -152.0 in the mean
 # against -159.3 with one-step targets, 5 of 6 higher but seed 102 60.7 lower; three steps on 100-102: -168.6).
+# 13 cores per dimension (85683 rules) and Shepard power lam=2 within the window (issue 12, twelfth round): with the
+# default lam (5) a conclusion is nearly its nearest rule's value, with lam 2 a smooth blend of the window's rules, which
+# generalises between cores and lets a finer grid learn within the budget. Tuning seeds 100-105 ended at -92.0 in the
+# mean against -152.0 (every seed higher); lam 2 on the 7^4 grid: -131.8, on 9^4: -96.2; lam 1 and 3 lower on 100-102.
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -78,11 +83,12 @@ Acrobot-v1:
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
-    state_cores=[np.linspace(-np.pi, np.pi, 7).tolist(), np.linspace(-np.pi, np.pi, 7).tolist(),
-                 [-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0], [-12.0, -6.0, -2.0, 0.0, 2.0, 6.0, 12.0]],
+    state_cores=[np.linspace(-np.pi, np.pi, 13).tolist(), np.linspace(-np.pi, np.pi, 13).tolist(),
+                 np.linspace(-6.0, 6.0, 13).tolist(), np.linspace(-12.0, 12.0, 13).tolist()],
     scaling=['ruspini'] * 4 + [100.0],
     q_init=0.0,
-    neighbourhood=1)"
+    neighbourhood=1,
+    lam=2.0)"
 
 # The angle instead of its cosine and sine (sb3_friq.wrappers.CosSinToAngle: the observation becomes theta, theta_dot;
 # most of a cos x sin grid is never visited), 13 x 9 cores, 1-D Box torque on 5 action cores: 585 rules (issue 12:
