@@ -65,6 +65,9 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
     # sixth (the rows before it ran with gamma 0.99: add gamma=0.99 to repeat them). The committed
     # results of the second round (issue12/mountaincar_tuning_seeds.jsonl: yml, trace0.9, lam6, ...) ran on the 9 x 9
     # grid it held then; add policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 9), grid(-0.07, 0.07, 9)]) to repeat them.
+    # Since the twelfth round the entry is "grid25+neighbourhood1+lam2" (25 x 25, neighbourhood=1, lam=2): the rows
+    # before it ran on 13 x 13 with lam 3 over every rule (add policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13),
+    # grid(-0.07, 0.07, 13)], neighbourhood=None, lam=None) to repeat them).
     "MountainCar-v0": {
         "yml": {},
         "trace0.9": dict(trace_decay=0.9),
@@ -148,7 +151,9 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1), over every rule and over a window; the new
         # CartPole-v1 preset's schedule.
         "lam2": dict(policy_kwargs=dict(lam=2.0)),
-        "neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
+        "neighbourhood1+lam2": dict(
+            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)], neighbourhood=1, lam=2.0)
+        ),
         "grid19+neighbourhood1+lam2": dict(
             policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 19), grid(-0.07, 0.07, 19)], neighbourhood=1, lam=2.0)
         ),

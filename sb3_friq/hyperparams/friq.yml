@@ -29,7 +29,8 @@ CartPole-v1:
     scaling=['ruspini', 'ruspini', 'ruspini', 'ruspini', 100.0],
     q_init=20.0)"
 
-# 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules (issue 12: tuning seeds 100-105 ended at
+# 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules until the twelfth round (25 x 25 now, the
+# last lines here; issue 12: tuning seeds 100-105 ended at
 # -138.0 in the mean against -155.9 for the earlier 9 x 9 grid; benchmarks/sweep.py, benchmarks/RESULTS.md).
 # Experience replay, minibatches of 32 from SB3's buffer at every step (issue 12, fifth round: tuning seeds 100-102
 # ended at -124.2 in the mean against -139.9 online, 100-105 at -128.8 against -138.0; batches of 8 on 100-102: -128.5).
@@ -39,6 +40,10 @@ CartPole-v1:
 # -128.8 with gamma 0.99, 4 of 6 seeds higher, every seed within -105.7 ... -129.7; gamma 0.999 on 100-102: -143.3,
 # seed 102 at -200; evaluation seeds 0-4: -121.1 +- 5.3 against -128.2 +- 13.0). Nothing contracts the updates at
 # gamma 1: with two minibatches per step (gradient_steps: 2) the consequents diverged (benchmarks/q_range.py).
+# 25 x 25 cores (1875 rules) with each conclusion a smooth blend of the 3 x 3 x 3 rules around the observation
+# (neighbourhood=1, Shepard power lam=2 instead of 3 over every rule; issue 12, twelfth round, as the acrobot's): tuning
+# seeds 100-105 ended at -106.3 in the mean against -118.1 (every seed higher, 5 of 6 at >= -110); the same window on the
+# 13 x 13 grid: -115.2 against -115.4 on 100-102. The lines above ran on 13 x 13 with lam 3 over every rule.
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
@@ -49,9 +54,11 @@ MountainCar-v0:
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
-    state_cores=[np.linspace(-1.2, 0.6, 13).tolist(), np.linspace(-0.07, 0.07, 13).tolist()],
+    state_cores=[np.linspace(-1.2, 0.6, 25).tolist(), np.linspace(-0.07, 0.07, 25).tolist()],
     scaling=['ruspini', 'ruspini', 100.0],
-    q_init=0.0)"
+    q_init=0.0,
+    neighbourhood=1,
+    lam=2.0)"
 
 # The link angles instead of their cosines and sines (sb3_friq.wrappers.CosSinToAngle: the observation becomes
 # theta1, theta2, dtheta1, dtheta2), 3 actions; 7 cores each (7203 rules) until the twelfth round, 13 now (the last
