@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -205,7 +206,10 @@ def test_every_yml_entry_builds_a_model(env_id: str) -> None:
     env = gym.make(env_id, **entry["env_kwargs"])
     if entry["wrapper_class"] is not None:
         env = entry["wrapper_class"](env)
-    model = FRIQ(entry["policy"], env, seed=0, **entry["kwargs"])
+    with warnings.catch_warnings():
+        # A shipped entry says nothing doubtful (the acrobot's and the mountain car's lam=2 is within their window).
+        warnings.simplefilter("error")
+        model = FRIQ(entry["policy"], env, seed=0, **entry["kwargs"])
     assert model.policy.n_rules > 0
     if isinstance(env.action_space, gym.spaces.Box):
         low, high = env.action_space.low[0], env.action_space.high[0]
