@@ -189,7 +189,8 @@ class FiveRuleBase(BasePolicy):
             raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
         if self.lam < self.n_antecedents / 2 and self.neighbourhood is None:
             # With a neighbourhood only the window's rules weigh in, so a small lam smooths within it (issue 12, twelfth
-            # round: lam 2 on the acrobot's 7^4 grid with neighbourhood=1); over every rule it lets far rules dominate.
+            # round: friq.yml's Acrobot-v1 and MountainCar-v0 use lam 2 with neighbourhood=1); over every rule it lets
+            # the many far rules dominate.
             warnings.warn(
                 f"lam={self.lam} is well below the number of antecedents ({self.n_antecedents}, the default): "
                 f"{LOW_LAMBDA_WARNING}",
