@@ -254,6 +254,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # On the adopted 13^4 entry: larger minibatches, longer returns.
         "grid13+lam2+batch32": dict(batch_size=32, policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
         "grid13+lam2+nstep16": dict(n_steps=16, policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
+        "grid13+lam1.5": dict(policy_kwargs=dict(state_cores=acrobot_grid(13), lam=1.5)),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
