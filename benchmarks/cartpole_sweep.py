@@ -188,6 +188,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # Issue 12, twelfth round: a smooth window (neighbourhood=1 with Shepard power 2 instead of 5), which lifted the
     # acrobot by about 20 on its tuning seeds, and with a finer grid by about 55 (benchmarks/RESULTS.md).
     "defaults+neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
+    # Not run yet (the one above fell to 3 of 13 seeds at >= 475):
     "defaults+cores7+neighbourhood1+lam2": dict(policy_kwargs=dict(state_cores=7, neighbourhood=1, lam=2.0)),
 }
 

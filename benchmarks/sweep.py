@@ -148,17 +148,17 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         ),
         # Issue 12, ninth round: the consequents' mean over the last quarter of learn() (Polyak-Ruppert averaging).
         "avg0.75": dict(averaging_start=0.75),
-        # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1), over every rule and over a window; the new
-        # CartPole-v1 preset's schedule.
-        "lam2": dict(policy_kwargs=dict(lam=2.0)),
+        # Issue 12, twelfth round: a smooth window (neighbourhood=1 with Shepard power 2; see Acrobot-v1) on the 13 x 13
+        # grid and on 25 x 25 (adopted: the entry since then).
         "neighbourhood1+lam2": dict(
             policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 13), grid(-0.07, 0.07, 13)], neighbourhood=1, lam=2.0)
         ),
-        "grid19+neighbourhood1+lam2": dict(
-            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 19), grid(-0.07, 0.07, 19)], neighbourhood=1, lam=2.0)
-        ),
         "grid25+neighbourhood1+lam2": dict(
             policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 25), grid(-0.07, 0.07, 25)], neighbourhood=1, lam=2.0)
+        ),
+        # Not run yet: a grid between the two, and the new CartPole-v1 preset's schedule on the entry.
+        "grid19+neighbourhood1+lam2": dict(
+            policy_kwargs=dict(state_cores=[grid(-1.2, 0.6, 19), grid(-0.07, 0.07, 19)], neighbourhood=1, lam=2.0)
         ),
         "fraction0.75+avg0.25": dict(learning_rate_fraction=0.75, averaging_start=0.25),
     },
@@ -323,6 +323,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "grid19x13+neighbourhood1+lam2": dict(
             policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 19), grid(-8, 8, 13)], neighbourhood=1, lam=2.0)
         ),
+        # Not run yet:
         "grid25x17+neighbourhood1+lam2": dict(
             policy_kwargs=dict(state_cores=[grid(-np.pi, np.pi, 25), grid(-8, 8, 17)], neighbourhood=1, lam=2.0)
         ),
@@ -353,7 +354,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # Issue 12, seventh round: Double Q-learning's target on a target rule base (see MountainCar-v0).
         "double1000": dict(target_update_interval=1000, double_q=True),
         "nstep3": dict(n_steps=3),
-        # Issue 12, twelfth round: a smoother Shepard power (see Acrobot-v1; the default is 3, the antecedents).
+        # Issue 12, twelfth round: a smoother Shepard power within the window (see Acrobot-v1; the default is 3, the
+        # antecedents). Not run yet.
         "lam2": dict(policy_kwargs=dict(lam=2.0)),
     },
     "CartPole-v1": {
