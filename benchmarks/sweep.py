@@ -355,7 +355,7 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "double1000": dict(target_update_interval=1000, double_q=True),
         "nstep3": dict(n_steps=3),
         # Issue 12, twelfth round: a smoother Shepard power within the window (see Acrobot-v1; the default is 3, the
-        # antecedents). Not run yet.
+        # antecedents).
         "lam2": dict(policy_kwargs=dict(lam=2.0)),
     },
     "CartPole-v1": {
