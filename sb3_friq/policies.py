@@ -187,13 +187,13 @@ class FiveRuleBase(BasePolicy):
         self.lam = float(self.n_antecedents if lam is None else lam)
         if not (math.isfinite(self.lam) and self.lam > 0):
             raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
-        if self.lam < self.n_antecedents / 2 and self.neighbourhood is None:
+        if self._lam_is_low() and self.neighbourhood is None:
             # With a neighbourhood only the window's rules weigh in, so a small lam smooths within it (issue 12, twelfth
             # round: friq.yml's Acrobot-v1 and MountainCar-v0 use lam 2 with neighbourhood=1); over every rule it lets
             # the many far rules dominate.
             warnings.warn(
                 f"lam={self.lam} is well below the number of antecedents ({self.n_antecedents}, the default): "
-                f"{LOW_LAMBDA_WARNING}",
+                + LOW_LAMBDA_WARNING,
                 stacklevel=2,
             )
 
@@ -272,9 +272,13 @@ class FiveRuleBase(BasePolicy):
         elif self.neighbourhood is not None and self.engine.grid is not None:
             self._window_acts = True
 
+    def _lam_is_low(self) -> bool:
+        """Whether lam is below half the antecedents, where far rules outweigh near ones over every rule."""
+        return self.lam < self.n_antecedents / 2
+
     def _low_lambda_note(self) -> str:
         """The low-lambda warning's text for a rule base whose window stops acting (empty if lam is not low)."""
-        if self.lam < self.n_antecedents / 2:
+        if self._lam_is_low():
             return f", and with lam={self.lam} (below {self.n_antecedents} / 2) {LOW_LAMBDA_WARNING}"
         return ""
 
