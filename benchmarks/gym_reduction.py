@@ -15,6 +15,12 @@ and the reduced rule base are then both evaluated on 20 other greedy episodes (r
     python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 1 --least-used
     python benchmarks/gym_reduction.py --env Pendulum-v1 --settings yml --seeds 0 --max-candidates 0 --least-used --refit
+    python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0 --least-used \
+        --validation-episodes 30 --nearest-rules 9
+
+--nearest-rules K: the rule base is built with nearest_rules=K (FiveRuleBase): with the entry's neighbourhood window the
+training is the same, and the reduced rule base (no full grid) answers from the K rules nearest each state-action pair
+instead of from every rule.
 
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
@@ -76,12 +82,17 @@ def run(
     validation_episodes: int = 10,
     refit: bool = False,
     held_out_episodes: int = 20,
+    nearest_rules: int | None = None,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
     else:
         entry = read_hyperparams(DEFAULT_CONF_FILE, env_id)
     wrapper = entry["wrapper_class"]
+    if nearest_rules is not None:
+        kwargs = dict(entry["kwargs"])
+        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "nearest_rules": nearest_rules}
+        entry = dict(entry, kwargs=kwargs)
 
     def make_env() -> gym.Env:
         env = gym.make(env_id, **(entry["env_kwargs"] or {}))
@@ -134,11 +145,12 @@ def main() -> None:
     parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
     parser.add_argument("--refit", action="store_true", help="refit each candidate's consequents (ConsequentRefit)")
     parser.add_argument("--held-out-episodes", type=int, default=20, help="held-out greedy episodes (return_*: the first 20)")
+    parser.add_argument("--nearest-rules", type=int, default=None, help="build the rule base with nearest_rules=K")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
         options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit,
-                       held_out_episodes=args.held_out_episodes)  # fmt: skip
+                       held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules)  # fmt: skip
         result = run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options)
         print(json.dumps(dict(result, **options)), flush=True)
 

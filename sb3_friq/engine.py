@@ -12,7 +12,9 @@ update (11) at that observation until the rules change (plans are memoised per o
   weigh (an approximation, bounded in :meth:`sb3_friq.grid.GridIndex.window`);
 * :class:`FactoredPlan`: full grid without a hit: one Shepard weight per grid point and distinct action distance;
 * :class:`DensePlan`: any rule base (sparse, "don't care" antecedents, huge coordinates), ``[U, R]`` weights; the
-  Takagi-Sugeno weight model (paper (4), (5)) gives dense plans too.
+  Takagi-Sugeno weight model (paper (4), (5)) gives dense plans too. With ``nearest_rules`` a dense plan keeps only the
+  ``k`` rules nearest each action core's point, ``[U, K]`` weights over their union (a local interpolation for rule
+  bases that are no full grid, e.g. reduced ones, beyond the paper).
 
 Where no rule is hit, a conclusion is evaluated as ``c + sum_k w_k (q_k - c)`` with ``c`` one consequent of the
 plan: the same value as (9) up to rounding, and exactly ``c`` when the consequents are equal, so that ties (every
@@ -258,6 +260,8 @@ class FiveEngine:
     :param lam: Shepard power
     :param hit_tolerance: exact-hit tolerance, vague-environment units
     :param neighbourhood: window half-width on full grids, or ``None``
+    :param nearest_rules: ``k``: where no window acts, each conclusion from the ``k`` rules nearest ``(s, A_u)`` only
+        (Shepard interpolation over those); ``None``: every rule
     :param backend: ``"numba"``, ``"numpy"`` or ``"torch"``
     :param device: where the rules live (torch backend)
     """
@@ -269,6 +273,7 @@ class FiveEngine:
     lam: float
     hit_tolerance: float
     neighbourhood: int | None = None
+    nearest_rules: int | None = None
     backend: str = "numpy"
     device: th.device = field(default_factory=lambda: th.device("cpu"))
     plan_cache_bytes: int = PLAN_CACHE_BYTES
@@ -290,7 +295,13 @@ class FiveEngine:
         )
         action_diff = self.action_coordinates.unsqueeze(-1) - self.rule_coordinates[:, -1]
         self.action_squared_distance = action_diff * action_diff  # [U, R]: the action half of the factored (8)
-        self.grid = self._grid_index()
+        #: The k of nearest_rules where it selects (fewer rules than k: every rule weighs in, exact FIVE).
+        self.nearest = self.nearest_rules if self.nearest_rules is not None and self.nearest_rules < self.n_rules else None
+        # A full grid's factored plans weigh every rule, so a k-nearest rule base without a window takes dense plans
+        # (exact hits are found there too).
+        self.grid = None if self.nearest is not None and self.neighbourhood is None else self._grid_index()
+        if self.grid is not None:
+            self.nearest = None  # the neighbourhood window acts: nearest_rules stands in for it once it stops
         # Insertion-ordered with O(1) removal of the oldest (a dict's iterator would rescan the deleted slots).
         self.cache: OrderedDict[bytes, Plan] = OrderedDict()
         self.cache_bytes = 0
@@ -684,15 +695,30 @@ class FiveEngine:
                         coordinates[b], self._rule_coordinates_np, self._action_coordinates_np, half_lam,
                         self._integer_lam, self.hit_tolerance, weights, hits,
                     )  # fmt: skip
-                    plans[i] = RowsPlan(hits, weights, None, int(anchor), compiled=True)
+                    if self.nearest is not None:
+                        plans[i] = self._nearest_plan(hits, th.from_numpy(weights))
+                    else:
+                        plans[i] = RowsPlan(hits, weights, None, int(anchor), compiled=True)
                 return
         batch_rows = max(1, DENSE_BATCH_ELEMENTS // max(1, self.n_actions * self.n_rules))
         tensor = th.from_numpy(states).to(self.device)
         for first in range(0, len(rows), batch_rows):
-            weights, hits = self.pair_weights(tensor[first : first + batch_rows], None)
+            weights, hits = self._every_rule_weights(tensor[first : first + batch_rows], None)
+            if self.nearest is not None:
+                for b in range(weights.shape[0]):
+                    plans[rows[first + b]] = self._nearest_plan(self._convert(hits[b]), weights[b])
+                continue
             anchors = weights[:, 0].argmax(dim=1).tolist()
             for b in range(weights.shape[0]):
                 plans[rows[first + b]] = RowsPlan(self._convert(hits[b]), self._convert(weights[b]), None, int(anchors[b]))
+
+    def _nearest_plan(self, hits: Any, weights: th.Tensor) -> RowsPlan:
+        """The plan over the ``k`` rules nearest each action core's point, from its ``[U, R]`` weights over every rule."""
+        assert self.nearest is not None
+        rules, local = five.nearest_rules_weights(weights, self.nearest)
+        # The anchor is action 0's nearest rule, as the dense plan's (the first of equal weights).
+        anchor = int(five.nearest_rules_order(weights[0], 1)[0])
+        return RowsPlan(hits, self._convert(local), self._convert(rules), anchor, self._compiled)
 
     def _convert(self, tensor: th.Tensor) -> Any:
         return tensor if self.backend == "torch" else tensor.cpu().numpy()
@@ -700,12 +726,20 @@ class FiveEngine:
     # ------------------------------------------------------------------ dense weights (any action value)
     def pair_weights(self, states: th.Tensor, action_values: th.Tensor | None) -> tuple[th.Tensor, th.Tensor]:
         """
-        Normalised weights (9)/(10) from scratch, for checked float64 states ``[B, N]`` (torch, on the rules' device).
+        Normalised weights (9)/(10) from scratch, for checked float64 states ``[B, N]`` (torch, on the rules' device),
+        over the ``k`` nearest rules of each pair with ``nearest_rules`` (where no window acts).
 
         :param action_values: ``None``: every action core, result ``[B, U, R]``; else ``[B]`` action values (any,
             not only cores), result ``[B, R]``
         :return: weights and a boolean exact-hit flag per pair
         """
+        weights, hits = self._every_rule_weights(states, action_values)
+        if self.nearest is not None:
+            weights = five.keep_nearest_rules(weights, self.nearest)
+        return weights, hits
+
+    def _every_rule_weights(self, states: th.Tensor, action_values: th.Tensor | None) -> tuple[th.Tensor, th.Tensor]:
+        """:meth:`pair_weights` over every rule."""
         state_coordinates = five.vague_coordinates(states, self.scalings[:-1])
         largest = float(state_coordinates.abs().max()) if state_coordinates.numel() else 0.0
         if action_values is None:

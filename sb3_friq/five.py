@@ -306,6 +306,51 @@ def shepard_weights_and_hits(
     return weights, hit_points
 
 
+def nearest_rules_order(weights: th.Tensor, k: int) -> th.Tensor:
+    """
+    The ``k`` rules nearest each point: the indices of its ``k`` largest Shepard weights (the weights fall with the
+    distance), equal weights to the lower rule index.
+
+    :param weights: ``[..., R]`` normalised weights (9)/(10)
+    :param k: rules to keep, ``1 <= k <= R``
+    :return: ``[..., k]`` rule indices, nearest first
+    """
+    return th.sort(weights, dim=-1, descending=True, stable=True).indices[..., :k].contiguous()
+
+
+def keep_nearest_rules(weights: th.Tensor, k: int) -> th.Tensor:
+    """
+    Shepard weights (9) over only the ``k`` rules nearest each point (``nearest_rules``, a package extension beyond the
+    paper): the others get 0 and the ``k`` are renormalised, which is Shepard interpolation over those ``k`` rules. An
+    exact hit stays an exact hit (its weight is the largest).
+
+    :param weights: ``[..., R]`` normalised weights over every rule
+    :param k: rules to keep, ``k >= 1`` (``k >= R`` keeps every rule)
+    :return: ``[..., R]`` weights summing to 1, at most ``k`` of them non-zero per point
+    """
+    if k >= weights.shape[-1]:
+        return weights
+    order = nearest_rules_order(weights, k)
+    kept = th.zeros_like(weights).scatter_(-1, order, weights.gather(-1, order))
+    return kept / kept.sum(dim=-1, keepdim=True)
+
+
+def nearest_rules_weights(weights: th.Tensor, k: int) -> tuple[th.Tensor, th.Tensor]:
+    """
+    :func:`keep_nearest_rules` for ``P`` points, compacted to the rules any of them keeps: the sorted union of the
+    points' ``k`` nearest rules and the weights over it (0 where a rule of the union is not among a point's ``k``).
+
+    :param weights: ``[P, R]`` normalised weights over every rule
+    :param k: rules to keep per point, ``1 <= k <= R``
+    :return: ``[K]`` rule indices (``k <= K <= P k``) and ``[P, K]`` weights, each row summing to 1
+    """
+    order = nearest_rules_order(weights, k)
+    rules = th.unique(order)
+    kept = th.zeros(weights.shape[0], len(rules), dtype=weights.dtype, device=weights.device)
+    kept.scatter_(1, th.searchsorted(rules, order), weights.gather(1, order))
+    return rules, kept / kept.sum(dim=1, keepdim=True)
+
+
 def interpolate(weights: th.Tensor, q: th.Tensor) -> th.Tensor:
     """
     The FIVE conclusion (9): ``Q~(x) = sum_k w_k q_k`` with normalised weights.

@@ -26,7 +26,9 @@ _COUNTERS = (
     "_positions_trained", "_hit_count", "_stat_count", "_episodes_logged", "verbose",
 )  # fmt: skip
 #: The settings :meth:`FiveRuleBase.settings` reports, as older files' ``policy_kwargs`` hold them.
-_SETTING_NAMES = ("state_cores", "action_cores", "scaling", "lam", "labels", "hit_tolerance", "neighbourhood", "construct")
+_SETTING_NAMES = (
+    "state_cores", "action_cores", "scaling", "lam", "labels", "hit_tolerance", "neighbourhood", "construct", "nearest_rules",
+)  # fmt: skip
 
 
 def _fail(name: str, problem: str) -> None:

@@ -97,6 +97,8 @@ def _is_number(value: Any) -> bool:
 
 #: How the warning starts when a rule base built with ``neighbourhood`` stops being a full grid (then exact FIVE answers).
 WINDOW_LOST_WARNING = "neighbourhood acts on full grids only"
+#: What keeps a local interpolation once the window stops acting.
+NEAREST_RULES_HINT = "build the rule base with nearest_rules=k to answer from the k nearest rules instead"
 #: Why a Shepard power well below the number of antecedents is doubtful over every rule.
 LOW_LAMBDA_WARNING = "Shepard interpolation then lets distant rules weigh on every conclusion"
 
@@ -141,7 +143,14 @@ class FiveRuleBase(BasePolicy):
         rules within ``h`` cores of the observation's nearest core in every dimension (with all action cores), an
         approximation for very large rule bases whose error is bounded in :meth:`sb3_friq.grid.GridIndex.window`
         (the bound grows as ``lam`` falls); with a small ``lam`` it is a local interpolation of its own, not an
-        approximation of exact FIVE
+        approximation of exact FIVE. Once rules are removed or replaced (a reduction) the rule base is no full grid:
+        then ``nearest_rules`` answers if given, else exact FIVE over every rule (it warns)
+    :param nearest_rules: ``None`` (default): every rule weighs in. An int ``k >= 1``: each conclusion and update
+        weight of ``(s, A_u)`` comes from the ``k`` rules nearest that point in the vague environment only, Shepard
+        interpolation over those (a local interpolation for any rule base, beyond the paper; ``k >= R``: exact FIVE).
+        With ``neighbourhood`` it takes over where the window stops acting, so that a reduced rule base keeps a local
+        interpolation like the window it learnt with (e.g. ``k = 3^N``, the window's state points for ``h = 1``).
+        Without ``neighbourhood`` every observation off the rules costs ``O(U R)``, as on a sparse rule base
     """
 
     rule_points: th.Tensor
@@ -165,6 +174,7 @@ class FiveRuleBase(BasePolicy):
         hit_tolerance: float = five.HIT_TOLERANCE,
         neighbourhood: int | None = None,
         construct: bool = False,
+        nearest_rules: int | None = None,
         **kwargs: Any,
     ) -> None:
         check_observation_space(observation_space)
@@ -181,16 +191,21 @@ class FiveRuleBase(BasePolicy):
             isinstance(neighbourhood, bool) or not isinstance(neighbourhood, int | np.integer) or neighbourhood < 1
         ):
             raise ValueError(f"neighbourhood must be None or an integer >= 1 (cores on each side), got {neighbourhood!r}")
+        if nearest_rules is not None and (
+            isinstance(nearest_rules, bool) or not isinstance(nearest_rules, int | np.integer) or nearest_rules < 1
+        ):
+            raise ValueError(f"nearest_rules must be None or an integer >= 1 (rules per conclusion), got {nearest_rules!r}")
+        self.nearest_rules = None if nearest_rules is None else int(nearest_rules)
         self.q_init = float(q_init)
         self.hit_tolerance = float(hit_tolerance)
         self.neighbourhood = None if neighbourhood is None else int(neighbourhood)
         self.lam = float(self.n_antecedents if lam is None else lam)
         if not (math.isfinite(self.lam) and self.lam > 0):
             raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
-        if self._lam_is_low() and self.neighbourhood is None:
-            # With a neighbourhood only the window's rules weigh in, so a small lam smooths within it (issue 12, twelfth
-            # round: friq.yml's Acrobot-v1 and MountainCar-v0 use lam 2 with neighbourhood=1); over every rule it lets
-            # the many far rules dominate.
+        if self._lam_is_low() and self.neighbourhood is None and self.nearest_rules is None:
+            # With a neighbourhood (or the nearest rules) only the window's rules weigh in, so a small lam smooths within
+            # it (issue 12, twelfth round: friq.yml's Acrobot-v1 and MountainCar-v0 use lam 2 with neighbourhood=1); over
+            # every rule it lets the many far rules dominate.
             warnings.warn(
                 f"lam={self.lam} is well below the number of antecedents ({self.n_antecedents}, the default): "
                 + LOW_LAMBDA_WARNING,
@@ -251,6 +266,7 @@ class FiveRuleBase(BasePolicy):
             lam=self.lam,
             hit_tolerance=self.hit_tolerance,
             neighbourhood=self.neighbourhood,
+            nearest_rules=self.nearest_rules,
             backend=five_engine.default_backend(device, getattr(self, "_torch_plans", False)),
             device=device,
             plan_cache_bytes=PLAN_CACHE_BYTES,
@@ -261,14 +277,16 @@ class FiveRuleBase(BasePolicy):
         self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
         if self.neighbourhood is not None and self.engine.grid is None and getattr(self, "_window_acts", False):
             # Rules removed or replaced (remove_rules, set_rules, a reduction): the window needs the full grid, so from now
-            # on every conclusion comes from every rule (exact FIVE), which changes the conclusions of the learnt q.
+            # on every conclusion comes from every rule (exact FIVE), which changes the conclusions of the learnt q, unless
+            # nearest_rules was asked for to stand in for the window (then nothing to warn about).
             # reduce_rule_base silences this for its candidates and warns once for the rule base it keeps.
             self._window_acts = False
-            warnings.warn(
-                f"{WINDOW_LOST_WARNING}: these {self.n_rules} rules are not one, so every conclusion now comes from every "
-                f"rule (exact FIVE){self._low_lambda_note()}",
-                stacklevel=3,
-            )
+            if self.nearest_rules is None:
+                warnings.warn(
+                    f"{WINDOW_LOST_WARNING}: these {self.n_rules} rules are not one, so every conclusion now comes from "
+                    f"every rule (exact FIVE){self._low_lambda_note()} ({NEAREST_RULES_HINT})",
+                    stacklevel=3,
+                )
         elif self.neighbourhood is not None and self.engine.grid is not None:
             self._window_acts = True
 
@@ -312,7 +330,8 @@ class FiveRuleBase(BasePolicy):
         return dict(
             rule_points=engine.rule_points, scalings=engine.scalings, action_values=engine.action_values,
             state_cores=engine.state_cores, lam=engine.lam, hit_tolerance=engine.hit_tolerance,
-            neighbourhood=engine.neighbourhood, backend=engine.backend, device=engine.device,
+            neighbourhood=engine.neighbourhood, nearest_rules=engine.nearest_rules, backend=engine.backend,
+            device=engine.device,
             plan_cache_bytes=engine.plan_cache_bytes,
         )  # fmt: skip
 
@@ -754,14 +773,14 @@ class FiveRuleBase(BasePolicy):
     def settings(self) -> dict[str, Any]:
         """
         What two rule bases must share for rules to move between them (plain JSON values): the class, the cores, the
-        scaling, lambda, the labels, the hit tolerance, the neighbourhood and construction. FRIQ saves it with every
-        model, and ``set_parameters`` / ``load`` compare it with the rule base they fill.
+        scaling, lambda, the labels, the hit tolerance, the neighbourhood, construction and the nearest rules. FRIQ saves
+        it with every model, and ``set_parameters`` / ``load`` compare it with the rule base they fill.
         """
         return plain(
             dict(
                 policy=type(self).__name__, state_cores=self.state_cores, action_cores=self.action_cores,
                 scaling=self.scaling, lam=self.lam, labels=self.labels, hit_tolerance=self.hit_tolerance,
-                neighbourhood=self.neighbourhood, construct=self.construct,
+                neighbourhood=self.neighbourhood, construct=self.construct, nearest_rules=self.nearest_rules,
             ),
             "the rule base's settings",
         )  # fmt: skip
@@ -842,6 +861,7 @@ class FiveRuleBase(BasePolicy):
             hit_tolerance=self.hit_tolerance,
             neighbourhood=self.neighbourhood,
             construct=self.construct,
+            nearest_rules=self.nearest_rules,
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data
@@ -852,7 +872,8 @@ class TakagiSugenoRuleBase(FiveRuleBase):
     The paper's baseline, FQ-learning with a 0-order Takagi-Sugeno model (paper (3)-(5), ``docs/method.md`` section 1):
     ``Q~(s, a) = sum over the full grid of prod_n mu_n(s_n) * mu_u(a) * q``, and the update weight of a rule is that
     product (:class:`~sb3_friq.engine.TakagiSugenoEngine`). Ruspini triangular memberships on the cores; the rule base
-    is always the full grid, so there is no ``scaling``, ``lam``, ``rules``, ``construct`` or ``neighbourhood``.
+    is always the full grid, so there is no ``scaling``, ``lam``, ``rules``, ``construct``, ``neighbourhood`` or
+    ``nearest_rules``.
     ``set_rules`` takes new consequents for the same grid points (other points are refused).
 
     :param observation_space: flat ``Box``
@@ -877,7 +898,7 @@ class TakagiSugenoRuleBase(FiveRuleBase):
         labels: Sequence[Sequence[str]] | None = None,
         **kwargs: Any,
     ) -> None:
-        for name in ("rules", "construct", "neighbourhood"):
+        for name in ("rules", "construct", "neighbourhood", "nearest_rules"):
             if kwargs.pop(name, None) not in (None, False):
                 raise ValueError(
                     f"TakagiSugenoRuleBase takes no {name}: membership products need the full grid of rules "
@@ -905,7 +926,7 @@ class TakagiSugenoRuleBase(FiveRuleBase):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        for name in ("scaling", "lam", "hit_tolerance", "neighbourhood", "construct"):
+        for name in ("scaling", "lam", "hit_tolerance", "neighbourhood", "construct", "nearest_rules"):
             data.pop(name, None)
         return data
 

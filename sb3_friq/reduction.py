@@ -33,7 +33,7 @@ import numpy as np
 import torch as th
 
 from sb3_friq import five
-from sb3_friq.policies import WINDOW_LOST_WARNING, FiveRuleBase, TakagiSugenoRuleBase, rule_keys
+from sb3_friq.policies import NEAREST_RULES_HINT, WINDOW_LOST_WARNING, FiveRuleBase, TakagiSugenoRuleBase, rule_keys
 
 #: A validator: ``True`` when the policy, with the candidate rules in place, still does its job.
 Validator = Callable[[FiveRuleBase], bool]
@@ -1282,10 +1282,12 @@ def reduce_rule_base(
         # Each candidate that is not the full grid would warn that the neighbourhood window stops acting: once, below.
         warnings.filterwarnings("ignore", message=WINDOW_LOST_WARNING, category=UserWarning)
         report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None)
-    if window and rule_base.engine.grid is None:
+    if window and rule_base.engine.grid is None and rule_base.nearest_rules is None:
+        # With nearest_rules the reduced rules answer from their k nearest, as the rule base was built to.
         warnings.warn(
             f"{WINDOW_LOST_WARNING}: the reduced {report.rules_after} rules are not one, so every conclusion now comes from "
-            f"every rule (exact FIVE){rule_base._low_lambda_note()}; the validator judged them that way",
+            f"every rule (exact FIVE){rule_base._low_lambda_note()}; the validator judged them that way "
+            f"({NEAREST_RULES_HINT})",
             stacklevel=2,
         )
     report.seconds = time.perf_counter() - start

@@ -249,6 +249,85 @@ class TestDenseSparseRules(EngineInvariants):
         return states
 
 
+def reference_nearest_five(policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    FIVE over the ``k = policy.nearest_rules`` rules nearest each (observation, action core) pair, written plainly: the
+    scaled distances of :func:`reference_five`, the ``k`` smallest (equal distances to the lower rule number), Shepard
+    weights over those only (an exact hit among them takes the weight).
+    """
+    k = policy.nearest_rules
+    rules = five.vague_coordinates(policy.rule_points, policy.scalings).numpy()
+    q = policy.rule_q.numpy()
+    actions = policy.scalings[-1].coordinates(th.tensor(policy.action_cores, dtype=th.float64)).numpy()
+    out = np.zeros((len(states), policy.n_actions))
+    weights = np.zeros((len(states), policy.n_actions, policy.n_rules))
+    hits = np.zeros((len(states), policy.n_actions), dtype=bool)
+    for b, state in enumerate(states):
+        coordinates = five.vague_coordinates(th.as_tensor(state, dtype=th.float64).reshape(1, -1), policy.scalings[:-1])
+        for u, action in enumerate(actions):
+            point = np.append(coordinates.numpy()[0], action)
+            distance = np.sqrt((np.nan_to_num(point - rules, nan=0.0) ** 2).sum(axis=1))
+            nearest = np.argsort(distance, kind="stable")[:k]
+            hit = distance[nearest] <= policy.hit_tolerance
+            w = hit / hit.sum() if hit.any() else (distance[nearest].min() / distance[nearest]) ** policy.lam
+            weights[b, u, nearest] = w / w.sum()
+            hits[b, u] = hit.any()
+            out[b, u] = weights[b, u] @ q
+    return out, weights, hits
+
+
+class NearestRulesInvariants(EngineInvariants):
+    """``nearest_rules=k``: plans over the union of each action core's k nearest rules, against the plain k-nearest FIVE."""
+
+    def reference(self, policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return reference_nearest_five(policy, states)
+
+    def test_the_path_is_the_one_meant(self, policy):
+        plans = policy.action_weight_plans(self.states(policy))
+        k = policy.nearest_rules
+        assert all(isinstance(plan, RowsPlan) and plan.rules is not None for plan in plans)
+        assert all(k <= len(plan.rules) <= k * policy.n_actions for plan in plans)
+        for plan in plans:  # each action core weighs at most k rules
+            assert all(np.count_nonzero(np.asarray(plan.action_weights(u)[1])) <= k for u in range(policy.n_actions))
+
+
+class TestNearestRulesSparse(NearestRulesInvariants):
+    """A sparse rule base with "don't care" antecedents and some exact hits, 5 nearest rules."""
+
+    def make_policy(self) -> FiveRuleBase:
+        sparse = TestDenseSparseRules().make_policy()
+        return FiveRuleBase(
+            sparse.observation_space, sparse.action_space, rules={"points": sparse.rule_points.tolist()},
+            state_cores=[[-2, 2], [-2, 2]], nearest_rules=5,
+        )  # fmt: skip
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return TestDenseSparseRules().states(policy)
+
+
+class TestNearestRulesFullGrid(NearestRulesInvariants):
+    """A full grid without a window and a small lambda: the k nearest replace the factored plans."""
+
+    def make_policy(self) -> FiveRuleBase:
+        return _grid_policy(nearest_rules=4, lam=2.0)
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(13).uniform(-2, 2, (10, 3))
+
+
+class TestNearestRulesAfterTheWindow(NearestRulesInvariants):
+    """A window rule base reduced by two rules: the window stops, the 6 nearest rules answer."""
+
+    def make_policy(self) -> FiveRuleBase:
+        policy = _grid_policy(neighbourhood=1, nearest_rules=6, lam=2.0)
+        assert policy.engine.grid is not None  # the window acts on the full grid
+        policy.remove_rules([0, 40])
+        return policy
+
+    def states(self, policy: FiveRuleBase) -> np.ndarray:
+        return np.random.default_rng(14).uniform(-2, 2, (10, 3))
+
+
 class TestUniverseScalingGrid(EngineInvariants):
     """A full grid in a vague environment with universe snapping (FRIRL's "fixres"): observations near the cores snap
     onto them (hits), others between them (factored or dense plans)."""
@@ -376,7 +455,7 @@ def test_replay_samples_are_sb3s_samples():
     np.testing.assert_array_equal(ours[5], np.full(16, model.gamma))  # one-step samples: gamma
 
 
-@pytest.mark.parametrize("case", ["grid hits", "continuous", "window"])
+@pytest.mark.parametrize("case", ["grid hits", "continuous", "window", "nearest"])
 def test_replay_minibatch_update_equals_the_plain_update(case):
     if case == "grid hits":
         grid = dict(state_cores=[[0, 1, 2, 3]] * 2)
@@ -384,6 +463,9 @@ def test_replay_minibatch_update_equals_the_plain_update(case):
     elif case == "window":  # replay with neighbourhood plans, as friq.yml's Acrobot-v1 and MountainCarContinuous-v0
         window = dict(state_cores=5, neighbourhood=1)
         model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, policy_kwargs=window, seed=0)
+    elif case == "nearest":  # replay over the 10 nearest rules of each pair, on a grid without a window
+        nearest = dict(state_cores=3, nearest_rules=10, lam=2.0)
+        model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, policy_kwargs=nearest, seed=0)
     else:
         model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, policy_kwargs=dict(state_cores=3), seed=0)
     model.learn(300)
@@ -394,6 +476,9 @@ def test_replay_minibatch_update_equals_the_plain_update(case):
     if case == "window":  # the window acts: each observation weighs 3^4 x 2 of the 1250 rules
         plans = model.policy.action_weight_plans(batch.observations.numpy())
         assert all(plan.action_weights(0)[0] is not None and len(plan.action_weights(0)[0]) == 162 for plan in plans)
+    if case == "nearest":  # each pair weighs its 10 nearest of the 162 rules
+        plans = model.policy.action_weight_plans(batch.observations.numpy())
+        assert all(np.count_nonzero(plan.dense_weights(a, 162)) == 10 for plan in plans for a in (0, 1))
     expected = _plain_replay_update(model.policy, batch, 0.3, model.gamma)
     arrays = (
         batch.observations.numpy(),

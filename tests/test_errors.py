@@ -225,6 +225,28 @@ def test_low_lambda_within_a_neighbourhood_does_not_warn_until_the_window_is_los
     assert "lam=" not in str(caught[0].message)
 
 
+def test_low_lambda_over_the_nearest_rules_does_not_warn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, lam=1.0, nearest_rules=4)
+
+
+@pytest.mark.parametrize("value", [0, -3, True, 2.5, "4"])
+def test_bad_nearest_rules_are_refused(value):
+    with pytest.raises(ValueError, match="nearest_rules must be None or an integer >= 1"):
+        FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, nearest_rules=value)
+
+
+def test_takagi_sugeno_takes_no_nearest_rules():
+    with pytest.raises(ValueError, match="TakagiSugenoRuleBase takes no nearest_rules"):
+        FRIQ("TakagiSugenoRuleBase", GridWorld(size=3), policy_kwargs=dict(state_cores=3, nearest_rules=4))
+
+
+def test_the_window_lost_warning_names_nearest_rules():
+    with pytest.warns(UserWarning, match="build the rule base with nearest_rules=k"):
+        FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=3, neighbourhood=1).remove_rules([0])
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [

@@ -149,3 +149,22 @@ def test_distances_near_zero_are_hits(offset):
     q = th.tensor([4.0, -4.0], dtype=th.float64)
     value = five.five_conclusion(th.tensor([[offset, offset]], dtype=th.float64), rules, q, lam=50.0)
     assert value.item() == 4.0
+
+
+def test_keep_nearest_rules_is_shepard_over_the_k_nearest():
+    rng = np.random.default_rng(21)
+    squared = th.as_tensor(rng.uniform(0.1, 9.0, size=(6, 12)))
+    squared[0, 3] = 0.0  # an exact hit
+    weights = five.shepard_weights(squared, 2.5)
+    kept = five.keep_nearest_rules(weights, 4)
+    for row in range(6):
+        nearest = np.argsort(squared[row].numpy(), kind="stable")[:4]
+        expected = np.zeros(12)
+        expected[nearest] = five.shepard_weights(squared[row, nearest], 2.5).numpy()
+        np.testing.assert_allclose(kept[row].numpy(), expected, rtol=1e-12, atol=1e-15)
+    assert kept[0, 3] == 1.0 and th.count_nonzero(kept[0]) == 1  # the hit keeps all the weight
+    assert th.equal(five.keep_nearest_rules(weights, 12), weights)  # k >= R: every rule
+    rules, local = five.nearest_rules_weights(weights, 4)
+    # Compacted: the union of the rows' 4 nearest (the hit row's too, at weight 0), the same weights over it.
+    assert set(th.nonzero(kept)[:, 1].tolist()) <= set(rules.tolist()) and len(rules) <= 6 * 4
+    th.testing.assert_close(local, kept[:, rules], rtol=0, atol=0)

@@ -97,6 +97,61 @@ def test_a_reduction_warns_once_and_only_if_the_kept_rule_base_loses_the_window(
             policy.remove_rules([0])
 
 
+def test_nearest_rules_take_over_from_the_window_without_a_warning():
+    # On the full grid the window acts and nearest_rules changes nothing (the same conclusions, bit for bit); once a
+    # rule is removed the k nearest rules answer, as a rule base built with nearest_rules alone, and the user asked for
+    # it, so there is nothing to warn about.
+    box = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+    cores = [np.linspace(-1.0, 1.0, 7).tolist()] * 2
+    settings = dict(state_cores=cores, neighbourhood=1, lam=2.0, scaling=["ruspini", "ruspini", 100.0])
+    window = FiveRuleBase(box, spaces.Discrete(2), **settings)
+    both = FiveRuleBase(box, spaces.Discrete(2), nearest_rules=9, **settings)
+    q = th.as_tensor(np.random.default_rng(0).normal(size=window.n_rules))
+    window.rule_q.copy_(q)
+    both.rule_q.copy_(q)
+    states = np.random.default_rng(1).uniform(-1.0, 1.0, size=(20, 2))
+    assert th.equal(window.q_values(states), both.q_values(states))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        both.remove_rules([5, 60])
+    assert both.engine.grid is None and both.n_rules == 96
+    nearest = FiveRuleBase(
+        box, spaces.Discrete(2), state_cores=cores, lam=2.0, scaling=["ruspini", "ruspini", 100.0], nearest_rules=9,
+        rules={"points": both.rule_points.tolist(), "q": both.rule_q.tolist()},
+    )  # fmt: skip
+    th.testing.assert_close(both.q_values(states), nearest.q_values(states), rtol=0, atol=1e-12)
+    # Each conclusion weighs 9 rules of its own action (the action scaling keeps the other action's rules far).
+    for state in states[:5]:
+        for action in (0, 1):
+            rows = both.explain(state, action, threshold=0.0)
+            assert len(rows) == 9 and {row["antecedents"][-1] for row in rows} == {float(action)}
+    # And they differ from every rule weighing in (lam 2 over 96 rules), which is what the window lost would give.
+    exact = FiveRuleBase(
+        box, spaces.Discrete(2), state_cores=cores, lam=2.0, scaling=["ruspini", "ruspini", 100.0],
+        rules={"points": both.rule_points.tolist(), "q": both.rule_q.tolist()},
+    )  # fmt: skip
+    assert (both.q_values(states) - exact.q_values(states)).abs().max() > 0.1
+
+
+def test_a_reduction_with_nearest_rules_does_not_warn_that_the_window_is_lost():
+    box = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+    policy = FiveRuleBase(
+        box, spaces.Discrete(2), state_cores=[np.linspace(-1.0, 1.0, 5).tolist()] * 2, neighbourhood=1, nearest_rules=9
+    )
+    policy.rule_q.copy_(th.as_tensor(np.random.default_rng(0).normal(size=policy.n_rules)))
+    seen = []
+
+    def validator(rule_base):
+        seen.append(rule_base.engine.nearest)  # the k nearest answer for every candidate, the full grid has the window
+        return True
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        report = reduce_rule_base(policy, validator, strategies=("min_q",), max_candidates=3)
+    assert report.rules_after == 47 and policy.engine.grid is None and policy.engine.nearest == 9
+    assert seen == [None, 9, 9, 9]
+
+
 def test_dont_care_antecedent_adds_no_distance():
     # One rule that does not care about s0: its distance (and so Q~) cannot depend on s0.
     rules = {"points": [[np.nan, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 1.0, 1.0]], "q": [1.0, 5.0, -1.0, 2.0]}

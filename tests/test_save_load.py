@@ -84,3 +84,24 @@ def test_set_env(tmp_path):
     loaded = FRIQ.load(tmp_path / "model", env=env_c)
     loaded.learn(40)
     assert loaded.n_envs == 2 and loaded._n_updates >= 40
+
+
+def test_a_reduced_window_rule_base_with_nearest_rules_round_trips(tmp_path):
+    # A window rule base built with nearest_rules, a rule removed (as a reduction leaves it): the file and the policy file
+    # keep answering from the k nearest rules, and its rules do not go into a rule base with another k.
+    kwargs = dict(state_cores=3, scaling=["ruspini"] * 4 + [100.0], neighbourhood=1, lam=2.0, nearest_rules=27)
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=kwargs, seed=4)
+    model.learn(300)
+    model.policy.remove_rules([0, 7])
+    obs = th.as_tensor(np.random.default_rng(3).normal(scale=0.2, size=(30, 4)))
+    expected = model.policy.q_values(obs)
+    model.save(tmp_path / "reduced.zip")
+    loaded = FRIQ.load(tmp_path / "reduced.zip")
+    assert loaded.policy.nearest_rules == 27 and loaded.policy.engine.nearest == 27
+    assert th.equal(loaded.policy.q_values(obs), expected)
+    model.policy.save(tmp_path / "policy.pt")
+    assert th.equal(FiveRuleBase.load(tmp_path / "policy.pt").q_values(obs), expected)
+    other = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(kwargs, nearest_rules=8), seed=4)
+    with pytest.raises(ValueError, match="nearest_rules"):
+        other.set_parameters(str(tmp_path / "reduced.zip"))
+    assert other.policy.n_rules == 162
