@@ -255,6 +255,16 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "grid13+lam2+batch32": dict(batch_size=32, policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
         "grid13+lam2+nstep16": dict(n_steps=16, policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
         "grid13+lam1.5": dict(policy_kwargs=dict(state_cores=acrobot_grid(13), lam=1.5)),
+        # Issue 12, thirteenth round, on the 13^4 entry: a finer grid, wider velocity ranges (the env's bounds are 4 pi and
+        # 9 pi; the entry's outer cores at 6 and 12 hold every faster swing), two minibatches per step.
+        "grid15+lam2": dict(policy_kwargs=dict(state_cores=acrobot_grid(15), lam=2.0)),
+        "grid13+lam2+wide": dict(
+            policy_kwargs=dict(
+                state_cores=[grid(-np.pi, np.pi, 13), grid(-np.pi, np.pi, 13), grid(-9.0, 9.0, 13), grid(-18.0, 18.0, 13)],
+                lam=2.0,
+            )
+        ),
+        "grid13+lam2+steps2": dict(gradient_steps=2, policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
