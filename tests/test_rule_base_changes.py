@@ -133,6 +133,17 @@ def test_nearest_rules_take_over_from_the_window_without_a_warning():
     assert (both.q_values(states) - exact.q_values(states)).abs().max() > 0.1
 
 
+def test_nearest_rules_leave_learning_on_the_full_grid_with_a_window_unchanged():
+    # friq.yml's MountainCar-v0 adds nearest_rules=9 to its window for reductions: learning must be the same, bit for bit.
+    window = dict(state_cores=5, neighbourhood=1, lam=2.0, scaling=["ruspini"] * 4 + [100.0])
+    models = []
+    for extra in ({}, {"nearest_rules": 81}):  # built and trained one after the other: replay samples from np.random
+        model = FRIQ("FiveRuleBase", "CartPole-v1", replay=True, batch_size=8, policy_kwargs=dict(window, **extra), seed=2)
+        models.append(model.learn(400))
+    assert th.equal(models[0].policy.rule_q, models[1].policy.rule_q)
+    assert not th.all(models[0].policy.rule_q == 0.0)
+
+
 def test_a_reduction_with_nearest_rules_does_not_warn_that_the_window_is_lost():
     box = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
     policy = FiveRuleBase(
