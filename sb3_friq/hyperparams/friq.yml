@@ -44,6 +44,11 @@ CartPole-v1:
 # (neighbourhood=1, Shepard power lam=2 instead of 3 over every rule; issue 12, twelfth round, as the acrobot's): tuning
 # seeds 100-105 ended at -106.3 in the mean against -118.1 (every seed higher, 5 of 6 at >= -110); the same window on the
 # 13 x 13 grid: -115.2 against -115.4 on 100-102. The lines above ran on 13 x 13 with lam 3 over every rule.
+# nearest_rules=9 (issue 12, thirteenth round): learning on the full grid is the same (the window acts there); a reduced
+# rule base, which is no full grid, answers from the 9 rules nearest each state-action pair instead of from every rule
+# with lam 2 (python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --max-candidates 0 --least-used
+# --validation-episodes 30 on tuning seed 100: 1875 -> 39 rules at 0.6 % lower on held-out episodes; k = 4: 57 rules at
+# 4.0 % lower; see benchmarks/RESULTS.md for the evaluation seeds).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
@@ -58,7 +63,8 @@ MountainCar-v0:
     scaling=['ruspini', 'ruspini', 100.0],
     q_init=0.0,
     neighbourhood=1,
-    lam=2.0)"
+    lam=2.0,
+    nearest_rules=9)"
 
 # The link angles instead of their cosines and sines (sb3_friq.wrappers.CosSinToAngle: the observation becomes
 # theta1, theta2, dtheta1, dtheta2), 3 actions; 7 cores each (7203 rules) until the twelfth round, 13 now (the last
