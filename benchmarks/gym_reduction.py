@@ -20,7 +20,8 @@ and the reduced rule base are then both evaluated on 20 other greedy episodes (r
 
 --nearest-rules K: the rule base is built with nearest_rules=K (FiveRuleBase): with the entry's neighbourhood window the
 training is the same, and the reduced rule base (no full grid) answers from the K rules nearest each state-action pair
-instead of from every rule.
+instead of from every rule. --nearest-rules 0 builds it without (friq.yml's MountainCar-v0 has nearest_rules=9 since issue
+12's thirteenth round; the earlier reductions of its window entry ran without).
 
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
@@ -89,9 +90,9 @@ def run(
     else:
         entry = read_hyperparams(DEFAULT_CONF_FILE, env_id)
     wrapper = entry["wrapper_class"]
-    if nearest_rules is not None:
+    if nearest_rules is not None:  # 0: without nearest_rules (as friq.yml's MountainCar-v0 before the thirteenth round)
         kwargs = dict(entry["kwargs"])
-        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "nearest_rules": nearest_rules}
+        kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "nearest_rules": nearest_rules or None}
         entry = dict(entry, kwargs=kwargs)
 
     def make_env() -> gym.Env:
@@ -145,7 +146,7 @@ def main() -> None:
     parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
     parser.add_argument("--refit", action="store_true", help="refit each candidate's consequents (ConsequentRefit)")
     parser.add_argument("--held-out-episodes", type=int, default=20, help="held-out greedy episodes (return_*: the first 20)")
-    parser.add_argument("--nearest-rules", type=int, default=None, help="build the rule base with nearest_rules=K")
+    parser.add_argument("--nearest-rules", type=int, default=None, help="nearest_rules=K over the entry's (0: none)")
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
