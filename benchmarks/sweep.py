@@ -257,8 +257,8 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         "grid13+lam1.5": dict(policy_kwargs=dict(state_cores=acrobot_grid(13), lam=1.5)),
         # Issue 12, thirteenth round, on the 13^4 entry: a finer grid, wider velocity ranges (the env's bounds are 4 pi and
         # 9 pi; the entry's outer cores at 6 and 12 hold every faster swing), two minibatches per step. On 100-102 (entry
-        # -89.4): grid15 -99.2, wide -95.5 (issue12/acrobot_round13_grid15_wide_tuning_seeds100-102.jsonl; neither
-        # adopted); steps2 not run yet.
+        # -89.4): grid15 -99.2, wide -95.5 (issue12/acrobot_round13_grid15_wide_tuning_seeds100-102.jsonl), steps2 -101.8
+        # (issue12/acrobot_round13_steps2_tuning_seeds100-102.jsonl); none adopted.
         "grid15+lam2": dict(policy_kwargs=dict(state_cores=acrobot_grid(15), lam=2.0)),
         "grid13+lam2+wide": dict(
             policy_kwargs=dict(
