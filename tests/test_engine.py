@@ -18,12 +18,16 @@ from tests.envs import GridWorld
 BACKENDS = ["numba", "numpy", "torch"] if kernels.NUMBA_ENABLED else ["numpy", "torch"]
 
 
-def reference_five(policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def reference_five(
+    policy: FiveRuleBase, states: np.ndarray, nearest: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     FIVE written plainly, one (observation, action core) pair at a time: scaled distances (8) in the vague environment
     (NaN "don't care" adds nothing), exact hits share the weight, else Shepard weights ``d^-lambda`` (9), normalised
     through ``(d_min / d)^lambda`` so that nothing overflows.
 
+    :param nearest: ``k``: over only the ``k`` rules nearest each pair (``nearest_rules``; equal distances to the lower
+        rule number), ``None``: over every rule
     :return: ``[B, U]`` conclusions, ``[B, U, R]`` weights, ``[B, U]`` hits
     """
     rules = five.vague_coordinates(policy.rule_points, policy.scalings).numpy()
@@ -39,14 +43,15 @@ def reference_five(policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray
             diff = np.nan_to_num(point - rules, nan=0.0)
             scale = max(np.abs(diff).max(), 1e-300)
             distance = np.sqrt(((diff / scale) ** 2).sum(axis=1)) * scale
-            hit = distance <= policy.hit_tolerance
+            kept = np.arange(policy.n_rules) if nearest is None else np.argsort(distance, kind="stable")[:nearest]
+            hit = distance[kept] <= policy.hit_tolerance
             if hit.any():
                 w = hit / hit.sum()
             else:
-                w = (distance.min() / distance) ** policy.lam
+                w = (distance[kept].min() / distance[kept]) ** policy.lam
                 w = w / w.sum()
-            weights[b, u], hits[b, u] = w, hit.any()
-            out[b, u] = w @ q
+            weights[b, u, kept], hits[b, u] = w, hit.any()
+            out[b, u] = weights[b, u] @ q
     return out, weights, hits
 
 
@@ -249,38 +254,11 @@ class TestDenseSparseRules(EngineInvariants):
         return states
 
 
-def reference_nearest_five(policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """
-    FIVE over the ``k = policy.nearest_rules`` rules nearest each (observation, action core) pair, written plainly: the
-    scaled distances of :func:`reference_five`, the ``k`` smallest (equal distances to the lower rule number), Shepard
-    weights over those only (an exact hit among them takes the weight).
-    """
-    k = policy.nearest_rules
-    rules = five.vague_coordinates(policy.rule_points, policy.scalings).numpy()
-    q = policy.rule_q.numpy()
-    actions = policy.scalings[-1].coordinates(th.tensor(policy.action_cores, dtype=th.float64)).numpy()
-    out = np.zeros((len(states), policy.n_actions))
-    weights = np.zeros((len(states), policy.n_actions, policy.n_rules))
-    hits = np.zeros((len(states), policy.n_actions), dtype=bool)
-    for b, state in enumerate(states):
-        coordinates = five.vague_coordinates(th.as_tensor(state, dtype=th.float64).reshape(1, -1), policy.scalings[:-1])
-        for u, action in enumerate(actions):
-            point = np.append(coordinates.numpy()[0], action)
-            distance = np.sqrt((np.nan_to_num(point - rules, nan=0.0) ** 2).sum(axis=1))
-            nearest = np.argsort(distance, kind="stable")[:k]
-            hit = distance[nearest] <= policy.hit_tolerance
-            w = hit / hit.sum() if hit.any() else (distance[nearest].min() / distance[nearest]) ** policy.lam
-            weights[b, u, nearest] = w / w.sum()
-            hits[b, u] = hit.any()
-            out[b, u] = weights[b, u] @ q
-    return out, weights, hits
-
-
 class NearestRulesInvariants(EngineInvariants):
     """``nearest_rules=k``: plans over the union of each action core's k nearest rules, against the plain k-nearest FIVE."""
 
     def reference(self, policy: FiveRuleBase, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return reference_nearest_five(policy, states)
+        return reference_five(policy, states, nearest=policy.nearest_rules)
 
     def test_the_path_is_the_one_meant(self, policy):
         plans = policy.action_weight_plans(self.states(policy))
