@@ -716,8 +716,9 @@ class FiveEngine:
         """The plan over the ``k`` rules nearest each action core's point, from its ``[U, R]`` weights over every rule."""
         assert self.nearest is not None
         rules, local = five.nearest_rules_weights(weights, self.nearest)
-        # The anchor is action 0's nearest rule, as the dense plan's (the first of equal weights).
-        anchor = int(five.nearest_rules_order(weights[0], 1)[0])
+        # The anchor is action 0's nearest rule, as the dense plan's: its largest weight, the lowest rule of equal ones
+        # (rules is sorted), found among the k kept instead of sorting every rule's weight again.
+        anchor = int(rules[int(local[0].argmax())])
         return RowsPlan(hits, self._convert(local), self._convert(rules), anchor, self._compiled)
 
     def _convert(self, tensor: th.Tensor) -> Any:
