@@ -9,8 +9,9 @@ episodes (EvalCallback, on a separately seeded env); the "final" figure is the e
 Wall time counts learn() only (time spent evaluating is subtracted). Runs interleave (env, seed, FRIQ then the
 baseline) so that both algorithms meet the same machine load.
 
-Writes, under --out: run.md (the tables), <env>.json per environment (every run, appended per run so that a
-stopped benchmark keeps what it finished) and <env>.png (learning curves: mean over seeds, min-max band).
+Writes, under --out: <env>.json per environment (every run, appended per run so that a stopped benchmark keeps what
+it finished), run.md (the tables of every <env>.json in the folder, whichever invocation ran it) and <env>.png
+(learning curves: mean over seeds, min-max band).
 
     python benchmarks/run.py                          # 5 envs x 5 seeds x 2 algorithms (see RESULTS.md for the duration)
     python benchmarks/run.py --quick                  # 1 seed, budgets / 10, 5 evaluation episodes: a few minutes
@@ -270,7 +271,7 @@ def main() -> None:
     commands, protocols = set(), set()
     for env_id in ENVS:
         path = out / f"{env_id.replace('/', '-')}.json"
-        if path.exists() and (args.report_only or env_id in args.envs):
+        if path.exists():  # every env of the folder, also those run by other invocations (--envs A, then --envs B)
             data = json.loads(path.read_text())
             results[env_id] = data["rows"]
             for entry in data.get("commands", [dict(command=data["command"], date=data["date"])]):
