@@ -306,16 +306,21 @@ def shepard_weights_and_hits(
     return weights, hit_points
 
 
-def nearest_rules_order(weights: th.Tensor, k: int) -> th.Tensor:
+def nearest_rules_mask(weights: th.Tensor, k: int) -> th.Tensor:
     """
-    The ``k`` rules nearest each point: the indices of its ``k`` largest Shepard weights (the weights fall with the
-    distance), equal weights to the lower rule index.
+    The ``k`` rules nearest each point: its ``k`` largest Shepard weights (the weights fall with the distance), equal
+    weights to the lower rule index, as a stable sort by descending weight would take them. ``O(R)`` per point: the
+    ``k``-th largest weight from a partial selection, then every larger weight and the first of the equal ones.
 
     :param weights: ``[..., R]`` normalised weights (9)/(10)
     :param k: rules to keep, ``1 <= k <= R``
-    :return: ``[..., k]`` rule indices, nearest first
+    :return: ``[..., R]`` boolean, exactly ``k`` set per point
     """
-    return th.sort(weights, dim=-1, descending=True, stable=True).indices[..., :k].contiguous()
+    kth = th.topk(weights, k, dim=-1).values[..., -1:]  # the values only: topk's order among equal ones is unspecified
+    nearer = weights > kth
+    tied = weights == kth
+    missing = k - nearer.sum(dim=-1, keepdim=True)  # >= 1: at most k - 1 weights exceed the k-th largest
+    return nearer | (tied & (th.cumsum(tied, dim=-1) <= missing))
 
 
 def keep_nearest_rules(weights: th.Tensor, k: int) -> th.Tensor:
@@ -330,8 +335,7 @@ def keep_nearest_rules(weights: th.Tensor, k: int) -> th.Tensor:
     """
     if k >= weights.shape[-1]:
         return weights
-    order = nearest_rules_order(weights, k)
-    kept = th.zeros_like(weights).scatter_(-1, order, weights.gather(-1, order))
+    kept = weights * nearest_rules_mask(weights, k)
     return kept / kept.sum(dim=-1, keepdim=True)
 
 
@@ -344,10 +348,9 @@ def nearest_rules_weights(weights: th.Tensor, k: int) -> tuple[th.Tensor, th.Ten
     :param k: rules to keep per point, ``1 <= k <= R``
     :return: ``[K]`` rule indices (``k <= K <= P k``) and ``[P, K]`` weights, each row summing to 1
     """
-    order = nearest_rules_order(weights, k)
-    rules = th.unique(order)
-    kept = th.zeros(weights.shape[0], len(rules), dtype=weights.dtype, device=weights.device)
-    kept.scatter_(1, th.searchsorted(rules, order), weights.gather(1, order))
+    mask = nearest_rules_mask(weights, k)
+    rules = mask.any(dim=0).nonzero().squeeze(1)
+    kept = (weights * mask)[:, rules]
     return rules, kept / kept.sum(dim=1, keepdim=True)
 
 

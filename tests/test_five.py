@@ -168,3 +168,18 @@ def test_keep_nearest_rules_is_shepard_over_the_k_nearest():
     # Compacted: the union of the rows' 4 nearest (the hit row's too, at weight 0), the same weights over it.
     assert set(th.nonzero(kept)[:, 1].tolist()) <= set(rules.tolist()) and len(rules) <= 6 * 4
     th.testing.assert_close(local, kept[:, rules], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("levels", [3, 50, None])  # None: no two weights equal; 3: a few values, ties everywhere
+def test_nearest_rules_mask_is_a_stable_sorts_first_k(levels):
+    rng = np.random.default_rng(5)
+    raw = rng.uniform(size=(2, 7, 40)) if levels is None else rng.integers(1, levels + 1, size=(2, 7, 40)) / levels
+    weights = th.as_tensor(raw / raw.sum(-1, keepdims=True))
+    for k in (1, 2, 7, 20, 39, 40):
+        mask = five.nearest_rules_mask(weights, k)
+        # The reference: a stable sort by descending weight (equal weights in rule order), its first k.
+        order = np.argsort(-weights.numpy(), axis=-1, kind="stable")[..., :k]
+        expected = np.zeros(weights.shape, dtype=bool)
+        np.put_along_axis(expected, order, True, axis=-1)
+        np.testing.assert_array_equal(mask.numpy(), expected)
+        assert (mask.sum(-1) == k).all()
