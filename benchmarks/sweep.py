@@ -267,6 +267,14 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
             )
         ),
         "grid13+lam2+steps2": dict(gradient_steps=2, policy_kwargs=dict(state_cores=acrobot_grid(13), lam=2.0)),
+        # Issue 12, fourteenth round, on the 13^4 entry: larger step sizes. With lam 2 the window's 3^4 rules share each
+        # conclusion, so update (11) moves it by alpha * sum_k w_k^2 of the TD error, a small part of alpha (the eighth
+        # round's lin0.3 / lin0.8 ran with lam 5, where the nearest rule holds most of the weight).
+        "grid13+lam2+lin0.8": dict(learning_rate="lin_0.8"),
+        "grid13+lam2+lin1.0": dict(learning_rate="lin_1.0"),
+        # The consequents' mean over the last half of learn() (Polyak-Ruppert averaging; the ninth round's avg0.75 ran
+        # on the 7^4 grid with lam 5): the entry's evaluations swing by 10-30 between the last ones.
+        "grid13+lam2+avg0.5": dict(averaging_start=0.5),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
