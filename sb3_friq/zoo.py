@@ -42,6 +42,11 @@ from sb3_friq.friq import FRIQ
 DEFAULT_CONF_FILE = Path(__file__).resolve().parent / "hyperparams" / "friq.yml"
 #: Upper bound on the rule count of a sampled full grid (a trial never builds more rules than this).
 DEFAULT_MAX_RULES = 50_000
+#: The same bound for trials with a neighbourhood window, whose steps cost the same whatever the grid's size (the
+#: window's 3^N x U rules weigh in): friq.yml's Acrobot-v1 entry has 13^4 x 3 = 85,683 rules (issue 12, twelfth round).
+DEFAULT_MAX_WINDOW_RULES = 200_000
+#: The most cores per state dimension a window trial may ask for (friq.yml's MountainCar-v0 has 25).
+MAX_WINDOW_CORES = 25
 
 _USAGE = "usage: python -m sb3_friq.zoo {train,enjoy} [rl_zoo3 options]   (python -m sb3_friq.zoo train --help)"
 
@@ -57,12 +62,16 @@ class FRIQSampler:
     rules), the Shepard power lambda (as a multiple of the antecedent count), the initial consequent (0 or
     optimistic ``1 / (1 - gamma)``), online updates or replay (with its batch size and n-step returns); for
     Discrete actions the scaling factor of the action antecedent (1 or 100), for 1-D Box actions the number of action
-    cores.
+    cores. Last, whether each conclusion comes from every rule or from the ``neighbourhood=1`` window around the
+    observation; window trials sample their own cores per dimension (up to :data:`MAX_WINDOW_CORES`, capped at
+    ``max_window_rules``) and Shepard power (from 1 to the antecedent count: within a window a small power blends its
+    rules smoothly, issue 12's twelfth round), in place of the counts above.
     Without an environment id the space-dependent entries are left to the hyperparameter file.
 
     :param env_id: Gymnasium id of the environment being tuned (its spaces bound the grid), or None
     :param env_kwargs: keyword arguments for ``gym.make`` when reading the spaces
     :param max_rules: largest full grid a trial may build
+    :param max_window_rules: largest full grid a trial with a neighbourhood window may build
     :param wrapper_class: the hyperparameter file's ``env_wrapper`` (it may change the observation space)
     """
 
@@ -72,10 +81,13 @@ class FRIQSampler:
         env_kwargs: dict[str, Any] | None = None,
         max_rules: int = DEFAULT_MAX_RULES,
         wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
+        max_window_rules: int = DEFAULT_MAX_WINDOW_RULES,
     ):
-        if max_rules < 2:
-            raise ValueError(f"max_rules must be >= 2, got {max_rules!r}")
+        for name, value in (("max_rules", max_rules), ("max_window_rules", max_window_rules)):
+            if value < 2:
+                raise ValueError(f"{name} must be >= 2, got {value!r}")
         self.max_rules = int(max_rules)
+        self.max_window_rules = int(max_window_rules)
         self.n_state_dims: int | None = None
         self.action_space: spaces.Space | None = None
         if env_id is not None:
@@ -97,10 +109,18 @@ class FRIQSampler:
 
     def max_cores(self) -> int:
         """The most cores per state dimension a trial may ask for (between 2 and 9)."""
+        return self._most_cores(9, self.max_rules, 7)
+
+    def max_window_cores(self) -> int:
+        """The most cores per state dimension a trial with a neighbourhood window may ask for (between 3 and 25)."""
+        return max(3, self._most_cores(MAX_WINDOW_CORES, self.max_window_rules, 9))
+
+    def _most_cores(self, most: int, max_rules: int, unknown: int) -> int:
+        """The largest count up to ``most`` whose full grid has at most ``max_rules`` rules (``unknown`` without an env)."""
         if self.n_state_dims is None:
-            return 7
-        cores = 9
-        while cores > 2 and cores**self.n_state_dims * self._max_action_cores() > self.max_rules:
+            return unknown
+        cores = most
+        while cores > 2 and cores**self.n_state_dims * self._max_action_cores() > max_rules:
             cores -= 1
         return cores
 
@@ -132,6 +152,10 @@ class FRIQSampler:
             trial.suggest_int("action_cores", 3, 21)
         # Last, so that the draws before it stay those of studies sampled before it existed.
         trial.suggest_categorical("averaging_start", ["none", "0.5", "0.75"])
+        # After it, for the same reason: a window trial replaces the cores and lambda sampled above.
+        if trial.suggest_categorical("neighbourhood", ["none", "1"]) == "1":
+            trial.suggest_int("window_cores", 3, self.max_window_cores())
+            trial.suggest_float("window_lam", 1.0, float((self.n_state_dims or 4) + 1))
         return self.convert(trial.params)
 
     def convert(self, params: dict[str, Any], schedule_as_string: bool = False) -> dict[str, Any]:
@@ -183,6 +207,9 @@ class FRIQSampler:
         # Polyak-Ruppert averaging over the end of learn() (FRIQ's averaging_start); none for trials stored before it.
         averaging = params.get("averaging_start", "none")
         kwargs["averaging_start"] = None if averaging == "none" else float(averaging)
+        # Conclusions from the window around the observation (none for trials stored before it was sampled).
+        if params.get("neighbourhood", "none") == "1":
+            policy_kwargs.update(state_cores=int(params["window_cores"]), lam=float(params["window_lam"]), neighbourhood=1)
         return kwargs
 
     def convert_for_rl_zoo3(self, params: dict[str, Any]) -> dict[str, Any]:

@@ -114,7 +114,9 @@ def test_optimize_adds_trials_to_one_sqlite_study(tmp_path: Path) -> None:
     assert model.exploration_initial_eps == pytest.approx(params["exploration_initial_eps"])
     final_eps = min(params["exploration_final_eps"], params["exploration_initial_eps"])
     assert model.exploration_final_eps == pytest.approx(final_eps)
-    assert model.policy.n_rules == params["cores"] ** 2 * 3
+    window = params["neighbourhood"] == "1"  # a window trial has its own cores
+    assert model.policy.n_rules == params["window_cores" if window else "cores"] ** 2 * 3
+    assert model.policy.neighbourhood == (1 if window else None)
     alpha = model.lr_schedule(0.5)
     assert alpha == pytest.approx(params["alpha"] * (0.5 if params["alpha_schedule"] == "linear" else 1.0))
 
@@ -226,7 +228,7 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
     sampler = FRIQSampler(env_id)
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
     env = gym.make(env_id or "CartPole-v1")
-    seen_replay, seen_averaging = set(), set()
+    seen_replay, seen_averaging, seen_window = set(), set(), set()
     for _ in range(12):
         trial = study.ask()
         kwargs = sampler(trial, 0, 1, {})
@@ -236,8 +238,19 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         assert 0 < model.gamma < 1
         # The sampled schedule overrides the yml's (which has exploration_initial_eps: 0 for several envs): never rising.
         assert "exploration_initial_eps" in kwargs and model.exploration_final_eps <= model.exploration_initial_eps
-        assert model.policy.n_rules <= sampler.max_rules
-        if env_id is not None:
+        window = trial.params["neighbourhood"] == "1"
+        seen_window.add(window)
+        assert model.policy.neighbourhood == (1 if window else None)
+        if window:  # its own cores and lambda, on a grid of at most max_window_rules
+            assert model.policy.n_rules <= sampler.max_window_rules
+            assert [len(c) for c in model.policy.state_cores] == [trial.params["window_cores"]] * env.observation_space.shape[
+                0
+            ]
+            assert model.policy.lam == trial.params["window_lam"]
+            assert 1.0 <= model.policy.lam <= env.observation_space.shape[0] + 1
+        else:
+            assert model.policy.n_rules <= sampler.max_rules
+        if env_id is not None and not window:
             assert model.policy.lam == pytest.approx(trial.params["lam_factor"] * (env.observation_space.shape[0] + 1))
         if isinstance(env.action_space, gym.spaces.Box):
             assert len(model.policy.action_cores) == trial.params["action_cores"]
@@ -247,6 +260,7 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         study.tell(trial, 0.0)
     assert seen_replay == {False, True}
     assert seen_averaging == {None, 0.5, 0.75}
+    assert seen_window == {False, True}
 
 
 def test_sampled_trials_fit_an_n_step_entry() -> None:
@@ -293,6 +307,27 @@ def test_sampled_epsilon_never_rises_over_the_yml_settings() -> None:
     older = {key: value for key, value in old.items() if key != "averaging_start"}
     assert sampler.convert(older)["averaging_start"] is None
     assert sampler.convert({**old, "averaging_start": "0.5"})["averaging_start"] == 0.5
+    # ... and one stored before the window was sampled, without it.
+    windowless = {key: value for key, value in old.items() if key not in ("neighbourhood", "window_cores", "window_lam")}
+    assert "neighbourhood" not in sampler.convert(windowless)["policy_kwargs"]
+
+
+def test_sampler_reaches_the_window_entries_of_the_yml() -> None:
+    # friq.yml's Acrobot-v1 (13^4 x 3 rules, lam 2 within neighbourhood=1; issue 12, twelfth round) and MountainCar-v0
+    # (25 x 25 x 3) lie inside the space of window trials: a study can find them.
+    acrobot = FRIQSampler("Acrobot-v1", wrapper_class=read_hyperparams(DEFAULT_CONF_FILE, "Acrobot-v1")["wrapper_class"])
+    assert acrobot.max_window_cores() == 16  # 16^4 * 3 = 196,608 rules; 17^4 * 3 > 200,000
+    assert FRIQSampler("MountainCar-v0").max_window_cores() == 25
+    assert FRIQSampler("Acrobot-v1").max_window_cores() == 6  # the raw 6-D observation: 6^6 * 3 = 139,968
+    assert FRIQSampler("Acrobot-v1", max_window_rules=10).max_window_cores() == 3  # never below the window's own 3
+    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+    acrobot(trial)
+    params = {**trial.params, "neighbourhood": "1", "window_cores": 13, "window_lam": 2.0}
+    assert acrobot.convert(params)["policy_kwargs"] | dict(q_init=0.0) == dict(
+        state_cores=13, q_init=0.0, lam=2.0, scaling=["ruspini"] * 4 + [float(params["action_factor"])], neighbourhood=1
+    )
+    with pytest.raises(ValueError, match="max_window_rules must be >= 2"):
+        FRIQSampler(max_window_rules=1)
 
 
 def test_sampler_caps_the_grid() -> None:
@@ -310,7 +345,8 @@ def test_sampler_sees_the_yml_env_wrapper() -> None:
     assert sampler.n_state_dims == 4
     trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1)).ask()
     model = FRIQ("FiveRuleBase", wrapper(gym.make("Acrobot-v1")), **sampler(trial))
-    assert model.policy.n_rules == trial.params["cores"] ** 4 * 3
+    cores = trial.params["window_cores" if trial.params["neighbourhood"] == "1" else "cores"]
+    assert model.policy.n_rules == cores**4 * 3
 
 
 def test_cos_sin_to_angle() -> None:
