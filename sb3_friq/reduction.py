@@ -969,9 +969,29 @@ class SimilarRules(ReductionStrategy):
         _try_merges(session, merges, f"merge similar rules ({self.keep})")
 
 
+#: Largest ``[points, clusters]`` block of squared distances k-means holds at once (32 MiB of float64): a rule base of
+#: 85,683 rules halved into 42,841 clusters would need 29 GB for the whole matrix.
+KMEANS_BLOCK_ELEMENTS = 2**22
+
+
+def _nearest_centres(data: np.ndarray, squared_norms: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's nearest centre (the first of equal ones) and its squared distance, in blocks of points."""
+    n, k = len(data), len(centres)
+    labels, own = np.empty(n, dtype=np.int64), np.empty(n)
+    centre_norms = (centres * centres).sum(axis=1)[None, :]
+    rows = max(1, KMEANS_BLOCK_ELEMENTS // k)
+    for start in range(0, n, rows):
+        stop = min(start + rows, n)
+        distances = squared_norms[start:stop, None] - 2.0 * data[start:stop] @ centres.T + centre_norms
+        labels[start:stop] = distances.argmin(axis=1)
+        own[start:stop] = distances[np.arange(stop - start), labels[start:stop]]
+    return labels, own
+
+
 def _kmeans(data: np.ndarray, k: int, rng: np.random.Generator, max_iter: int) -> np.ndarray:
     """
-    Lloyd's k-means with k-means++ seeding.
+    Lloyd's k-means with k-means++ seeding, in ``O(C + k)`` memory beside one block of distances
+    (:data:`KMEANS_BLOCK_ELEMENTS`).
 
     :param data: ``[C, d]`` points
     :param k: clusters, ``1 <= k <= C``
@@ -995,24 +1015,24 @@ def _kmeans(data: np.ndarray, k: int, rng: np.random.Generator, max_iter: int) -
     labels = np.full(n, -1)
     squared_norms = (data * data).sum(axis=1)
     for _ in range(max_iter):
-        distances = squared_norms[:, None] - 2.0 * data @ centres.T + (centres * centres).sum(axis=1)[None, :]
-        new_labels = distances.argmin(axis=1)
+        new_labels, own = _nearest_centres(data, squared_norms, centres)
         # An empty cluster takes the point farthest from its centre.
         counts = np.bincount(new_labels, minlength=k)
         for c in np.nonzero(counts == 0)[0]:
-            own = distances[np.arange(n), new_labels]
             donors = counts[new_labels] > 1
             far = int(np.argmax(np.where(donors, own, -np.inf)))
             counts[new_labels[far]] -= 1
             new_labels[far] = c
             counts[c] = 1
-            distances[far] = np.inf
-            distances[far, c] = 0.0
+            own[far] = 0.0  # it sits on its new cluster's centre-to-be
         if np.array_equal(new_labels, labels):
             break
         labels = new_labels
-        for c in range(k):
-            centres[c] = data[labels == c].mean(axis=0)
+        # Each centre the mean of its points: their sum in point order (as a mean over the rows would add them), then
+        # divided by the count (every cluster has a point).
+        sums = np.zeros_like(centres)
+        np.add.at(sums, labels, data)
+        centres = sums / counts[:, None]
     return labels
 
 

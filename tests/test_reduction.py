@@ -280,6 +280,27 @@ def test_kmeans_reduces_the_rule_count_and_keeps_validation():
     check_report(report, policy, 64)
 
 
+@pytest.mark.parametrize("block", [1, 7, 500])
+def test_kmeans_in_blocks_is_the_whole_distance_matrix_at_once(monkeypatch: pytest.MonkeyPatch, block: int) -> None:
+    # The distances are taken in blocks of points (a halving of 85,683 rules into 42,841 clusters would need 29 GB at
+    # once): any block size gives the clusters of one block holding every distance, ties and empty clusters included.
+    from sb3_friq import reduction
+
+    rng = np.random.default_rng(4)
+    for trial in range(12):
+        n, d = int(rng.integers(5, 120)), int(rng.integers(1, 6))
+        data = rng.normal(size=(n, d))
+        if trial % 2 == 0:
+            data = np.round(data * 2) / 2  # repeated points: equal distances and clusters emptied by the seeding
+        k = int(rng.integers(1, n + 1))
+        monkeypatch.setattr(reduction, "KMEANS_BLOCK_ELEMENTS", 10**9)
+        whole = reduction._kmeans(data, k, np.random.default_rng(trial), 50)
+        monkeypatch.setattr(reduction, "KMEANS_BLOCK_ELEMENTS", block)
+        blocked = reduction._kmeans(data, k, np.random.default_rng(trial), 50)
+        np.testing.assert_array_equal(blocked, whole)
+        assert sorted(set(blocked.tolist())) == list(range(k))  # every cluster non-empty
+
+
 def test_kmeans_with_explicit_ks_keeps_the_smallest_passing_k():
     policy = grid_policy()
     recorder = Recorder(lambda points, q: len(q) >= 20)
