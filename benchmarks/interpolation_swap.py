@@ -1,0 +1,84 @@
+"""
+The learnt consequents under other interpolations (issue 12, fourteenth round): trains an env's friq.yml entry, then
+evaluates its rule base unchanged on 20 held-out greedy episodes (reset seeds 30,000 + i, as gym_reduction.py) as it
+learnt (the entry's own settings: the neighbourhood window where it has one), from the k rules nearest each
+state-action pair (``nearest_rules=k`` without the window, for each ``--nearest-rules`` k), and from every rule (neither).
+A reduced window rule base answers from its nearest rules (it is no full grid), so the gap between the first two is
+what a reduction starts from.
+
+    python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --nearest-rules 81 16
+    python benchmarks/interpolation_swap.py --env MountainCar-v0 --seeds 100 --nearest-rules 9 4
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+from sb3_friq import FRIQ
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from gym_reduction import greedy_returns
+from run import ENVS
+from sweep import CANDIDATES, DEFAULT_CONF_FILE, build, settings
+
+
+def with_interpolation(model: FRIQ, env_id: str, **interpolation: Any) -> FRIQ:
+    """A FRIQ on the same env whose rule base holds ``model``'s rules, with its policy settings replaced."""
+    entry = settings(env_id, "yml", DEFAULT_CONF_FILE)
+    policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), **interpolation}
+    other = FRIQ(entry["policy"], model.get_env(), **{**entry["kwargs"], "policy_kwargs": policy_kwargs})
+    other.policy.set_rules(model.policy.rule_points.clone(), model.policy.rule_q.clone())
+    return other
+
+
+def env_maker(env_id: str, make: dict[str, Any]) -> Callable[[], gym.Env]:
+    """The entry's env with its wrapper, one per call (what greedy_returns steps)."""
+
+    def make_env() -> gym.Env:
+        env = gym.make(env_id, **(make["env_kwargs"] or {}))
+        return make["wrapper_class"](env) if make["wrapper_class"] is not None else env
+
+    return make_env
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", required=True, choices=list(CANDIDATES))
+    parser.add_argument("--seeds", type=int, nargs="*", default=[100])
+    parser.add_argument("--nearest-rules", type=int, nargs="*", default=[])
+    parser.add_argument("--every-rule", action="store_true", help="also from every rule (slow on large grids)")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    for seed in args.seeds:
+        model, make = build(args.env, "yml", seed, DEFAULT_CONF_FILE)
+        start = time.perf_counter()
+        model.learn(ENVS[args.env]["budget"])
+        train_s = time.perf_counter() - start
+
+        held_out = range(30_000, 30_000 + 20)
+        variants: list[tuple[str, FRIQ]] = [("as learnt", model)]
+        variants += [(f"nearest_rules={k}", with_interpolation(model, args.env, neighbourhood=None, nearest_rules=k))
+                     for k in args.nearest_rules]  # fmt: skip
+        if args.every_rule:
+            variants.append(("every rule", with_interpolation(model, args.env, neighbourhood=None, nearest_rules=None)))
+        returns = {}
+        for name, variant in variants:
+            start = time.perf_counter()
+            returns[name] = dict(held_out=float(np.mean(greedy_returns(variant, env_maker(args.env, make), held_out))),
+                                 seconds=round(time.perf_counter() - start, 1))  # fmt: skip
+        record = dict(env=args.env, seed=seed, rules=int(model.policy.n_rules), train_s=round(train_s, 1), returns=returns)
+        print(json.dumps(record), flush=True)
+
+
+if __name__ == "__main__":
+    main()
