@@ -23,6 +23,8 @@ training is the same, and the reduced rule base (no full grid) answers from the 
 instead of from every rule. --nearest-rules 0 builds it without (friq.yml's MountainCar-v0 has nearest_rules=9 since issue
 12's thirteenth round; the earlier reductions of its window entry ran without).
 
+--verbose 2: every candidate's outcome on stderr as it is validated (a long reduction stopped by hand keeps its log).
+
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
 """
@@ -30,6 +32,7 @@ observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.Co
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -84,6 +87,7 @@ def run(
     refit: bool = False,
     held_out_episodes: int = 20,
     nearest_rules: int | None = None,
+    verbose: int = 0,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -117,9 +121,11 @@ def run(
         # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
         # seeds (25,000 + i) than the validation's and the held-out ones; ConsequentRefit's defaults otherwise.
         consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
-        report = reduce_rule_base(
-            model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit
-        )
+        with contextlib.redirect_stdout(sys.stderr):  # --verbose: the reduction's progress on stderr, stdout stays JSON
+            report = reduce_rule_base(
+                model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit,
+                verbose=verbose,
+            )  # fmt: skip
         reduced_ok = True
     except ValueError as error:  # the unreduced rule base fails its own validation
         report, reduced_ok = str(error), False
@@ -147,12 +153,18 @@ def main() -> None:
     parser.add_argument("--refit", action="store_true", help="refit each candidate's consequents (ConsequentRefit)")
     parser.add_argument("--held-out-episodes", type=int, default=20, help="held-out greedy episodes (return_*: the first 20)")
     parser.add_argument("--nearest-rules", type=int, default=None, help="nearest_rules=K over the entry's (0: none)")
+    parser.add_argument(
+        "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
         options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit,
                        held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules)  # fmt: skip
-        result = run(args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options)
+        result = run(
+            args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
+            verbose=args.verbose,
+        )  # fmt: skip
         print(json.dumps(dict(result, **options)), flush=True)
 
 
