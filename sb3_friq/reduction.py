@@ -969,8 +969,8 @@ class SimilarRules(ReductionStrategy):
         _try_merges(session, merges, f"merge similar rules ({self.keep})")
 
 
-#: Largest ``[points, clusters]`` block of squared distances k-means holds at once (32 MiB of float64): a rule base of
-#: 85,683 rules halved into 42,841 clusters would need 29 GB for the whole matrix.
+#: Largest ``[points, clusters]`` block of squared distances k-means holds at once (32 MiB of float64): 42,310 rules
+#: into 21,155 clusters would need 7.2 GB for each whole matrix.
 KMEANS_BLOCK_ELEMENTS = 2**22
 
 

@@ -282,7 +282,7 @@ def test_kmeans_reduces_the_rule_count_and_keeps_validation():
 
 @pytest.mark.parametrize("block", [1, 7, 500])
 def test_kmeans_in_blocks_is_the_whole_distance_matrix_at_once(monkeypatch: pytest.MonkeyPatch, block: int) -> None:
-    # The distances are taken in blocks of points (a halving of 85,683 rules into 42,841 clusters would need 29 GB at
+    # The distances are taken in blocks of points (42,310 rules into 21,155 clusters would need 7.2 GB per matrix at
     # once): any block size gives the clusters of one block holding every distance, ties and empty clusters included.
     from sb3_friq import reduction
 
