@@ -112,8 +112,8 @@ class FRIQSampler:
         return self._most_cores(9, self.max_rules, 7)
 
     def max_window_cores(self) -> int:
-        """The most cores per state dimension a trial with a neighbourhood window may ask for (between 3 and 25)."""
-        return max(3, self._most_cores(MAX_WINDOW_CORES, self.max_window_rules, 9))
+        """The most cores per state dimension a trial with a neighbourhood window may ask for (between 2 and 25)."""
+        return self._most_cores(MAX_WINDOW_CORES, self.max_window_rules, 9)
 
     def _most_cores(self, most: int, max_rules: int, unknown: int) -> int:
         """The largest count up to ``most`` whose full grid has at most ``max_rules`` rules (``unknown`` without an env)."""
@@ -154,7 +154,7 @@ class FRIQSampler:
         trial.suggest_categorical("averaging_start", ["none", "0.5", "0.75"])
         # After it, for the same reason: a window trial replaces the cores and lambda sampled above.
         if trial.suggest_categorical("neighbourhood", ["none", "1"]) == "1":
-            trial.suggest_int("window_cores", 3, self.max_window_cores())
+            trial.suggest_int("window_cores", min(3, self.max_window_cores()), self.max_window_cores())
             trial.suggest_float("window_lam", 1.0, float((self.n_state_dims or 4) + 1))
         return self.convert(trial.params)
 

@@ -319,7 +319,7 @@ def test_sampler_reaches_the_window_entries_of_the_yml() -> None:
     assert acrobot.max_window_cores() == 16  # 16^4 * 3 = 196,608 rules; 17^4 * 3 > 200,000
     assert FRIQSampler("MountainCar-v0").max_window_cores() == 25
     assert FRIQSampler("Acrobot-v1").max_window_cores() == 6  # the raw 6-D observation: 6^6 * 3 = 139,968
-    assert FRIQSampler("Acrobot-v1", max_window_rules=10).max_window_cores() == 3  # never below the window's own 3
+    assert FRIQSampler("Acrobot-v1", max_window_rules=1000).max_window_cores() == 2  # 3^6 * 3 > 1000; 2 at least
     trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
     acrobot(trial)
     params = {**trial.params, "neighbourhood": "1", "window_cores": 13, "window_lam": 2.0}
