@@ -36,6 +36,7 @@ import contextlib
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,16 @@ from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import ENVS
+
+
+def env_maker(env_id: str, env_kwargs: dict[str, Any] | None, wrapper: Any) -> Callable[[], gym.Env]:
+    """A function making the entry's env with its wrapper (``None``: none), a new one per call."""
+
+    def make_env() -> gym.Env:
+        env = gym.make(env_id, **(env_kwargs or {}))
+        return wrapper(env) if wrapper is not None else env
+
+    return make_env
 
 
 def greedy_returns(model: FRIQ, make_env: Any, seeds: range) -> list[float]:
@@ -99,10 +110,7 @@ def run(
         kwargs["policy_kwargs"] = {**kwargs.get("policy_kwargs", {}), "nearest_rules": nearest_rules or None}
         entry = dict(entry, kwargs=kwargs)
 
-    def make_env() -> gym.Env:
-        env = gym.make(env_id, **(entry["env_kwargs"] or {}))
-        return wrapper(env) if wrapper is not None else env
-
+    make_env = env_maker(env_id, entry["env_kwargs"], wrapper)
     env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"], wrapper_class=wrapper)
     model = FRIQ(entry["policy"], env, seed=seed, **entry["kwargs"])
     start = time.perf_counter()

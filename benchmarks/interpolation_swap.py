@@ -16,18 +16,16 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 
 from sb3_friq import FRIQ
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gym_reduction import greedy_returns
+from gym_reduction import env_maker, greedy_returns
 from run import ENVS
 from sweep import CANDIDATES, DEFAULT_CONF_FILE, build, settings
 
@@ -39,16 +37,6 @@ def with_interpolation(model: FRIQ, env_id: str, **interpolation: Any) -> FRIQ:
     other = FRIQ(entry["policy"], model.get_env(), **{**entry["kwargs"], "policy_kwargs": policy_kwargs})
     other.policy.set_rules(model.policy.rule_points.clone(), model.policy.rule_q.clone())
     return other
-
-
-def env_maker(env_id: str, make: dict[str, Any]) -> Callable[[], gym.Env]:
-    """The entry's env with its wrapper, one per call (what greedy_returns steps)."""
-
-    def make_env() -> gym.Env:
-        env = gym.make(env_id, **(make["env_kwargs"] or {}))
-        return make["wrapper_class"](env) if make["wrapper_class"] is not None else env
-
-    return make_env
 
 
 def main() -> None:
@@ -66,6 +54,7 @@ def main() -> None:
         train_s = time.perf_counter() - start
 
         held_out = range(30_000, 30_000 + 20)
+        make_env = env_maker(args.env, make["env_kwargs"], make["wrapper_class"])
         variants: list[tuple[str, FRIQ]] = [("as learnt", model)]
         variants += [(f"nearest_rules={k}", with_interpolation(model, args.env, neighbourhood=None, nearest_rules=k))
                      for k in args.nearest_rules]  # fmt: skip
@@ -74,7 +63,7 @@ def main() -> None:
         returns = {}
         for name, variant in variants:
             start = time.perf_counter()
-            returns[name] = dict(held_out=float(np.mean(greedy_returns(variant, env_maker(args.env, make), held_out))),
+            returns[name] = dict(held_out=float(np.mean(greedy_returns(variant, make_env, held_out))),
                                  seconds=round(time.perf_counter() - start, 1))  # fmt: skip
         record = dict(env=args.env, seed=seed, rules=int(model.policy.n_rules), train_s=round(train_s, 1), returns=returns)
         print(json.dumps(record), flush=True)
