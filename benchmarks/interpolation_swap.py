@@ -2,12 +2,18 @@
 The learnt consequents under other interpolations (issue 12, fourteenth round): trains an env's friq.yml entry, then
 evaluates its rule base unchanged on 20 held-out greedy episodes (reset seeds 30,000 + i, as gym_reduction.py) as it
 learnt (the entry's own settings: the neighbourhood window where it has one), from the k rules nearest each
-state-action pair (``nearest_rules=k`` without the window, for each ``--nearest-rules`` k), and from every rule (neither).
-A reduced window rule base answers from its nearest rules (it is no full grid), so the gap between the first two is
-what a reduction starts from.
+state-action pair (``nearest_rules=k`` without the window, for each ``--nearest-rules`` k), and from every rule (neither),
+also with other Shepard powers (``--every-rule-lams``), and within wider windows (``--windows``). A reduced window rule
+base answers from its nearest rules (it is no full grid), so the gap between the first two is what a reduction starts
+from.
 
     python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --nearest-rules 81 16
     python benchmarks/interpolation_swap.py --env MountainCar-v0 --seeds 100 --nearest-rules 9 4
+    python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --every-rule --windows 2 --every-rule-lams 3
+    python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --every-rule --episodes 100 --rules-dir /tmp/rules
+
+Training is deterministic per seed, so a seed's rows agree across runs; ``--rules-dir`` keeps the learnt rules so that
+another interpolation can be tried on them without training again.
 """
 
 from __future__ import annotations
@@ -45,27 +51,49 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="*", default=[100])
     parser.add_argument("--nearest-rules", type=int, nargs="*", default=[])
     parser.add_argument("--every-rule", action="store_true", help="also from every rule (slow on large grids)")
+    parser.add_argument("--windows", type=int, nargs="*", default=[], help="also within neighbourhood=h, for each h")
+    parser.add_argument("--every-rule-lams", type=float, nargs="*", default=[], help="also from every rule with this lam")
+    parser.add_argument("--episodes", type=int, default=20, help="held-out episodes per evaluation")
+    parser.add_argument(
+        "--rules-dir", type=Path, default=None,
+        help="keep each seed's learnt rules here (<env>_seed<seed>.npz) and reuse them when there: no training then",
+    )  # fmt: skip
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
         model, make = build(args.env, "yml", seed, DEFAULT_CONF_FILE)
-        start = time.perf_counter()
-        model.learn(ENVS[args.env]["budget"])
-        train_s = time.perf_counter() - start
+        saved = None if args.rules_dir is None else args.rules_dir / f"{args.env.replace('/', '_')}_seed{seed}.npz"
+        train_s = None
+        if saved is not None and saved.exists():
+            with np.load(saved) as rules:
+                model.policy.set_rules(th.as_tensor(rules["points"]), th.as_tensor(rules["q"]))
+        else:
+            start = time.perf_counter()
+            model.learn(ENVS[args.env]["budget"])
+            train_s = round(time.perf_counter() - start, 1)
+            if saved is not None:
+                saved.parent.mkdir(parents=True, exist_ok=True)
+                np.savez(saved, points=model.policy.rule_points.numpy(), q=model.policy.rule_q.numpy())
 
-        held_out = range(30_000, 30_000 + 20)
+        held_out = range(30_000, 30_000 + args.episodes)
         make_env = env_maker(args.env, make["env_kwargs"], make["wrapper_class"])
         variants: list[tuple[str, FRIQ]] = [("as learnt", model)]
         variants += [(f"nearest_rules={k}", with_interpolation(model, args.env, neighbourhood=None, nearest_rules=k))
                      for k in args.nearest_rules]  # fmt: skip
         if args.every_rule:
             variants.append(("every rule", with_interpolation(model, args.env, neighbourhood=None, nearest_rules=None)))
+        variants += [(f"neighbourhood={h}", with_interpolation(model, args.env, neighbourhood=h, nearest_rules=None))
+                     for h in args.windows]  # fmt: skip
+        variants += [(f"every rule, lam={lam:g}",
+                      with_interpolation(model, args.env, neighbourhood=None, nearest_rules=None, lam=lam))
+                     for lam in args.every_rule_lams]  # fmt: skip
         returns = {}
         for name, variant in variants:
             start = time.perf_counter()
             returns[name] = dict(held_out=float(np.mean(greedy_returns(variant, make_env, held_out))),
                                  seconds=round(time.perf_counter() - start, 1))  # fmt: skip
-        record = dict(env=args.env, seed=seed, rules=int(model.policy.n_rules), train_s=round(train_s, 1), returns=returns)
+        record = dict(env=args.env, seed=seed, rules=int(model.policy.n_rules), train_s=train_s, episodes=args.episodes,
+                      returns=returns)  # fmt: skip
         print(json.dumps(record), flush=True)
 
 

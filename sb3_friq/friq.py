@@ -548,14 +548,19 @@ class FRIQ(OffPolicyAlgorithm):
         return cores
 
     # ------------------------------------------------------------------ acting
-    def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
+    def _greedy_indices(self, observation: np.ndarray, answers: bool = False) -> np.ndarray:
         """
         Greedy action-core indices, the first maximum on ties (``docs/method.md`` section 5), from the engine's memoised
         plans: the ``s'`` of the last update was just planned by ``train()``, so the choice reuses its weights.
+
+        :param answers: the policy's answers (``answer_interpolation`` where set: :meth:`predict`) instead of the
+            learning interpolation (the actions FRIQ learns from)
         """
+        if answers and self.policy.answer_interpolation is not None:
+            return self.policy.greedy_indices(observation)
         if len(observation) == 1:
             return np.array([int(self._plan_of(observation).q_values(self.policy.q_array).argmax())])
-        return self.policy.greedy_indices(observation)
+        return self.policy.engine.greedy_indices(observation, self.policy.q_array)
 
     @property
     def _discrete_start(self) -> int | None:
@@ -576,18 +581,24 @@ class FRIQ(OffPolicyAlgorithm):
         self._last_plan = (engine, key, observation.dtype, plan)
         return plan
 
-    def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
-        """Greedy action-core indices, each replaced by a uniformly random core with probability epsilon."""
+    def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float, answers: bool = False) -> np.ndarray:
+        """
+        Greedy action-core indices, each replaced by a uniformly random core with probability epsilon.
+
+        :param answers: greedy under the policy's ``answer_interpolation`` (:meth:`predict`), not the learning one
+        """
         if epsilon <= 0:
-            return self._greedy_indices(observation)
+            return self._greedy_indices(observation, answers)
         n = len(observation)
         explore = np.random.rand(n) < epsilon
         if n == 1:  # one env: the same random draws as below, fewer array calls
-            return np.random.randint(self.policy.n_actions, size=1) if explore[0] else self._greedy_indices(observation)
+            if explore[0]:
+                return np.random.randint(self.policy.n_actions, size=1)
+            return self._greedy_indices(observation, answers)
         if explore.all():
             # No greedy choice needed (e.g. epsilon = 1): skip the inference.
             return np.random.randint(self.policy.n_actions, size=n)
-        greedy = self._greedy_indices(observation)
+        greedy = self._greedy_indices(observation, answers)
         if explore.any():
             greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=n), greedy)
         return greedy
@@ -600,8 +611,9 @@ class FRIQ(OffPolicyAlgorithm):
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """
-        Epsilon-greedy action among the action cores (greedy when ``deterministic``). Within the averaging window of
-        ``averaging_start`` (during ``learn()``), from the mean consequents so far.
+        Epsilon-greedy action among the action cores (greedy when ``deterministic``), the greedy choice under the
+        policy's ``answer_interpolation`` where it has one. Within the averaging window of ``averaging_start`` (during
+        ``learn()``), from the mean consequents so far.
 
         :param observation: one observation or a batch
         :param state: unused (no recurrent state)
@@ -619,7 +631,7 @@ class FRIQ(OffPolicyAlgorithm):
         obs = np.asarray(observation)
         # SB3's own shape check (the deterministic path's, through policy.predict): one observation or a batch.
         vectorized = is_vectorized_observation(obs, self.observation_space)
-        indices = self._epsilon_greedy_indices(obs.reshape(-1, self.policy.n_state_dims), self.exploration_rate)
+        indices = self._epsilon_greedy_indices(obs.reshape(-1, self.policy.n_state_dims), self.exploration_rate, answers=True)
         actions = self.policy.action_from_index(indices)
         if not vectorized:
             actions = actions[0]

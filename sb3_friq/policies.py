@@ -95,6 +95,60 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
 
 
+def checked_neighbourhood(neighbourhood: Any) -> int | None:
+    """``neighbourhood`` as an int (cores on each side of the window) or ``None``; a ``ValueError`` otherwise."""
+    if neighbourhood is not None and (
+        isinstance(neighbourhood, bool) or not isinstance(neighbourhood, int | np.integer) or neighbourhood < 1
+    ):
+        raise ValueError(f"neighbourhood must be None or an integer >= 1 (cores on each side), got {neighbourhood!r}")
+    return None if neighbourhood is None else int(neighbourhood)
+
+
+def checked_nearest_rules(nearest_rules: Any) -> int | None:
+    """``nearest_rules`` as an int (rules per conclusion) or ``None``; a ``ValueError`` otherwise."""
+    if nearest_rules is not None and (
+        isinstance(nearest_rules, bool) or not isinstance(nearest_rules, int | np.integer) or nearest_rules < 1
+    ):
+        raise ValueError(f"nearest_rules must be None or an integer >= 1 (rules per conclusion), got {nearest_rules!r}")
+    return None if nearest_rules is None else int(nearest_rules)
+
+
+def checked_lam(lam: Any) -> float:
+    """The Shepard power as a float, finite and > 0; a ``ValueError`` otherwise."""
+    if not _is_number(lam) or not (math.isfinite(float(lam)) and float(lam) > 0):
+        raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
+    return float(lam)
+
+
+#: What ``answer_interpolation`` may set, and how each value is checked.
+ANSWER_INTERPOLATION_KEYS = {
+    "neighbourhood": checked_neighbourhood,
+    "nearest_rules": checked_nearest_rules,
+    "lam": checked_lam,
+}
+
+
+def checked_answer_interpolation(answer_interpolation: Any) -> dict[str, Any] | None:
+    """
+    ``answer_interpolation`` checked: ``None``, or a mapping from some of :data:`ANSWER_INTERPOLATION_KEYS` to values
+    each checked as the constructor checks it (an empty mapping is ``None``).
+
+    :raises ValueError: for another type, an unknown key or a bad value
+    """
+    if answer_interpolation is None:
+        return None
+    if not isinstance(answer_interpolation, Mapping):
+        raise ValueError(
+            f"answer_interpolation must be None or a dict with some of {sorted(ANSWER_INTERPOLATION_KEYS)}, "
+            f"got {answer_interpolation!r}"
+        )
+    unknown = sorted(str(key) for key in answer_interpolation if key not in ANSWER_INTERPOLATION_KEYS)
+    if unknown:
+        raise ValueError(f"answer_interpolation sets only {sorted(ANSWER_INTERPOLATION_KEYS)}, got unknown key(s) {unknown}")
+    checked = {str(key): ANSWER_INTERPOLATION_KEYS[key](value) for key, value in answer_interpolation.items()}
+    return checked or None
+
+
 #: How the warning starts when a rule base built with ``neighbourhood`` stops being a full grid (then exact FIVE answers).
 WINDOW_LOST_WARNING = "neighbourhood acts on full grids only"
 #: What keeps a local interpolation once the window stops acting.
@@ -151,6 +205,13 @@ class FiveRuleBase(BasePolicy):
         With ``neighbourhood`` it takes over where the window stops acting, so that a reduced rule base keeps a local
         interpolation like the window it learnt with (e.g. ``k = 3^N``, the window's state points for ``h = 1``).
         Without ``neighbourhood`` every observation off the rules costs ``O(U R)``, as on a sparse rule base
+    :param answer_interpolation: ``None`` (default): the greedy answers (``predict``, :meth:`greedy_indices`) come from
+        the interpolation the rules learn with. A dict with any of ``neighbourhood``, ``nearest_rules`` and ``lam``:
+        the greedy answers come from the learnt consequents under those settings instead (the others as learnt), while
+        the updates, FRIQ's own actions during ``learn()``, :meth:`q_values`, :meth:`rule_weights` and :meth:`explain`
+        keep the learning interpolation; :meth:`answer_q_values` gives the values behind the answers. E.g.
+        ``dict(neighbourhood=None)``: learn within the window, answer by exact FIVE over every rule (issue 12,
+        fifteenth round: friq.yml's Acrobot-v1)
     """
 
     rule_points: th.Tensor
@@ -175,6 +236,7 @@ class FiveRuleBase(BasePolicy):
         neighbourhood: int | None = None,
         construct: bool = False,
         nearest_rules: int | None = None,
+        answer_interpolation: Mapping[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
         check_observation_space(observation_space)
@@ -187,21 +249,12 @@ class FiveRuleBase(BasePolicy):
             raise ValueError(f"q_init must be a finite number within +-{MAX_MAGNITUDE:g}, got {q_init!r}")
         if not _is_number(hit_tolerance) or not (math.isfinite(hit_tolerance) and hit_tolerance >= 0):
             raise ValueError(f"hit_tolerance must be a finite number >= 0, got {hit_tolerance!r}")
-        if neighbourhood is not None and (
-            isinstance(neighbourhood, bool) or not isinstance(neighbourhood, int | np.integer) or neighbourhood < 1
-        ):
-            raise ValueError(f"neighbourhood must be None or an integer >= 1 (cores on each side), got {neighbourhood!r}")
-        if nearest_rules is not None and (
-            isinstance(nearest_rules, bool) or not isinstance(nearest_rules, int | np.integer) or nearest_rules < 1
-        ):
-            raise ValueError(f"nearest_rules must be None or an integer >= 1 (rules per conclusion), got {nearest_rules!r}")
-        self.nearest_rules = None if nearest_rules is None else int(nearest_rules)
+        self.nearest_rules = checked_nearest_rules(nearest_rules)
         self.q_init = float(q_init)
         self.hit_tolerance = float(hit_tolerance)
-        self.neighbourhood = None if neighbourhood is None else int(neighbourhood)
-        self.lam = float(self.n_antecedents if lam is None else lam)
-        if not (math.isfinite(self.lam) and self.lam > 0):
-            raise ValueError(f"lam (the Shepard power) must be finite and > 0, got {lam!r}")
+        self.neighbourhood = checked_neighbourhood(neighbourhood)
+        self.lam = checked_lam(self.n_antecedents if lam is None else lam)
+        self.answer_interpolation = checked_answer_interpolation(answer_interpolation)
         if self._lam_is_low() and self.neighbourhood is None and self.nearest_rules is None:
             # With a neighbourhood (or the nearest rules) only the window's rules weigh in, so a small lam smooths within
             # it (issue 12, twelfth round: friq.yml's Acrobot-v1 and MountainCar-v0 use lam 2 with neighbourhood=1); over
@@ -272,6 +325,7 @@ class FiveRuleBase(BasePolicy):
             plan_cache_bytes=PLAN_CACHE_BYTES,
         )
         self._rule_key_set: set[tuple[float, ...]] | None = None
+        self._answer_engine: FiveEngine | None = None  # built on first use (answer_engine), after each refresh
         # Plain attributes, not properties over module buffers: the learning loop reads them on every step.
         self.plans_use_numpy = self.engine.backend != "torch"
         self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
@@ -289,6 +343,19 @@ class FiveRuleBase(BasePolicy):
                 )
         elif self.neighbourhood is not None and self.engine.grid is not None:
             self._window_acts = True
+
+    @property
+    def answer_engine(self) -> FiveEngine:
+        """
+        The engine of the greedy answers: :attr:`engine` itself without ``answer_interpolation``, else an engine over the
+        same rules with those settings, built on first use after each change of the rules (a reduction that replaces
+        the rules many times builds it only where it answers).
+        """
+        if self.answer_interpolation is None:
+            return self.engine
+        if self._answer_engine is None or self._answer_engine.rule_points is not self.engine.rule_points:
+            self._answer_engine = self.engine_class(**{**self._engine_arguments(), **self.answer_interpolation})
+        return self._answer_engine
 
     def _lam_is_low(self) -> bool:
         """Whether lam is below half the antecedents, where far rules outweigh near ones over every rule."""
@@ -643,8 +710,21 @@ class FiveRuleBase(BasePolicy):
         self.__dict__["training"] = mode  # not Module.__setattr__, which looks for parameters and buffers first
 
     def greedy_indices(self, obs: PyTorchObs | np.ndarray) -> np.ndarray:
-        """Greedy action-core indices, the first maximum on ties (section 5), as the learning loop chooses them."""
-        return self.engine.greedy_indices(obs, self._q_array)
+        """
+        Greedy action-core indices, the first maximum on ties (section 5): as the learning loop chooses them, or under
+        ``answer_interpolation`` where it is set (the answers of ``predict``).
+        """
+        return self.answer_engine.greedy_indices(obs, self._q_array)
+
+    def answer_q_values(self, obs: PyTorchObs | np.ndarray | Sequence[float]) -> th.Tensor:
+        """
+        The values behind the greedy answers, ``Q~(s, A_u)`` for every action core: :meth:`q_values` without
+        ``answer_interpolation``, else the learnt consequents under it.
+
+        :param obs: ``[B, N]`` observations or one ``[N]``
+        :return: ``[B, U]`` float64, on the rules' device
+        """
+        return th.as_tensor(self.answer_engine.q_values(obs, self._q_array), device=self.rule_q.device)
 
     def action_from_index(self, action_index: np.ndarray) -> np.ndarray:
         """
@@ -862,6 +942,7 @@ class FiveRuleBase(BasePolicy):
             neighbourhood=self.neighbourhood,
             construct=self.construct,
             nearest_rules=self.nearest_rules,
+            answer_interpolation=self.answer_interpolation,
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data
@@ -898,7 +979,7 @@ class TakagiSugenoRuleBase(FiveRuleBase):
         labels: Sequence[Sequence[str]] | None = None,
         **kwargs: Any,
     ) -> None:
-        for name in ("rules", "construct", "neighbourhood", "nearest_rules"):
+        for name in ("rules", "construct", "neighbourhood", "nearest_rules", "answer_interpolation"):
             if kwargs.pop(name, None) not in (None, False):
                 raise ValueError(
                     f"TakagiSugenoRuleBase takes no {name}: membership products need the full grid of rules "
@@ -926,7 +1007,7 @@ class TakagiSugenoRuleBase(FiveRuleBase):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        for name in ("scaling", "lam", "hit_tolerance", "neighbourhood", "construct", "nearest_rules"):
+        for name in ("scaling", "lam", "hit_tolerance", "neighbourhood", "construct", "nearest_rules", "answer_interpolation"):
             data.pop(name, None)
         return data
 
