@@ -1,11 +1,11 @@
 """
 The learnt consequents under other interpolations (issue 12, fourteenth round): trains an env's friq.yml entry, then
 evaluates its rule base unchanged on 20 held-out greedy episodes (reset seeds 30,000 + i, as gym_reduction.py) as it
-learnt (the entry's own settings: the neighbourhood window where it has one), from the k rules nearest each
-state-action pair (``nearest_rules=k`` without the window, for each ``--nearest-rules`` k), and from every rule (neither),
-also with other Shepard powers (``--every-rule-lams``), and within wider windows (``--windows``). A reduced window rule
-base answers from its nearest rules (it is no full grid), so the gap between the first two is what a reduction starts
-from.
+learnt (the entry's own settings: the neighbourhood window where it has one), as the entry answers (where it has an
+``answer_interpolation``), from the k rules nearest each state-action pair (``nearest_rules=k`` without the window, for
+each ``--nearest-rules`` k), and from every rule (neither), also with other Shepard powers (``--every-rule-lams``), and
+within wider windows (``--windows``). A reduced window rule base answers from its nearest rules (it is no full grid),
+so the gap between "as learnt" and the nearest rules is what a reduction starts from.
 
     python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --nearest-rules 81 16
     python benchmarks/interpolation_swap.py --env MountainCar-v0 --seeds 100 --nearest-rules 9 4
@@ -37,9 +37,12 @@ from sweep import CANDIDATES, DEFAULT_CONF_FILE, build, settings
 
 
 def with_interpolation(model: FRIQ, env_id: str, **interpolation: Any) -> FRIQ:
-    """A FRIQ on the same env whose rule base holds ``model``'s rules, with its policy settings replaced."""
+    """
+    A FRIQ on the same env whose rule base holds ``model``'s rules, with its policy settings replaced; it answers with
+    the interpolation so set (the entry's ``answer_interpolation``, if any, is dropped).
+    """
     entry = settings(env_id, "yml", DEFAULT_CONF_FILE)
-    policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), **interpolation}
+    policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), "answer_interpolation": None, **interpolation}
     other = FRIQ(entry["policy"], model.get_env(), **{**entry["kwargs"], "policy_kwargs": policy_kwargs})
     other.policy.set_rules(model.policy.rule_points.clone(), model.policy.rule_q.clone())
     return other
@@ -54,6 +57,10 @@ def main() -> None:
     parser.add_argument("--windows", type=int, nargs="*", default=[], help="also within neighbourhood=h, for each h")
     parser.add_argument("--every-rule-lams", type=float, nargs="*", default=[], help="also from every rule with this lam")
     parser.add_argument("--episodes", type=int, default=20, help="held-out episodes per evaluation")
+    parser.add_argument(
+        "--check-learning", action="store_true",
+        help="also train the entry without its answer_interpolation and say whether the learnt rules are the same",
+    )  # fmt: skip
     parser.add_argument(
         "--rules-dir", type=Path, default=None,
         help="keep each seed's learnt rules here (<env>_seed<seed>.npz) and reuse them when there: no training then",
@@ -77,7 +84,10 @@ def main() -> None:
 
         held_out = range(30_000, 30_000 + args.episodes)
         make_env = env_maker(args.env, make["env_kwargs"], make["wrapper_class"])
-        variants: list[tuple[str, FRIQ]] = [("as learnt", model)]
+        # "as learnt": the interpolation the rules learn with; "as the entry answers": with its answer_interpolation.
+        variants: list[tuple[str, FRIQ]] = [("as learnt", with_interpolation(model, args.env))]
+        if model.policy.answer_interpolation is not None:
+            variants.append(("as the entry answers", model))
         variants += [(f"nearest_rules={k}", with_interpolation(model, args.env, neighbourhood=None, nearest_rules=k))
                      for k in args.nearest_rules]  # fmt: skip
         if args.every_rule:
@@ -94,6 +104,14 @@ def main() -> None:
                                  seconds=round(time.perf_counter() - start, 1))  # fmt: skip
         record = dict(env=args.env, seed=seed, rules=int(model.policy.n_rules), train_s=train_s, episodes=args.episodes,
                       returns=returns)  # fmt: skip
+        if args.check_learning:
+            entry = settings(args.env, "yml", DEFAULT_CONF_FILE)
+            policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), "answer_interpolation": None}
+            twin, _ = build(args.env, "yml", seed, DEFAULT_CONF_FILE, policy_kwargs=policy_kwargs)
+            twin.learn(ENVS[args.env]["budget"])
+            learnt, untouched = model.policy, twin.policy
+            same = th.equal(learnt.rule_points, untouched.rule_points) and th.equal(learnt.rule_q, untouched.rule_q)
+            record["same_rules_without_answer_interpolation"] = same
         print(json.dumps(record), flush=True)
 
 

@@ -275,6 +275,11 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
         # The consequents' mean over the last half of learn() (Polyak-Ruppert averaging; the ninth round's avg0.75 ran
         # on the 7^4 grid with lam 5): the entry's evaluations swing by 10-30 between the last ones.
         "grid13+lam2+avg0.5": dict(averaging_start=0.5),
+        # Issue 12, fifteenth round: the entry answers by exact FIVE over every rule (answer_interpolation; learning is
+        # unchanged), so every candidate here answers so too unless it says otherwise (add
+        # policy_kwargs=dict(answer_interpolation=None) to repeat an earlier row's evaluations). Smoother answers helped,
+        # so: learning within the 5^4 window (neighbourhood=2) instead of 3^4.
+        "grid13+lam2+window2": dict(policy_kwargs=dict(neighbourhood=2)),
         "velocities9": dict(
             policy_kwargs=dict(
                 state_cores=[
