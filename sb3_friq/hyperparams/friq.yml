@@ -82,6 +82,11 @@ MountainCar-v0:
 # default lam (5) a conclusion is nearly its nearest rule's value, with lam 2 a smooth blend of the window's rules, which
 # generalises between cores and lets a finer grid learn within the budget. Tuning seeds 100-105 ended at -92.0 in the
 # mean against -152.0 (every seed higher); lam 2 on the 7^4 grid: -131.8, on 9^4: -96.2; lam 1 and 3 lower on 100-102.
+# answer_interpolation=dict(neighbourhood=None) (issue 12, fifteenth round): the rules learn within the window as above
+# (bit for bit), and the greedy answers (predict, evaluations) come from exact FIVE over every rule with the same lam 2.
+# python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 ... 105 --every-rule --episodes 100: the same
+# learnt rules returned -87.45 in the mean over 100 held-out episodes per seed against -93.54 from the window, every seed
+# higher; the 7^4 window (neighbourhood 3) -90.84, lam 1.5 and 2.5 over every rule -90.37 and -91.28.
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -101,7 +106,8 @@ Acrobot-v1:
     scaling=['ruspini'] * 4 + [100.0],
     q_init=0.0,
     neighbourhood=1,
-    lam=2.0)"
+    lam=2.0,
+    answer_interpolation=dict(neighbourhood=None))"
 
 # The angle instead of its cosine and sine (sb3_friq.wrappers.CosSinToAngle: the observation becomes theta, theta_dot;
 # most of a cos x sin grid is never visited), 13 x 9 cores, 1-D Box torque on 5 action cores: 585 rules (issue 12:
