@@ -548,16 +548,12 @@ class FRIQ(OffPolicyAlgorithm):
         return cores
 
     # ------------------------------------------------------------------ acting
-    def _greedy_indices(self, observation: np.ndarray, answers: bool = False) -> np.ndarray:
+    def _greedy_indices(self, observation: np.ndarray) -> np.ndarray:
         """
-        Greedy action-core indices, the first maximum on ties (``docs/method.md`` section 5), from the engine's memoised
-        plans: the ``s'`` of the last update was just planned by ``train()``, so the choice reuses its weights.
-
-        :param answers: the policy's answers (``answer_interpolation`` where set: :meth:`predict`) instead of the
-            learning interpolation (the actions FRIQ learns from)
+        Greedy action-core indices under the learning interpolation (the actions FRIQ learns from), the first maximum on
+        ties (``docs/method.md`` section 5), from the engine's memoised plans: the ``s'`` of the last update was just
+        planned by ``train()``, so the choice reuses its weights.
         """
-        if answers and self.policy.answer_interpolation is not None:
-            return self.policy.greedy_indices(observation)
         if len(observation) == 1:
             return np.array([int(self._plan_of(observation).q_values(self.policy.q_array).argmax())])
         return self.policy.engine.greedy_indices(observation, self.policy.q_array)
@@ -587,18 +583,21 @@ class FRIQ(OffPolicyAlgorithm):
 
         :param answers: greedy under the policy's ``answer_interpolation`` (:meth:`predict`), not the learning one
         """
+        greedy_indices = self._greedy_indices
+        if answers and self.policy.answer_interpolation is not None:
+            greedy_indices = self.policy.greedy_indices
         if epsilon <= 0:
-            return self._greedy_indices(observation, answers)
+            return greedy_indices(observation)
         n = len(observation)
         explore = np.random.rand(n) < epsilon
         if n == 1:  # one env: the same random draws as below, fewer array calls
             if explore[0]:
                 return np.random.randint(self.policy.n_actions, size=1)
-            return self._greedy_indices(observation, answers)
+            return greedy_indices(observation)
         if explore.all():
             # No greedy choice needed (e.g. epsilon = 1): skip the inference.
             return np.random.randint(self.policy.n_actions, size=n)
-        greedy = self._greedy_indices(observation, answers)
+        greedy = greedy_indices(observation)
         if explore.any():
             greedy = np.where(explore, np.random.randint(self.policy.n_actions, size=n), greedy)
         return greedy
