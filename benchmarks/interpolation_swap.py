@@ -12,7 +12,8 @@ so the gap between "as learnt" and the nearest rules is what a reduction starts 
     python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --every-rule --windows 2 --every-rule-lams 3
     python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 --every-rule --episodes 100 --rules-dir /tmp/rules
 
-Training is deterministic per seed, so a seed's rows agree across runs; ``--rules-dir`` keeps the learnt rules so that
+Training is deterministic per seed on one machine, so a seed's rows agree across runs there (not always across
+machines: see docs/guide/guarantees.md); ``--rules-dir`` keeps the learnt rules so that
 another interpolation can be tried on them without training again.
 """
 

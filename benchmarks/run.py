@@ -18,6 +18,7 @@ it finished), run.md (the tables of every <env>.json in the folder, whichever in
     python benchmarks/run.py --envs CartPole-v1 Acrobot-v1 --seeds 3
     python benchmarks/run.py --report-only            # rebuild run.md and the figures from the json files
     python benchmarks/run.py --envs Pendulum-v1 --algos friq --resume   # add to the json files the runs they lack
+    python benchmarks/run.py --envs Acrobot-v1 --algos friq --perturb 1e-6 --perturb-seed 1 --out /tmp/p1   # a perturbed twin
 """
 
 from __future__ import annotations
@@ -64,19 +65,40 @@ def zoo_file(algo: str) -> Path:
     return Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
 
 
-def make_model(algo: str, env_id: str, seed: int, conf_file: Path) -> Any:
-    """FRIQ from friq.yml, or the baseline from the RL Zoo's file (its step budget is not used)."""
+def make_model(algo: str, env_id: str, seed: int, conf_file: Path, perturb: float = 0.0, perturb_seed: int = 0) -> Any:
+    """FRIQ from friq.yml, or the baseline from the RL Zoo's file (its step budget is not used).
+
+    :param perturb: FRIQ only: every initial consequent moves by its own uniform draw from ``[-perturb, perturb]``
+        (a small perturbation for ensembles of a chaotic run; a shift common to all rules would leave every greedy
+        choice as it was)
+    :param perturb_seed: seeds those draws (the run's own seed is left alone)
+    """
     path = conf_file if algo == "friq" else zoo_file(algo)
     entry = read_hyperparams(path, env_id)
     env = make_vec_env(
         env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]
     )
     cls = FRIQ if algo == "friq" else BASELINES[algo]
-    return cls(entry["policy"], env, seed=seed, **entry["kwargs"]), entry
+    model = cls(entry["policy"], env, seed=seed, **entry["kwargs"])
+    if perturb and algo == "friq":
+        policy = model.policy
+        draws = np.random.default_rng(perturb_seed).uniform(-perturb, perturb, size=policy.n_rules)
+        policy.set_rules(policy.rule_points, policy.rule_q + th.as_tensor(draws, dtype=policy.rule_q.dtype))
+    return model, entry
 
 
-def run(algo: str, env_id: str, seed: int, budget: int, evals: int, episodes: int, conf_file: Path) -> dict[str, Any]:
-    model, entry = make_model(algo, env_id, seed, conf_file)
+def run(
+    algo: str,
+    env_id: str,
+    seed: int,
+    budget: int,
+    evals: int,
+    episodes: int,
+    conf_file: Path,
+    perturb: float = 0.0,
+    perturb_seed: int = 0,
+) -> dict[str, Any]:
+    model, entry = make_model(algo, env_id, seed, conf_file, perturb, perturb_seed)
     eval_env = make_vec_env(
         env_id, n_envs=1, seed=10_000 + seed, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]
     )
@@ -220,6 +242,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="default benchmarks/results/run (quick: .../run_quick)")
     parser.add_argument("--report-only", action="store_true", help="rebuild run.md and the figures from the json files")
     parser.add_argument(
+        "--perturb",
+        type=float,
+        default=0.0,
+        help="FRIQ only: move every initial consequent by a uniform draw from [-x, x] (ensembles over small perturbations)",
+    )
+    parser.add_argument("--perturb-seed", type=int, default=0, help="seeds the --perturb draws")
+    parser.add_argument(
         "--resume", action="store_true", help="keep the runs already in the json files and skip their (algorithm, seed)"
     )
     args = parser.parse_args()
@@ -236,6 +265,8 @@ def main() -> None:
             budget = int(ENVS[env_id]["budget"] * args.budget_scale)
             path = out / f"{env_id.replace('/', '-')}.json"
             protocol = dict(evals=args.evals, episodes=args.episodes, budget_scale=args.budget_scale)
+            if args.perturb:  # recorded only when used, so that older files stay comparable under --resume
+                protocol["perturb"], protocol["perturb_seed"] = args.perturb, args.perturb_seed
             # FRIQ's settings as read (a changed friq.yml must not mix with runs of the old one under --resume).
             protocol["friq_settings"] = repr(yaml.safe_load(args.conf_file.read_text()).get(env_id))
             rows: list[dict[str, Any]] = []
@@ -244,7 +275,9 @@ def main() -> None:
                 earlier = json.loads(path.read_text())
                 # Keys written before a key existed are not compared (a file without a protocol is taken as it is).
                 before = earlier.get("protocol", {})
-                if any(before[key] != protocol[key] for key in before.keys() & protocol.keys()):
+                differs = any(before[key] != protocol[key] for key in before.keys() & protocol.keys())
+                perturbed = [(p.get("perturb", 0.0), p.get("perturb_seed", 0)) for p in (before, protocol)]
+                if differs or perturbed[0] != perturbed[1]:
                     raise SystemExit(f"{path} was run with {before}, not {protocol}: use another --out")
                 rows = earlier["rows"]
                 commands = earlier.get("commands", [dict(command=earlier["command"], date=earlier["date"])]) + commands
@@ -254,7 +287,9 @@ def main() -> None:
                     name = "friq" if algo == "friq" else ENVS[env_id]["baseline"]
                     if (name, seed) in done:
                         continue
-                    row = run(name, env_id, seed, budget, args.evals, args.episodes, args.conf_file)
+                    row = run(
+                        name, env_id, seed, budget, args.evals, args.episodes, args.conf_file, args.perturb, args.perturb_seed
+                    )
                     rows.append(row)
                     data = dict(
                         command=" ".join(sys.argv), date=date.today().isoformat(), commands=commands, protocol=protocol,

@@ -61,6 +61,39 @@ def test_run_resume_keeps_earlier_runs_and_refuses_another_protocol(tmp_path, mo
     assert len(json.loads((tmp_path / "CartPole-v1.json").read_text())["rows"]) == 2
 
 
+def test_run_perturb_moves_each_initial_consequent_on_its_own_and_is_recorded(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    import numpy as np
+    import pytest
+
+    from sb3_friq.zoo import DEFAULT_CONF_FILE
+
+    run = load("run")
+    plain, _ = run.make_model("friq", "CartPole-v1", 0, DEFAULT_CONF_FILE)
+    moved = {k: run.make_model("friq", "CartPole-v1", 0, DEFAULT_CONF_FILE, 1e-3, k)[0] for k in (1, 2)}
+    q_plain = plain.policy.rule_q.numpy()
+    shifts = {k: model.policy.rule_q.numpy() - q_plain for k, model in moved.items()}
+    for k, model in moved.items():
+        assert np.all(np.abs(shifts[k]) <= 1e-3) and np.unique(shifts[k]).size == plain.policy.n_rules
+        assert np.array_equal(model.policy.rule_points.numpy(), plain.policy.rule_points.numpy())
+    assert not np.allclose(shifts[1], shifts[2])  # --perturb-seed picks the draws
+    again, _ = run.make_model("friq", "CartPole-v1", 0, DEFAULT_CONF_FILE, 1e-3, 1)
+    assert np.array_equal(again.policy.rule_q.numpy(), moved[1].policy.rule_q.numpy())
+    # The protocol records it, and --resume does not mix perturbed runs with plain ones or with other draws.
+    base = ["run.py", "--envs", "CartPole-v1", "--algos", "friq", "--budget-scale", "0.004", "--evals", "2"]
+    base += ["--episodes", "1", "--out", str(tmp_path), "--seeds", "1"]
+    monkeypatch.setattr(sys, "argv", [*base, "--perturb", "1e-9", "--perturb-seed", "3"])
+    run.main()
+    protocol = json.loads((tmp_path / "CartPole-v1.json").read_text())["protocol"]
+    assert (protocol["perturb"], protocol["perturb_seed"]) == (1e-9, 3)
+    for other in ([], ["--perturb", "1e-9", "--perturb-seed", "4"]):
+        monkeypatch.setattr(sys, "argv", [*base, *other, "--resume"])
+        with pytest.raises(SystemExit, match="use another --out"):
+            run.main()
+
+
 def test_summarize_sweep_keeps_the_first_row_and_compares_seed_by_seed(tmp_path, capsys, monkeypatch):
     import json
     import sys
@@ -84,6 +117,37 @@ def test_summarize_sweep_keeps_the_first_row_and_compares_seed_by_seed(tmp_path,
     lines = capsys.readouterr().out.splitlines()
     assert "| base | 2 (of 3) | 1 | 450.0 |  |" in lines
     assert "| new | 3 | 2 | 473.3 | 1 / 1 |" in lines
+
+
+def test_summarize_ensemble_checks_each_goal_and_the_spread_over_perturbations(tmp_path, capsys, monkeypatch):
+    import json
+    import sys
+
+    import numpy as np
+
+    summarize = load("summarize_ensemble")
+    assert summarize.goal_met("Acrobot-v1", np.array([-80.0, -90.0])) and not summarize.goal_met(
+        "Acrobot-v1", np.array([-80.0, -90.1])
+    )
+    assert not summarize.goal_met("MountainCar-v0", np.array([-100.0, -100.0, -110.5]))
+    assert summarize.goal_met("MountainCar-v0", np.array([-100.0, -110.0]))
+    assert not summarize.goal_met("CartPole-v1", np.array([500.0] * 4 + [474.9]))
+    assert summarize.goal_met("CartPole-v1", np.array([475.0] * 5))
+    for name, protocol, finals in [
+        ("plain", {}, {0: -90.0, 1: -80.0, 2: -70.0}),
+        ("p1", dict(perturb=1e-6, perturb_seed=1), {0: -100.0, 1: -80.0}),  # seed 2 missing: left out
+    ]:
+        (tmp_path / name).mkdir()
+        rows = [dict(algo="friq", seed=s, final_mean=v) for s, v in finals.items()] + [dict(algo="dqn", seed=0, final_mean=0)]
+        (tmp_path / name / "Acrobot-v1.json").write_text(json.dumps(dict(protocol=protocol, rows=rows)))
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", str(tmp_path / "plain"), str(tmp_path / "p1")])
+    summarize.main()
+    out = capsys.readouterr().out
+    assert "Acrobot-v1, seeds 0, 1;" in out
+    assert "| plain (as it is) | -90.00 | -80.00 | -85.00 | yes |" in out
+    assert "| p1 (perturb 1e-06, draw 1) | -100.00 | -80.00 | -90.00 | no |" in out
+    assert "goal met by 1 of 2; per-seed range of the finals 10.00, 0.00 (median 5.00)" in out
+    assert "all agree: 1 of 2" in out and "CartPole-v1" not in out
 
 
 def test_averaged_evals_counts_drops_and_restores_the_rule_base(monkeypatch):

@@ -1,0 +1,83 @@
+"""
+Ensembles over small perturbations (issue 12): several ``benchmarks/run.py`` output folders of the same FRIQ entries
+and seeds, each run once as it is and once per ``--perturb`` draw. Per environment, one row per folder (its seeds'
+final evaluations, their mean, whether it meets the issue's goal), then the spread that the perturbations alone cause:
+per seed, the range of its finals over the folders.
+
+    python benchmarks/run.py --algos friq --envs Acrobot-v1 --out /tmp/plain
+    python benchmarks/run.py --algos friq --envs Acrobot-v1 --perturb 1e-6 --perturb-seed 1 --out /tmp/p1
+    python benchmarks/summarize_ensemble.py /tmp/plain /tmp/p1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: The issue's goal per environment: ("mean", x) for a mean final return >= x, ("every", x) for every seed >= x,
+#: ("seeds", x, k) for at least k seeds >= x.
+GOALS: dict[str, tuple] = {
+    "CartPole-v1": ("seeds", 475.0, 5),
+    "MountainCar-v0": ("every", -110.0),
+    "Acrobot-v1": ("mean", -85.0),
+    "Pendulum-v1": ("mean", -170.0),
+    "MountainCarContinuous-v0": ("mean", 93.0),
+}
+
+
+def goal_met(env_id: str, finals: np.ndarray) -> bool:
+    """Whether one folder's finals (one per seed) meet the issue's goal for ``env_id``."""
+    kind, threshold, *rest = GOALS[env_id]
+    if kind == "mean":
+        return bool(finals.mean() >= threshold)
+    if kind == "every":
+        return bool((finals >= threshold).all())
+    return bool((finals >= threshold).sum() >= rest[0])
+
+
+def label(protocol: dict[str, Any]) -> str:
+    if not protocol.get("perturb"):
+        return "as it is"
+    return f"perturb {protocol['perturb']:g}, draw {protocol['perturb_seed']}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folders", type=Path, nargs="+", help="benchmarks/run.py --out folders")
+    args = parser.parse_args()
+    for env_id in GOALS:
+        members = []
+        for folder in args.folders:
+            path = folder / f"{env_id}.json"
+            if path.exists():
+                data = json.loads(path.read_text())
+                finals = {row["seed"]: row["final_mean"] for row in data["rows"] if row["algo"] == "friq"}
+                members.append((f"{folder.name} ({label(data.get('protocol', {}))})", finals))
+        if not members:
+            continue
+        seeds = sorted(set.intersection(*(set(finals) for _, finals in members)))
+        if not seeds:
+            continue
+        print(f"\n{env_id}, seeds {', '.join(map(str, seeds))}; goal {GOALS[env_id]}")
+        print("| run | " + " | ".join(f"seed {s}" for s in seeds) + " | mean | goal met |")
+        print("|---|" + "---|" * (len(seeds) + 2))
+        table = np.array([[finals[s] for s in seeds] for _, finals in members])
+        for (name, _), finals in zip(members, table):
+            cells = " | ".join(f"{v:.2f}" for v in finals)
+            print(f"| {name} | {cells} | {finals.mean():.2f} | {'yes' if goal_met(env_id, finals) else 'no'} |")
+        means = table.mean(axis=1)
+        ranges = table.max(axis=0) - table.min(axis=0)
+        print(
+            f"{len(members)} runs of each seed: mean of all {table.mean():.2f}; folder means {means.min():.2f} to "
+            f"{means.max():.2f}; goal met by {sum(goal_met(env_id, f) for f in table)} of {len(members)}; per-seed "
+            f"range of the finals {', '.join(f'{r:.2f}' for r in ranges)} (median {np.median(ranges):.2f}); "
+            f"seeds whose finals all agree: {int((ranges == 0).sum())} of {len(seeds)}"
+        )
+
+
+if __name__ == "__main__":
+    main()
