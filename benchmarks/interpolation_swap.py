@@ -33,7 +33,7 @@ from sb3_friq import FRIQ
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gym_reduction import env_maker, greedy_returns
-from run import ENVS
+from run import ENVS, perturb_consequents
 from sweep import CANDIDATES, DEFAULT_CONF_FILE, build, settings
 
 
@@ -66,10 +66,19 @@ def main() -> None:
         "--rules-dir", type=Path, default=None,
         help="keep each seed's learnt rules here (<env>_seed<seed>.npz) and reuse them when there: no training then",
     )  # fmt: skip
+    parser.add_argument(
+        "--perturb", type=float, default=0.0,
+        help="move each initial consequent by its own uniform draw from [-x, x] (as benchmarks/run.py --perturb)",
+    )  # fmt: skip
+    parser.add_argument("--perturb-seed", type=int, default=0, help="seeds the --perturb draws")
     args = parser.parse_args()
+    if args.perturb and (args.rules_dir is not None or args.check_learning):
+        parser.error("--perturb does not go with --rules-dir or --check-learning (their rules are the plain run's)")
     th.set_num_threads(1)
     for seed in args.seeds:
         model, make = build(args.env, "yml", seed, DEFAULT_CONF_FILE)
+        if args.perturb:
+            perturb_consequents(model, args.perturb, args.perturb_seed)
         saved = None if args.rules_dir is None else args.rules_dir / f"{args.env.replace('/', '_')}_seed{seed}.npz"
         train_s = None
         if saved is not None and saved.exists():
@@ -105,6 +114,8 @@ def main() -> None:
                                  seconds=round(time.perf_counter() - start, 1))  # fmt: skip
         record = dict(env=args.env, seed=seed, rules=int(model.policy.n_rules), train_s=train_s, episodes=args.episodes,
                       returns=returns)  # fmt: skip
+        if args.perturb:
+            record.update(perturb=args.perturb, perturb_seed=args.perturb_seed)
         if args.check_learning:
             entry = settings(args.env, "yml", DEFAULT_CONF_FILE)
             policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), "answer_interpolation": None}

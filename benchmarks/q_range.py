@@ -8,6 +8,7 @@ growing without bound, shows the updates drifting or diverging.
     python benchmarks/q_range.py --env MountainCar-v0 --candidate yml --gamma 0.99 --seed 100
     python benchmarks/q_range.py --env MountainCar-v0 --candidate steps2+target200 --every 1000 --steps 5000
     python benchmarks/q_range.py --env CartPole-v1 --cartpole-setting defaults+replay --seed 112 --every 250 --steps 1000
+    python benchmarks/q_range.py --env MountainCar-v0 --seed 4 --perturb 1e-6 --perturb-seed 2   # a run.py --perturb twin
 
 --steps stops the run early (the schedules still follow the env's budget); --cartpole-setting takes CartPole-v1's
 model from benchmarks/cartpole_sweep.py's settings (the package defaults and their variants) instead of sweep.py's.
@@ -28,7 +29,7 @@ from sb3_friq.zoo import DEFAULT_CONF_FILE
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cartpole_sweep import SETTINGS as CARTPOLE_SETTINGS
-from run import ENVS
+from run import ENVS, perturb_consequents
 from sweep import CANDIDATES, build
 
 from sb3_friq import FRIQ
@@ -62,6 +63,8 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10_000)
     parser.add_argument("--steps", type=int, default=None, help="stop after this many steps (default: the budget)")
     parser.add_argument("--cartpole-setting", choices=list(CARTPOLE_SETTINGS), default=None)
+    parser.add_argument("--perturb", type=float, default=0.0, help="as benchmarks/run.py --perturb")
+    parser.add_argument("--perturb-seed", type=int, default=0, help="seeds the --perturb draws")
     args = parser.parse_args()
     th.set_num_threads(1)
     replaced = {} if args.gamma is None else dict(gamma=args.gamma)
@@ -75,6 +78,9 @@ def main() -> None:
         model, _ = build(args.env, args.candidate, args.seed, DEFAULT_CONF_FILE, **replaced)
         candidate = args.candidate
     label = dict(env=args.env, candidate=candidate, gamma=model.gamma, seed=args.seed)
+    if args.perturb:
+        perturb_consequents(model, args.perturb, args.perturb_seed)
+        label.update(perturb=args.perturb, perturb_seed=args.perturb_seed)
     model.learn(ENVS[args.env]["budget"], callback=ConsequentRange(args.every, label, args.steps))
 
 

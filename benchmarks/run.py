@@ -81,10 +81,16 @@ def make_model(algo: str, env_id: str, seed: int, conf_file: Path, perturb: floa
     cls = FRIQ if algo == "friq" else BASELINES[algo]
     model = cls(entry["policy"], env, seed=seed, **entry["kwargs"])
     if perturb and algo == "friq":
-        policy = model.policy
-        draws = np.random.default_rng(perturb_seed).uniform(-perturb, perturb, size=policy.n_rules)
-        policy.set_rules(policy.rule_points, policy.rule_q + th.as_tensor(draws, dtype=policy.rule_q.dtype))
+        perturb_consequents(model, perturb, perturb_seed)
     return model, entry
+
+
+def perturb_consequents(model: FRIQ, perturb: float, perturb_seed: int) -> None:
+    """Move each of ``model``'s consequents by its own uniform draw from ``[-perturb, perturb]`` (seeded by
+    ``perturb_seed``)."""
+    policy = model.policy
+    draws = np.random.default_rng(perturb_seed).uniform(-perturb, perturb, size=policy.n_rules)
+    policy.set_rules(policy.rule_points, policy.rule_q + th.as_tensor(draws, dtype=policy.rule_q.dtype))
 
 
 def run(
