@@ -37,13 +37,18 @@ from run import ENVS, perturb_consequents
 from sweep import CANDIDATES, DEFAULT_CONF_FILE, build, settings
 
 
+def learning_policy_kwargs(entry: dict[str, Any]) -> dict[str, Any]:
+    """The entry's policy settings with its ``answer_interpolation`` dropped: it answers as it learns."""
+    return {**entry["kwargs"].get("policy_kwargs", {}), "answer_interpolation": None}
+
+
 def with_interpolation(model: FRIQ, env_id: str, **interpolation: Any) -> FRIQ:
     """
     A FRIQ on the same env whose rule base holds ``model``'s rules, with its policy settings replaced; it answers with
     the interpolation so set (the entry's ``answer_interpolation``, if any, is dropped).
     """
     entry = settings(env_id, "yml", DEFAULT_CONF_FILE)
-    policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), "answer_interpolation": None, **interpolation}
+    policy_kwargs = {**learning_policy_kwargs(entry), **interpolation}
     other = FRIQ(entry["policy"], model.get_env(), **{**entry["kwargs"], "policy_kwargs": policy_kwargs})
     other.policy.set_rules(model.policy.rule_points.clone(), model.policy.rule_q.clone())
     return other
@@ -118,8 +123,7 @@ def main() -> None:
             record.update(perturb=args.perturb, perturb_seed=args.perturb_seed)
         if args.check_learning:
             entry = settings(args.env, "yml", DEFAULT_CONF_FILE)
-            policy_kwargs = {**entry["kwargs"].get("policy_kwargs", {}), "answer_interpolation": None}
-            twin, _ = build(args.env, "yml", seed, DEFAULT_CONF_FILE, policy_kwargs=policy_kwargs)
+            twin, _ = build(args.env, "yml", seed, DEFAULT_CONF_FILE, policy_kwargs=learning_policy_kwargs(entry))
             twin.learn(ENVS[args.env]["budget"])
             learnt, untouched = model.policy, twin.policy
             same = th.equal(learnt.rule_points, untouched.rule_points) and th.equal(learnt.rule_q, untouched.rule_q)

@@ -56,6 +56,15 @@ ENVS: dict[str, dict[str, Any]] = {
     "MountainCarContinuous-v0": dict(threshold=90.0, budget=50_000, baseline="sac"),
 }
 BASELINES = {"dqn": DQN, "sac": SAC}
+#: Issue 12's goal per environment (``threshold`` above is the level whose first reach run.md reports):
+#: ("mean", x) for a mean final >= x, ("every", x) for every seed's final >= x, ("seeds", x, k) for k seeds >= x.
+GOALS: dict[str, tuple] = {
+    "CartPole-v1": ("seeds", 475.0, 5),
+    "MountainCar-v0": ("every", -110.0),
+    "Acrobot-v1": ("mean", -85.0),
+    "Pendulum-v1": ("mean", -170.0),
+    "MountainCarContinuous-v0": ("mean", 93.0),
+}
 
 
 def zoo_file(algo: str) -> Path:
@@ -88,9 +97,11 @@ def make_model(algo: str, env_id: str, seed: int, conf_file: Path, perturb: floa
 def perturb_consequents(model: FRIQ, perturb: float, perturb_seed: int) -> None:
     """Move each of ``model``'s consequents by its own uniform draw from ``[-perturb, perturb]`` (seeded by
     ``perturb_seed``)."""
+    if not (np.isfinite(perturb) and perturb >= 0):
+        raise SystemExit(f"--perturb must be a finite number >= 0, got {perturb}")
     policy = model.policy
     draws = np.random.default_rng(perturb_seed).uniform(-perturb, perturb, size=policy.n_rules)
-    policy.set_rules(policy.rule_points, policy.rule_q + th.as_tensor(draws, dtype=policy.rule_q.dtype))
+    policy.set_rules(policy.rule_points, policy.rule_q.cpu() + th.as_tensor(draws, dtype=policy.rule_q.dtype))
 
 
 def run(

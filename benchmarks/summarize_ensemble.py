@@ -13,20 +13,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-#: The issue's goal per environment: ("mean", x) for a mean final return >= x, ("every", x) for every seed >= x,
-#: ("seeds", x, k) for at least k seeds >= x.
-GOALS: dict[str, tuple] = {
-    "CartPole-v1": ("seeds", 475.0, 5),
-    "MountainCar-v0": ("every", -110.0),
-    "Acrobot-v1": ("mean", -85.0),
-    "Pendulum-v1": ("mean", -170.0),
-    "MountainCarContinuous-v0": ("mean", 93.0),
-}
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import GOALS
 
 
 def goal_met(env_id: str, finals: np.ndarray) -> bool:

@@ -207,11 +207,13 @@ class FiveRuleBase(BasePolicy):
         Without ``neighbourhood`` every observation off the rules costs ``O(U R)``, as on a sparse rule base
     :param answer_interpolation: ``None`` (default): the greedy answers (``predict``, :meth:`greedy_indices`) come from
         the interpolation the rules learn with. A dict with any of ``neighbourhood``, ``nearest_rules`` and ``lam``:
-        the greedy answers come from the learnt consequents under those settings instead (the others as learnt), while
+        the greedy answers come from the learnt consequents under those settings instead (the keys not given as the rules
+        learn: ``dict(neighbourhood=None)`` with ``nearest_rules=k`` answers from the k nearest rules), while
         the updates, FRIQ's own actions during ``learn()``, :meth:`q_values`, :meth:`rule_weights` and :meth:`explain`
         keep the learning interpolation; :meth:`answer_q_values` gives the values behind the answers. E.g.
-        ``dict(neighbourhood=None)``: learn within the window, answer by exact FIVE over every rule (issue 12,
-        fifteenth round: friq.yml's Acrobot-v1)
+        ``dict(neighbourhood=None)`` without ``nearest_rules``: learn within the window, answer by exact FIVE over every
+        rule (issue 12, fifteenth round: friq.yml's Acrobot-v1). The window answers on full grids only; on other rules
+        an answer ``neighbourhood`` warns once and the answers come from ``nearest_rules`` or every rule
     """
 
     rule_points: th.Tensor
@@ -326,6 +328,7 @@ class FiveRuleBase(BasePolicy):
         )
         self._rule_key_set: set[tuple[float, ...]] | None = None
         self._answer_engine: FiveEngine | None = None  # built on first use (answer_engine), after each refresh
+        self._answer_window_warned = getattr(self, "_answer_window_warned", False)
         # Plain attributes, not properties over module buffers: the learning loop reads them on every step.
         self.plans_use_numpy = self.engine.backend != "torch"
         self._q_array = self.rule_q.numpy() if self.plans_use_numpy else self.rule_q
@@ -354,7 +357,20 @@ class FiveRuleBase(BasePolicy):
         if self.answer_interpolation is None:
             return self.engine
         if self._answer_engine is None or self._answer_engine.rule_points is not self.engine.rule_points:
-            self._answer_engine = self.engine_class(**{**self._engine_arguments(), **self.answer_interpolation})
+            arguments = self._engine_arguments()
+            if all(arguments[key] == value for key, value in self.answer_interpolation.items()):
+                self._answer_engine = self.engine  # the same settings as learning: no second engine
+                return self.engine
+            self._answer_engine = self.engine_class(**{**arguments, **self.answer_interpolation})
+            window = self.answer_interpolation.get("neighbourhood", self.neighbourhood)
+            if window is not None and self._answer_engine.grid is None and not self._answer_window_warned:
+                # As for learning: the window needs the full grid, so the answers come from nearest_rules or every rule.
+                self._answer_window_warned = True
+                warnings.warn(
+                    f"answer_interpolation: {WINDOW_LOST_WARNING}: these {self.n_rules} rules are not one, so the "
+                    f"greedy answers come from {'the nearest rules' if self._answer_engine.nearest_rules else 'every rule'}",
+                    stacklevel=2,
+                )
         return self._answer_engine
 
     def _lam_is_low(self) -> bool:
@@ -763,7 +779,8 @@ class FiveRuleBase(BasePolicy):
         return np.abs(actions.astype(np.float64)[:, None] - cores).argmin(axis=1)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        # Greedy over the action cores, the first maximum on ties (section 5), as the learning loop chooses.
+        # Greedy over the action cores, the first maximum on ties (section 5), as the learning loop chooses; the values are
+        # the answer engine's (answer_interpolation), which is the learning engine unless that is set.
         index = th.as_tensor(self.greedy_indices(observation), device=self.rule_q.device)
         if isinstance(self.action_space, spaces.Discrete):
             return index + int(self.action_space.start)

@@ -762,7 +762,9 @@ def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max
     """
     How much the greedy policy leans on each rule: the update weights (10) of the greedy ``(s, A_a)``, summed over
     the observations of ``episodes`` greedy episodes (:func:`greedy_observations`). On exact hits this counts the
-    visits of each (state, greedy action) rule; a rule the greedy path never weighs gets 0.
+    visits of each (state, greedy action) rule; a rule the greedy path never weighs gets 0. With the policy's
+    ``answer_interpolation`` the greedy actions are the answers', and the weights stay the learning interpolation's
+    (the rules' share in the updates along that path).
 
     :return: ``[R]`` non-negative usage per rule
     """

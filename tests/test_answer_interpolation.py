@@ -1,5 +1,7 @@
 """answer_interpolation: learn with one interpolation (e.g. the neighbourhood window), answer greedily with another."""
 
+import warnings
+
 import numpy as np
 import pytest
 import torch as th
@@ -86,16 +88,20 @@ def test_exploring_predict_answers_greedily_with_the_answer_interpolation():
 
 
 def test_the_answer_engine_follows_a_change_of_rules():
+    # lam 4 for the answers: once the window stops acting, the learning values are exact FIVE with lam 2, so the
+    # answers can only equal the lam-4 twin if they still come from an answer engine, rebuilt for the new rules.
     policy = with_random_consequents(
-        FiveRuleBase(BOX2, spaces.Discrete(2), answer_interpolation=dict(neighbourhood=None), **WINDOW)
+        FiveRuleBase(BOX2, spaces.Discrete(2), answer_interpolation=dict(neighbourhood=None, lam=4.0), **WINDOW)
     )
     states = np.random.default_rng(7).uniform(-1.0, 1.0, size=(60, 2))
-    policy.answer_q_values(states)  # builds the answer engine for the full grid
+    before = policy.answer_q_values(states)  # builds the answer engine for the full grid
     with pytest.warns(UserWarning, match="neighbourhood acts on full grids only"):
         policy.remove_rules([3, 40])
-    exact = every_rule_twin(policy)
+    exact = every_rule_twin(policy, lam=4.0)
     assert policy.n_rules == 96
-    th.testing.assert_close(policy.answer_q_values(states), exact.q_values(states), rtol=0, atol=1e-12)
+    answers = policy.answer_q_values(states)
+    th.testing.assert_close(answers, exact.q_values(states), rtol=0, atol=1e-12)
+    assert not th.allclose(answers, before) and not th.allclose(answers, policy.q_values(states))
 
 
 def test_answer_interpolation_survives_save_and_load(tmp_path):
@@ -132,3 +138,27 @@ def test_bad_answer_interpolation_is_refused(value, message):
 def test_takagi_sugeno_takes_no_answer_interpolation():
     with pytest.raises(ValueError, match="TakagiSugenoRuleBase takes no answer_interpolation"):
         FRIQ("TakagiSugenoRuleBase", GridWorld(size=3), policy_kwargs=dict(state_cores=3, answer_interpolation={"lam": 2.0}))
+
+
+def test_answer_settings_equal_to_the_learning_ones_share_the_learning_engine():
+    policy = FiveRuleBase(BOX2, spaces.Discrete(2), answer_interpolation=dict(neighbourhood=1, lam=2.0), **WINDOW)
+    assert policy.answer_engine is policy.engine
+    other = FiveRuleBase(BOX2, spaces.Discrete(2), answer_interpolation=dict(lam=3.0), **WINDOW)
+    assert other.answer_engine is not other.engine
+
+
+def test_an_answer_window_on_rules_that_are_no_grid_warns_once_and_answers_from_every_rule():
+    full = FiveRuleBase(BOX2, spaces.Discrete(2), state_cores=CORES, lam=2.0, scaling=["ruspini", "ruspini", 100.0])
+    keep = np.arange(full.n_rules) != 5
+    rules = {"points": full.rule_points[keep].tolist(), "q": np.random.default_rng(3).normal(size=int(keep.sum())).tolist()}
+    settings = dict(state_cores=CORES, lam=2.0, scaling=["ruspini", "ruspini", 100.0], rules=rules)
+    policy = FiveRuleBase(BOX2, spaces.Discrete(2), answer_interpolation=dict(neighbourhood=1, lam=3.0), **settings)
+    exact = FiveRuleBase(BOX2, spaces.Discrete(2), **{**settings, "lam": 3.0})
+    states = np.random.default_rng(4).uniform(-1.0, 1.0, size=(40, 2))
+    with pytest.warns(UserWarning, match="answer_interpolation: neighbourhood acts on full grids only"):
+        answers = policy.answer_q_values(states)
+    th.testing.assert_close(answers, exact.q_values(states), rtol=0, atol=1e-12)
+    policy.remove_rules([0])  # a new answer engine, and no second warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        policy.answer_q_values(states)

@@ -150,6 +150,37 @@ def test_summarize_ensemble_checks_each_goal_and_the_spread_over_perturbations(t
     assert "all agree: 1 of 2" in out and "CartPole-v1" not in out
 
 
+def test_summarize_swap_refuses_repeated_seeds_and_mixed_files_and_pools_draws(tmp_path, capsys, monkeypatch):
+    import json
+    import sys
+
+    import pytest
+
+    summarize = load("summarize_swap")
+
+    def write(name, rows, episodes=100):
+        path = tmp_path / name
+        returns = [{"as learnt": {"held_out": w}, "every rule": {"held_out": e}} for _, w, e in rows]
+        records = [dict(env="Acrobot-v1", seed=row[0], episodes=episodes, returns=r) for row, r in zip(rows, returns)]
+        path.write_text("\n".join(json.dumps(r) for r in records) + "\n")
+        return str(path)
+
+    plain = write("plain.jsonl", [(100, -90.0, -80.0), (101, -90.0, -95.0)])
+    draw = write("draw.jsonl", [(100, -100.0, -70.0), (101, -90.0, -90.0)])
+    monkeypatch.setattr(sys, "argv", ["summarize_swap.py", plain])
+    summarize.main()
+    assert "| every rule | -80.00, -95.00 | -87.50 | 1 / 1 |" in capsys.readouterr().out
+    for argv, match in [([plain, draw], "more than once"), ([plain, write("other.jsonl", [(102, 0, 0)], 20)], "mix episodes")]:
+        monkeypatch.setattr(sys, "argv", ["summarize_swap.py", *argv])
+        with pytest.raises(SystemExit, match=match):
+            summarize.main()
+    monkeypatch.setattr(sys, "argv", ["summarize_swap.py", "--pooled", plain, draw])
+    summarize.main()
+    out = capsys.readouterr().out
+    assert "4 (file, seed) pairs from 2 files; as learnt: mean -92.50" in out
+    assert "| every rule | mean -83.75 | higher / lower 2 / 1 | gain median 5.00, smallest -5.00, largest 30.00 |" in out
+
+
 def test_averaged_evals_counts_drops_and_restores_the_rule_base(monkeypatch):
     import numpy as np
 
