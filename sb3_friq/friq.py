@@ -173,6 +173,10 @@ class FRIQ(OffPolicyAlgorithm):
         so a decaying alpha (``lin_0.5``) reaches 0 there and the rule base stays fixed for the rest of ``learn()``.
         1 (default): the schedule over the whole of ``learn()``, as SB3 runs it. Lets an rl_zoo3 file, which knows
         only ``lin_<alpha>``, say ``LinearSchedule(alpha, 0.0, f)``
+    :param consequent_bounds: ``None`` (default): update (11) as the paper writes it. ``(low, high)``: after each
+        ``train()`` call every consequent is clipped into ``[low, high]``, e.g. the range the returns can take
+        (MountainCar-v0: ``(-200, 0)``). Beyond the paper: the bootstrapped updates of an interpolated rule base can
+        diverge (replay at gamma 1), and consequents outside the returns' range only mislead the greedy choice
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -228,6 +232,7 @@ class FRIQ(OffPolicyAlgorithm):
         double_q: bool = False,
         averaging_start: float | str | None = "auto",
         learning_rate_fraction: float = 1.0,
+        consequent_bounds: tuple[float, float] | None = None,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.01,
@@ -262,6 +267,7 @@ class FRIQ(OffPolicyAlgorithm):
                 seed=seed, trace_decay=trace_decay, construction=construction, alpha_half_visits=alpha_half_visits,
                 trace_kind=trace_kind, action_gap=action_gap, target_update_interval=target_update_interval,
                 double_q=double_q, averaging_start=averaging_start, learning_rate_fraction=learning_rate_fraction,
+                consequent_bounds=consequent_bounds,
             )
         )  # fmt: skip
         super().__init__(
@@ -299,6 +305,7 @@ class FRIQ(OffPolicyAlgorithm):
         self.double_q: bool = checked["double_q"]
         self.averaging_start: float | None = checked["averaging_start"]
         self.learning_rate_fraction: float = checked["learning_rate_fraction"]
+        self.consequent_bounds: tuple[float, float] | None = checked["consequent_bounds"]
         # averaging_start: the sum of the consequents after each train() call of the averaging window, how many calls it
         # holds, and the rule base they belong to (transient: each learn() call starts a new window).
         self._q_average_sum: Any = None
@@ -849,6 +856,13 @@ class FRIQ(OffPolicyAlgorithm):
             self._train_replay(gradient_steps, batch_size, alpha)
         else:
             self._train_online(alpha)
+        bounds = getattr(self, "consequent_bounds", None)  # models saved before it have none
+        if bounds is not None:
+            q = self.policy.q_array  # in place: the engine and the fast paths read the same array
+            if isinstance(q, np.ndarray):
+                np.clip(q, bounds[0], bounds[1], out=q)
+            else:
+                q.clamp_(bounds[0], bounds[1])
         if self.averaging_start is not None and 1.0 - self._current_progress_remaining >= self.averaging_start:
             self._accumulate_average()
         self._train_calls += 1

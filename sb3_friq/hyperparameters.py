@@ -172,6 +172,18 @@ def _learning_rate_fraction(value: Any) -> float:
     return float(value)
 
 
+def _consequent_bounds(value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    bounds = tuple(value) if isinstance(value, (tuple, list)) else None
+    if bounds is None or len(bounds) != 2 or not all(is_real(b) and np.isfinite(float(b)) for b in bounds):
+        raise ValueError(f"consequent_bounds must be None or two finite numbers (low, high), got {value!r}")
+    low, high = float(bounds[0]), float(bounds[1])
+    if not low < high:
+        raise ValueError(f"consequent_bounds needs low < high, got {value!r}")
+    return low, high
+
+
 _CHECKS: dict[str, Callable[[Any], Any]] = {
     "learning_rate": _learning_rate,
     "gamma": lambda v: _fraction("gamma", v),
@@ -186,6 +198,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "double_q": lambda v: _flag("double_q", v),
     "averaging_start": _averaging_start,
     "learning_rate_fraction": _learning_rate_fraction,
+    "consequent_bounds": _consequent_bounds,
     "buffer_size": lambda v: _count("buffer_size", v, 1),
     "batch_size": lambda v: _count("batch_size", v, 1),
     "learning_starts": lambda v: _count("learning_starts", v, 0),
