@@ -174,9 +174,11 @@ class FRIQ(OffPolicyAlgorithm):
         1 (default): the schedule over the whole of ``learn()``, as SB3 runs it. Lets an rl_zoo3 file, which knows
         only ``lin_<alpha>``, say ``LinearSchedule(alpha, 0.0, f)``
     :param consequent_bounds: ``None`` (default): update (11) as the paper writes it. ``(low, high)``: after each
-        ``train()`` call every consequent is clipped into ``[low, high]``, e.g. the range the returns can take
-        (MountainCar-v0: ``(-200, 0)``). Beyond the paper: the bootstrapped updates of an interpolated rule base can
-        diverge (replay at gamma 1), and consequents outside the returns' range only mislead the greedy choice
+        ``train()`` call every consequent (and the target rule base's copy) is clipped into ``[low, high]``, e.g. the
+        range the returns can take (MountainCar-v0: ``(-200, 0)``); ``q_init`` must lie within them, and rules set by
+        hand are clipped at the next ``train()`` call. Beyond the paper: the bootstrapped updates of an interpolated
+        rule base can diverge (replay at gamma 1), and consequents outside the returns' range only mislead the greedy
+        choice
     :param exploration_fraction: fraction of training over which epsilon decays linearly
     :param exploration_initial_eps: initial epsilon of the epsilon-greedy choice among the action cores
     :param exploration_final_eps: final epsilon
@@ -391,6 +393,13 @@ class FRIQ(OffPolicyAlgorithm):
             # load(): SB3 set this class up itself from n_steps, and warns that n_steps is ignored when it is given one.
             self.replay_buffer_class = None
         super()._setup_model()
+        bounds = self.consequent_bounds
+        if bounds is not None and not bounds[0] <= self.policy.q_init <= bounds[1]:
+            # Clipped at the first train() call, every rule would jump to a bound: an optimism the user did not ask for.
+            raise ValueError(
+                f"q_init={self.policy.q_init:g} lies outside consequent_bounds={bounds}: set policy_kwargs=dict(q_init=...) "
+                "within them (the default q_init is derived from the rewards and gamma)"
+            )
         # The divergence check's counters (not saved: load() calls this again, and the check starts over).
         self._train_calls, self._divergence_warned = 0, False
         construction_defaults = (
@@ -856,13 +865,14 @@ class FRIQ(OffPolicyAlgorithm):
             self._train_replay(gradient_steps, batch_size, alpha)
         else:
             self._train_online(alpha)
-        bounds = getattr(self, "consequent_bounds", None)  # models saved before it have none
-        if bounds is not None:
-            q = self.policy.q_array  # in place: the engine and the fast paths read the same array
-            if isinstance(q, np.ndarray):
-                np.clip(q, bounds[0], bounds[1], out=q)
-            else:
-                q.clamp_(bounds[0], bounds[1])
+        if self.consequent_bounds is not None:
+            # In place: the engine and the fast paths read the same array; the target rule base's bootstrap too.
+            low, high = self.consequent_bounds
+            for q in (self.policy.q_array, self._target_q):
+                if isinstance(q, np.ndarray):
+                    np.clip(q, low, high, out=q)
+                elif q is not None:
+                    q.clamp_(low, high)
         if self.averaging_start is not None and 1.0 - self._current_progress_remaining >= self.averaging_start:
             self._accumulate_average()
         self._train_calls += 1

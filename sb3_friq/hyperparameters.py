@@ -175,7 +175,7 @@ def _learning_rate_fraction(value: Any) -> float:
 def _consequent_bounds(value: Any) -> tuple[float, float] | None:
     if value is None:
         return None
-    bounds = tuple(value) if isinstance(value, (tuple, list)) else None
+    bounds = tuple(np.asarray(value).ravel()) if isinstance(value, (tuple, list, np.ndarray)) else None
     if bounds is None or len(bounds) != 2 or not all(is_real(b) and np.isfinite(float(b)) for b in bounds):
         raise ValueError(f"consequent_bounds must be None or two finite numbers (low, high), got {value!r}")
     low, high = float(bounds[0]), float(bounds[1])
