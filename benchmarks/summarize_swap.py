@@ -26,24 +26,23 @@ def main() -> None:
         "last line pools every (file, seed) pair",
     )  # fmt: skip
     args = parser.parse_args()
-    rows = sorted((json.loads(line) for path in args.files for line in path.read_text().splitlines() if line.strip()),
-                  key=lambda row: row["seed"])  # fmt: skip
+    per_file = [[json.loads(line) for line in path.read_text().splitlines() if line.strip()] for path in args.files]
+    rows = sorted((row for file_rows in per_file for row in file_rows), key=lambda row: row["seed"])
     for key in ("env", "episodes"):
         if len({row.get(key) for row in rows}) > 1:
             raise SystemExit(f"the files mix {key}s: {sorted({str(row.get(key)) for row in rows})}")
     seeds = [row["seed"] for row in rows]
-    per_file = [[json.loads(line)["seed"] for line in path.read_text().splitlines() if line.strip()] for path in args.files]
-    repeated = any(len(set(s)) < len(s) for s in per_file) if args.pooled else len(set(seeds)) < len(seeds)
-    if repeated:
+    groups = [[row["seed"] for row in file_rows] for file_rows in per_file] if args.pooled else [seeds]
+    if any(len(set(group)) < len(group) for group in groups):
         raise SystemExit(f"a seed appears more than once{' in a file' if args.pooled else ' (see --pooled)'}: {sorted(seeds)}")
+    learnt = np.array([row["returns"]["as learnt"]["held_out"] for row in rows])
+    names = [name for name in rows[0]["returns"] if all(name in row["returns"] for row in rows)]
     if args.pooled:
-        learnt = np.array([row["returns"]["as learnt"]["held_out"] for row in rows])
-        names = [name for name in rows[0]["returns"] if name != "as learnt" and all(name in row["returns"] for row in rows)]
         print(
             f"{rows[0]['env']}, {len(rows)} (file, seed) pairs from {len(args.files)} files; "
             f"as learnt: mean {learnt.mean():.2f}"
         )
-        for name in names:
+        for name in (name for name in names if name != "as learnt"):
             gain = np.array([row["returns"][name]["held_out"] for row in rows]) - learnt
             print(
                 f"| {name} | mean {(learnt + gain).mean():.2f} | "
@@ -51,9 +50,7 @@ def main() -> None:
                 f"| gain median {np.median(gain):.2f}, smallest {gain.min():.2f}, largest {gain.max():.2f} |"
             )
         return
-    names = [name for name in rows[0]["returns"] if all(name in row["returns"] for row in rows)]
     print(f"{rows[0]['env']}, seeds {', '.join(str(row['seed']) for row in rows)}")
-    learnt = np.array([row["returns"]["as learnt"]["held_out"] for row in rows])
     for name in names:
         values = np.array([row["returns"][name]["held_out"] for row in rows])
         print(
