@@ -397,8 +397,8 @@ class FRIQ(OffPolicyAlgorithm):
         if bounds is not None and not bounds[0] <= self.policy.q_init <= bounds[1]:
             # Clipped at the first train() call, every rule would jump to a bound: an optimism the user did not ask for.
             raise ValueError(
-                f"q_init={self.policy.q_init:g} lies outside consequent_bounds={bounds}: set policy_kwargs=dict(q_init=...) "
-                "within them (the default q_init is derived from the rewards and gamma)"
+                f"q_init={self.policy.q_init:g} lies outside consequent_bounds={bounds}: choose bounds that hold it, or a "
+                "q_init within them (policy_kwargs=dict(q_init=...); the default q_init is derived from the rewards and gamma)"
             )
         # The divergence check's counters (not saved: load() calls this again, and the check starts over).
         self._train_calls, self._divergence_warned = 0, False

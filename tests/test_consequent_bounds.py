@@ -73,6 +73,18 @@ def test_the_bounds_survive_save_and_load(tmp_path):
     assert loaded.policy.rule_q.numpy().max() <= 3.0
 
 
+def test_bounds_given_to_load_are_checked_against_the_saved_q_init_and_bind_at_the_next_train_call(tmp_path):
+    model = learnt(steps=300)  # q_init 0, the consequents climb above 1 within these steps
+    assert model.policy.rule_q.numpy().max() > 1.0
+    model.save(tmp_path / "model")
+    with pytest.raises(ValueError, match="saved settings do not build a rule base: q_init=0 lies outside consequent_bounds"):
+        FRIQ.load(tmp_path / "model", env=model.get_env(), consequent_bounds=(0.5, 1.0))
+    loaded = FRIQ.load(tmp_path / "model", env=model.get_env(), consequent_bounds=(-1.0, 1.0))
+    assert np.array_equal(loaded.policy.rule_q.numpy(), model.policy.rule_q.numpy())  # loading itself clips nothing
+    loaded.learn(10)
+    assert loaded.policy.rule_q.numpy().max() <= 1.0
+
+
 def test_a_q_init_outside_the_bounds_is_refused_and_arrays_are_taken():
     with pytest.raises(ValueError, match="q_init=5 lies outside consequent_bounds"):
         FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(q_init=5.0), consequent_bounds=(0.0, 3.0))
