@@ -705,6 +705,22 @@ class FiveRuleBase(BasePolicy):
         """
         return self.update_weights(obs, action_index)[0]
 
+    def answer_rule_weights(self, obs: PyTorchObs | np.ndarray, action_index: Any) -> th.Tensor:
+        """
+        The normalised weights (10) of every rule in the greedy answers' conclusion for ``(s, A_a)``: :meth:`rule_weights`
+        without ``answer_interpolation``, else the weights under it (how much :meth:`answer_q_values` leans on each rule).
+
+        :param obs: ``[B, N]`` observations
+        :param action_index: ``[B]`` indices into the action cores
+        :return: ``[B, R]``, each row non-negative and summing to 1
+        """
+        if self.answer_engine is self.engine:
+            return self.rule_weights(obs, action_index)
+        plans = self.answer_engine.plans(obs)
+        indices = self._check_action_indices(action_index, len(plans))
+        weights = np.stack([plan.dense_weights(a, self.n_rules) for plan, a in zip(plans, indices)]).reshape(-1, self.n_rules)
+        return th.as_tensor(weights, device=self.rule_q.device)
+
     def _check_action_indices(self, action_index: Any, batch: int) -> list[int]:
         given = np.asarray(action_index.cpu() if isinstance(action_index, th.Tensor) else action_index).reshape(-1)
         integral_floats = np.issubdtype(given.dtype, np.floating) and bool(np.all(given == np.round(given)))

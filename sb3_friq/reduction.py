@@ -763,8 +763,8 @@ def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max
     How much the greedy policy leans on each rule: the update weights (10) of the greedy ``(s, A_a)``, summed over
     the observations of ``episodes`` greedy episodes (:func:`greedy_observations`). On exact hits this counts the
     visits of each (state, greedy action) rule; a rule the greedy path never weighs gets 0. With the policy's
-    ``answer_interpolation`` the greedy actions are the answers', and the weights stay the learning interpolation's
-    (the rules' share in the updates along that path).
+    ``answer_interpolation`` both the greedy actions and the weights are the answers'
+    (:meth:`~sb3_friq.policies.FiveRuleBase.answer_rule_weights`): what a removal changes is the answers.
 
     :return: ``[R]`` non-negative usage per rule
     """
@@ -772,7 +772,7 @@ def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max
     states = greedy_observations(policy, env, episodes, seed, max_steps)
     for start in range(0, len(states), 1024):  # [B, R] weights per chunk, not for the whole path at once
         chunk = states[start : start + 1024]
-        weights = policy.rule_weights(chunk, policy.greedy_indices(chunk))
+        weights = policy.answer_rule_weights(chunk, policy.greedy_indices(chunk))
         usage += weights.detach().cpu().numpy().sum(axis=0)
     return usage
 

@@ -2,12 +2,14 @@
 
 import warnings
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
 
 from sb3_friq import FRIQ, FiveRuleBase
+from sb3_friq.reduction import greedy_observations, rule_usage
 from tests.envs import GridWorld
 
 BOX2 = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
@@ -162,3 +164,49 @@ def test_an_answer_window_on_rules_that_are_no_grid_warns_once_and_answers_from_
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         policy.answer_q_values(states)
+
+
+def test_answer_rule_weights_are_the_answer_interpolations_and_rule_usage_counts_them():
+    states = np.random.default_rng(5).uniform(-1.0, 1.0, size=(40, 2))
+    answering = with_random_consequents(
+        FiveRuleBase(BOX2, spaces.Discrete(3), answer_interpolation=dict(neighbourhood=None), **WINDOW)
+    )
+    exact = every_rule_twin(answering)
+    actions = answering.greedy_indices(states)
+    weights = answering.answer_rule_weights(states, actions)
+    th.testing.assert_close(weights, exact.rule_weights(states, actions), rtol=0, atol=1e-12)
+    # The conclusion they weigh is the answer's value: (9) is linear in the consequents.
+    answered = answering.answer_q_values(states)[np.arange(len(states)), actions]
+    th.testing.assert_close(weights @ answering.rule_q.double(), answered, rtol=0, atol=1e-9)
+    # Every rule weighs in an every-rule answer, and the window's weights leave most rules at 0.
+    assert bool((weights > 0).all()) and bool((answering.rule_weights(states, actions) == 0).any())
+    window = with_random_consequents(FiveRuleBase(BOX2, spaces.Discrete(3), **WINDOW))
+    assert th.equal(window.answer_rule_weights(states, actions), window.rule_weights(states, actions))
+
+    # rule_usage sums the answers' weights of the greedy answers along the greedy path; the learning weights there
+    # would leave rules at 0 that every answer leans on.
+    env = Wander()
+    usage = rule_usage(answering, env, episodes=2, seed=0, max_steps=15)
+    path = greedy_observations(answering, env, 2, 0, 15)
+    expected = answering.answer_rule_weights(path, answering.greedy_indices(path)).sum(dim=0).numpy()
+    np.testing.assert_allclose(usage, expected, rtol=1e-12)
+    assert (usage > 0).all()
+    learning = answering.rule_weights(path, answering.greedy_indices(path)).sum(dim=0).numpy()
+    assert (learning == 0).any()
+
+
+class Wander(gym.Env):
+    """Off-core observations in [-1, 1]^2: each action moves by its own step, from a seeded start."""
+
+    observation_space = BOX2
+    action_space = spaces.Discrete(3)
+    moves = np.array([[0.13, 0.05], [-0.11, 0.09], [0.07, -0.15]])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.state = self.np_random.uniform(-0.9, 0.9, size=2)
+        return self.state.copy(), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.state = np.clip(self.state + self.moves[int(action)], -1.0, 1.0)
+        return self.state.copy(), 0.0, False, False, {}
