@@ -19,6 +19,7 @@ it finished), run.md (the tables of every <env>.json in the folder, whichever in
     python benchmarks/run.py --report-only            # rebuild run.md and the figures from the json files
     python benchmarks/run.py --envs Pendulum-v1 --algos friq --resume   # add to the json files the runs they lack
     python benchmarks/run.py --envs Acrobot-v1 --algos friq --perturb 1e-6 --perturb-seed 1 --out /tmp/p1   # a perturbed twin
+    python benchmarks/run.py --envs Pendulum-v1 --algos friq --set target_update_interval=500 --out /tmp/t500  # a candidate
 """
 
 from __future__ import annotations
@@ -92,6 +93,27 @@ def make_model(algo: str, env_id: str, seed: int, conf_file: Path, perturb: floa
     if perturb and algo == "friq":
         perturb_consequents(model, perturb, perturb_seed)
     return model, entry
+
+
+def conf_with_settings(conf_file: Path, env_ids: list[str], settings: list[str]) -> Path:
+    """
+    ``conf_file`` with the ``key=value`` pairs of ``settings`` set in the entries of ``env_ids`` (each value read as
+    YAML: ``500``, ``lin_0.3``, ``[-200.0, 0.0]``), written to a temporary file: a candidate without a hand-made copy.
+    The runs' protocol records the entries as changed.
+    """
+    conf = yaml.safe_load(conf_file.read_text())
+    for setting in settings:
+        key, sep, value = setting.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set takes key=value, got {setting!r}")
+        for env_id in env_ids:
+            if env_id not in conf:
+                raise SystemExit(f"--set: {conf_file} has no entry for {env_id}")
+            conf[env_id][key] = yaml.safe_load(value)
+    handle, name = tempfile.mkstemp(prefix="friq_set_", suffix=".yml")
+    with open(handle, "w") as file:
+        yaml.safe_dump(conf, file, sort_keys=False)
+    return Path(name)
 
 
 def perturb_consequents(model: FRIQ, perturb: float, perturb_seed: int) -> None:
@@ -266,6 +288,13 @@ def main() -> None:
     )
     parser.add_argument("--perturb-seed", type=int, default=0, help="seeds the --perturb draws")
     parser.add_argument(
+        "--set",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="FRIQ only: set these keys (values read as YAML) in the conf file's entries of --envs (a candidate)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="keep the runs already in the json files and skip their (algorithm, seed)"
     )
     args = parser.parse_args()
@@ -275,6 +304,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(1)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    if args.set:
+        args.conf_file = conf_with_settings(args.conf_file, args.envs, args.set)
 
     started = time.perf_counter()
     if not args.report_only:

@@ -219,3 +219,37 @@ def test_averaged_evals_summary_counts_runs_without_a_drop(tmp_path, monkeypatch
     assert "| base | online | 2 | 0 | 1 | 450.0 |  |" in lines
     assert "| new | predict | 2 | 2 | 2 | 485.0 | 1 / 1 |" in lines
     assert not any("| new | online |" in line for line in lines)  # no final return: no row
+
+
+def test_run_set_changes_the_entries_of_the_envs_run_and_the_protocol_records_it(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    import pytest
+    import yaml
+
+    from sb3_friq.zoo import DEFAULT_CONF_FILE
+
+    run = load("run")
+    changed = run.conf_with_settings(DEFAULT_CONF_FILE, ["CartPole-v1"], ["gamma=0.9", "consequent_bounds=[0.0, 20.0]"])
+    conf, default = yaml.safe_load(changed.read_text()), yaml.safe_load(DEFAULT_CONF_FILE.read_text())
+    assert conf["CartPole-v1"] == {**default["CartPole-v1"], "gamma": 0.9, "consequent_bounds": [0.0, 20.0]}
+    assert {env: entry for env, entry in conf.items() if env != "CartPole-v1"} == {
+        env: entry for env, entry in default.items() if env != "CartPole-v1"
+    }
+    model, _ = run.make_model("friq", "CartPole-v1", 0, changed)
+    assert model.gamma == 0.9 and model.consequent_bounds == (0.0, 20.0)
+    for bad in (["gamma"], ["=0.9"]):
+        with pytest.raises(SystemExit, match="key=value"):
+            run.conf_with_settings(DEFAULT_CONF_FILE, ["CartPole-v1"], bad)
+    with pytest.raises(SystemExit, match="no entry for Nope-v0"):
+        run.conf_with_settings(DEFAULT_CONF_FILE, ["Nope-v0"], ["gamma=0.9"])
+    base = ["run.py", "--envs", "CartPole-v1", "--algos", "friq", "--budget-scale", "0.004", "--evals", "2"]
+    base += ["--episodes", "1", "--out", str(tmp_path), "--seeds", "1"]
+    monkeypatch.setattr(sys, "argv", [*base, "--set", "gamma=0.9"])
+    run.main()
+    protocol = json.loads((tmp_path / "CartPole-v1.json").read_text())["protocol"]
+    assert "'gamma': 0.9" in protocol["friq_settings"]
+    monkeypatch.setattr(sys, "argv", [*base, "--resume"])  # the entry as it is does not mix with the candidate
+    with pytest.raises(SystemExit, match="use another --out"):
+        run.main()
