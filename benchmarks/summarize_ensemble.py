@@ -7,6 +7,11 @@ per seed, the range of its finals over the folders.
     python benchmarks/run.py --algos friq --envs Acrobot-v1 --out /tmp/plain
     python benchmarks/run.py --algos friq --envs Acrobot-v1 --perturb 1e-6 --perturb-seed 1 --out /tmp/p1
     python benchmarks/summarize_ensemble.py /tmp/plain /tmp/p1
+    python benchmarks/summarize_ensemble.py /tmp/cand_plain /tmp/cand_p1 --against /tmp/plain /tmp/p1   # paired
+
+With ``--against``, each seed-run of the folders given first (a candidate) is paired with the run of the same seed and
+the same draw (``--perturb``/``--perturb-seed``, or none) among the ``--against`` folders (the baseline), and the
+differences are summarised.
 """
 
 from __future__ import annotations
@@ -39,9 +44,50 @@ def label(protocol: dict[str, Any]) -> str:
     return f"perturb {protocol['perturb']:g}, draw {protocol['perturb_seed']}"
 
 
+def draw_of(protocol: dict[str, Any]) -> tuple[float, int]:
+    """A folder's draw: ``(perturb, perturb_seed)``, ``(0.0, 0)`` for a run as it is."""
+    return (float(protocol["perturb"]), int(protocol["perturb_seed"])) if protocol.get("perturb") else (0.0, 0)
+
+
+def finals_by_draw(folders: list[Path], env_id: str) -> dict[tuple[tuple[float, int], int], float]:
+    """``{(draw, seed): final}`` of FRIQ's runs in ``folders``; two folders of one draw are refused."""
+    finals: dict[tuple[tuple[float, int], int], float] = {}
+    seen: dict[tuple[float, int], Path] = {}
+    for folder in folders:
+        path = folder / f"{env_id}.json"
+        if not path.exists():
+            continue
+        data = json.loads(path.read_text())
+        draw = draw_of(data.get("protocol", {}))
+        if draw in seen:
+            raise SystemExit(f"{folder} and {seen[draw]} hold the same draw {draw} of {env_id}: pass one of them")
+        seen[draw] = folder
+        finals.update({(draw, row["seed"]): row["final_mean"] for row in data["rows"] if row["algo"] == "friq"})
+    return finals
+
+
+def paired_summary(candidate: dict, baseline: dict) -> str | None:
+    """The candidate's seed-runs against the baseline's of the same seed and draw, or ``None`` if none pair up."""
+    keys = sorted(candidate.keys() & baseline.keys())
+    if not keys:
+        return None
+    ours, theirs = np.array([candidate[k] for k in keys]), np.array([baseline[k] for k in keys])
+    diffs = ours - theirs
+    spread = diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else float("nan")
+    return (
+        f"against the --against folders, {len(keys)} seed-runs paired by seed and draw: mean {ours.mean():.2f} against "
+        f"{theirs.mean():.2f}, difference {diffs.mean():+.2f} (standard error {spread:.2f}), higher in "
+        f"{int((diffs > 0).sum())} and lower in {int((diffs < 0).sum())}; worst seed-run {ours.min():.2f} against "
+        f"{theirs.min():.2f}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", type=Path, nargs="+", help="benchmarks/run.py --out folders")
+    parser.add_argument(
+        "--against", type=Path, nargs="+", default=[], help="a baseline's folders: pair each seed-run with its seed and draw"
+    )
     args = parser.parse_args()
     for env_id in GOALS:
         members = []
@@ -71,6 +117,9 @@ def main() -> None:
             f"range of the finals {', '.join(f'{r:.2f}' for r in ranges)} (median {np.median(ranges):.2f}); "
             f"seeds whose finals all agree: {int((ranges == 0).sum())} of {len(seeds)}"
         )
+        if args.against:
+            summary = paired_summary(finals_by_draw(args.folders, env_id), finals_by_draw(args.against, env_id))
+            print(summary or "no seed-run of the --against folders has the same seed and draw")
 
 
 if __name__ == "__main__":

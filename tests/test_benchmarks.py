@@ -150,6 +150,38 @@ def test_summarize_ensemble_checks_each_goal_and_the_spread_over_perturbations(t
     assert "all agree: 1 of 2" in out and "CartPole-v1" not in out
 
 
+def test_summarize_ensemble_against_pairs_each_seed_run_with_the_baselines_of_the_same_seed_and_draw(
+    tmp_path, capsys, monkeypatch
+):
+    import json
+    import sys
+
+    import pytest
+
+    summarize = load("summarize_ensemble")
+
+    def folder(name, protocol, finals):
+        (tmp_path / name).mkdir()
+        rows = [dict(algo="friq", seed=s, final_mean=v) for s, v in finals.items()]
+        (tmp_path / name / "Pendulum-v1.json").write_text(json.dumps(dict(protocol=protocol, rows=rows)))
+        return str(tmp_path / name)
+
+    draw1 = dict(perturb=1e-6, perturb_seed=1)
+    candidate = [folder("c0", {}, {0: -150.0, 1: -160.0}), folder("c1", draw1, {0: -140.0, 1: -200.0})]
+    # The baseline's folders come in another order, and its seed 1 of draw 1 is missing: left out of the pairs.
+    baseline = [folder("b1", draw1, {0: -150.0}), folder("b0", {}, {0: -170.0, 1: -150.0})]
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *baseline])
+    summarize.main()
+    out = capsys.readouterr().out
+    # Pairs: (plain, 0) +20, (plain, 1) -10, (draw 1, 0) +10.
+    assert "3 seed-runs paired by seed and draw: mean -150.00 against -156.67, difference +6.67" in out
+    assert "higher in 2 and lower in 1; worst seed-run -160.00 against -170.00" in out
+    repeated = [baseline[1], folder("b0again", {}, {})]
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *repeated])
+    with pytest.raises(SystemExit, match="the same draw"):
+        summarize.main()
+
+
 def test_summarize_swap_refuses_repeated_seeds_and_mixed_files_and_pools_draws(tmp_path, capsys, monkeypatch):
     import json
     import sys
