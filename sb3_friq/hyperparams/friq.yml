@@ -116,7 +116,7 @@ Acrobot-v1:
 # three-step returns, minibatches of 32 at every step (issue 12, seventh round: tuning seeds 100-105 ended at -154.0 in
 # the mean against -200.1 with the replacing Q(0.9) traces, every seed higher; one-step replay in the fifth round: -210.5).
 # A target rule base copied every 500 steps (issue 12, seventeenth round): under perturbations of at most 1e-6 in the
-# initial consequents (benchmarks/run.py --perturb), some runs without it fell to -270 ... -600 late in learn(). Tuning
+# initial consequents (benchmarks/run.py --perturb), some runs without it ended at -270 ... -600. Tuning
 # seeds 100-105, plainly and with 6 draws: -161.1 in the mean of the 42 seed-runs against -172.8, 28 higher, 14 lower,
 # worst -201.8 against -324.6 (every 200 steps -169.5 and every 1,000 -164.0 on 24 of them, against -165.6).
 Pendulum-v1:
