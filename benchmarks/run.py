@@ -25,7 +25,9 @@ it finished), run.md (the tables of every <env>.json in the folder, whichever in
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
+import re
 import shutil
 import sys
 import tempfile
@@ -95,24 +97,39 @@ def make_model(algo: str, env_id: str, seed: int, conf_file: Path, perturb: floa
     return model, entry
 
 
+class _ExponentFloats(yaml.SafeLoader):
+    """PyYAML's safe loader, which follows YAML 1.1, with ``1e-4`` and ``5e4`` read as numbers (YAML 1.2), not strings."""
+
+
+_ExponentFloats.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?([0-9]+(\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"), list("-+0123456789.")
+)
+
+
 def conf_with_settings(conf_file: Path, env_ids: list[str], settings: list[str]) -> Path:
     """
-    ``conf_file`` with the ``key=value`` pairs of ``settings`` set in the entries of ``env_ids`` (each value read as
-    YAML: ``500``, ``lin_0.3``, ``[-200.0, 0.0]``), written to a temporary file: a candidate without a hand-made copy.
-    The runs' protocol records the entries as changed.
+    ``conf_file`` with the ``key=value`` pairs of ``settings`` set in the entries of ``env_ids``, written to a
+    temporary file (removed when the process ends): a candidate without a hand-made copy. The runs' protocol records
+    the entries as changed.
+
+    :param conf_file: the FRIQ hyperparameter file (rl_zoo3's format)
+    :param env_ids: the entries to change
+    :param settings: ``key=value`` pairs, each value read as YAML (``500``, ``1e-4``, ``lin_0.3``, ``[-200.0, 0.0]``)
+    :return: the path of the changed copy
     """
     conf = yaml.safe_load(conf_file.read_text())
     for setting in settings:
         key, sep, value = setting.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"--set takes key=value, got {setting!r}")
+        if not sep or not key or not value.strip():
+            raise SystemExit(f"--set takes key=value with a value, got {setting!r}")
         for env_id in env_ids:
             if env_id not in conf:
                 raise SystemExit(f"--set: {conf_file} has no entry for {env_id}")
-            conf[env_id][key] = yaml.safe_load(value)
+            conf[env_id][key] = yaml.load(value, Loader=_ExponentFloats)
     handle, name = tempfile.mkstemp(prefix="friq_set_", suffix=".yml")
     with open(handle, "w") as file:
         yaml.safe_dump(conf, file, sort_keys=False)
+    atexit.register(Path(name).unlink, missing_ok=True)
     return Path(name)
 
 
@@ -304,7 +321,10 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(1)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    if args.set:
+    shipped = args.conf_file.resolve() == DEFAULT_CONF_FILE.resolve()
+    settings_line = f"FRIQ settings: {'sb3_friq/hyperparams/friq.yml' if shipped else args.conf_file}"
+    if args.set and not args.report_only:
+        settings_line += f" with {' '.join(args.set)} in {', '.join(args.envs)}"
         args.conf_file = conf_with_settings(args.conf_file, args.envs, args.set)
 
     started = time.perf_counter()
@@ -367,8 +387,8 @@ def main() -> None:
     header = [
         f"Commands: {'; '.join(sorted(commands))}; machine: {machine()}.",
         f"Protocol: each env's step budget for both algorithms ({'; '.join(sorted(protocols))}; EvalCallback); "
-        "final = the evaluation at the end of training. FRIQ settings: sb3_friq/hyperparams/friq.yml; baselines: "
-        "rl_zoo3's installed dqn.yml / sac.yml.",
+        f"final = the evaluation at the end of training. {settings_line} (each json file's protocol records the entry "
+        "as run); baselines: rl_zoo3's installed dqn.yml / sac.yml.",
     ]
     if not args.report_only:
         header.append(f"This invocation: {time.perf_counter() - started:.0f} s in all.")

@@ -49,24 +49,41 @@ def draw_of(protocol: dict[str, Any]) -> tuple[float, int]:
     return (float(protocol["perturb"]), int(protocol["perturb_seed"])) if protocol.get("perturb") else (0.0, 0)
 
 
-def finals_by_draw(folders: list[Path], env_id: str) -> dict[tuple[tuple[float, int], int], float]:
-    """``{(draw, seed): final}`` of FRIQ's runs in ``folders``; two folders of one draw are refused."""
-    finals: dict[tuple[tuple[float, int], int], float] = {}
+#: The protocol's keys that paired runs must share (the draw is paired on, the FRIQ settings are what differs).
+SHARED_PROTOCOL = ("evals", "episodes", "budget_scale")
+
+Finals = dict[tuple[tuple[float, int], int], float]
+
+
+def finals_by_draw(folders: list[Path], env_id: str) -> tuple[Finals, dict[str, Any]]:
+    """
+    ``{(draw, seed): final}`` of FRIQ's runs in ``folders``, and the protocol keys they share (:data:`SHARED_PROTOCOL`).
+    Two folders of one draw, a seed twice in a file, and folders of other protocols are refused.
+    """
+    finals: Finals = {}
     seen: dict[tuple[float, int], Path] = {}
+    shared: dict[str, Any] = {}
     for folder in folders:
         path = folder / f"{env_id}.json"
         if not path.exists():
             continue
         data = json.loads(path.read_text())
-        draw = draw_of(data.get("protocol", {}))
+        protocol = data.get("protocol", {})
+        draw = draw_of(protocol)
         if draw in seen:
             raise SystemExit(f"{folder} and {seen[draw]} hold the same draw {draw} of {env_id}: pass one of them")
         seen[draw] = folder
+        for key in SHARED_PROTOCOL:
+            if key in protocol and shared.setdefault(key, protocol[key]) != protocol[key]:
+                raise SystemExit(f"{path} has {key} {protocol[key]}, other folders {shared[key]}: no comparison")
+        seeds = [row["seed"] for row in data["rows"] if row["algo"] == "friq"]
+        if len(seeds) != len(set(seeds)):
+            raise SystemExit(f"{path} holds a seed more than once")
         finals.update({(draw, row["seed"]): row["final_mean"] for row in data["rows"] if row["algo"] == "friq"})
-    return finals
+    return finals, shared
 
 
-def paired_summary(candidate: dict, baseline: dict) -> str | None:
+def paired_summary(candidate: Finals, baseline: Finals) -> str | None:
     """The candidate's seed-runs against the baseline's of the same seed and draw, or ``None`` if none pair up."""
     keys = sorted(candidate.keys() & baseline.keys())
     if not keys:
@@ -74,11 +91,13 @@ def paired_summary(candidate: dict, baseline: dict) -> str | None:
     ours, theirs = np.array([candidate[k] for k in keys]), np.array([baseline[k] for k in keys])
     diffs = ours - theirs
     spread = diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else float("nan")
+    unpaired = len(candidate) - len(keys)
     return (
-        f"against the --against folders, {len(keys)} seed-runs paired by seed and draw: mean {ours.mean():.2f} against "
+        f"against the --against folders, {len(keys)} seed-runs paired by seed and draw"
+        f"{f' ({unpaired} of the candidate unpaired, left out)' if unpaired else ''}: mean {ours.mean():.2f} against "
         f"{theirs.mean():.2f}, difference {diffs.mean():+.2f} (standard error {spread:.2f}), higher in "
-        f"{int((diffs > 0).sum())} and lower in {int((diffs < 0).sum())}; worst seed-run {ours.min():.2f} against "
-        f"{theirs.min():.2f}"
+        f"{int((diffs > 0).sum())}, lower in {int((diffs < 0).sum())}, equal in {int((diffs == 0).sum())}; worst "
+        f"paired seed-run {ours.min():.2f} against {theirs.min():.2f}"
     )
 
 
@@ -118,8 +137,10 @@ def main() -> None:
             f"seeds whose finals all agree: {int((ranges == 0).sum())} of {len(seeds)}"
         )
         if args.against:
-            summary = paired_summary(finals_by_draw(args.folders, env_id), finals_by_draw(args.against, env_id))
-            print(summary or "no seed-run of the --against folders has the same seed and draw")
+            (candidate, ours), (baseline, theirs) = finals_by_draw(args.folders, env_id), finals_by_draw(args.against, env_id)
+            if any(ours[key] != theirs[key] for key in ours.keys() & theirs.keys()):
+                raise SystemExit(f"{env_id}: the --against folders ran another protocol ({theirs}) than the others ({ours})")
+            print(paired_summary(candidate, baseline) or "no seed-run of the --against folders has the same seed and draw")
 
 
 if __name__ == "__main__":

@@ -688,12 +688,18 @@ class FiveRuleBase(BasePolicy):
         :param action_index: ``[B]`` indices into the action cores
         :return: ``[B, R]`` weights and ``[B]`` exact-hit flags
         """
-        plans = self.engine.plans(obs)
-        indices = self._check_action_indices(action_index, len(plans))
-        weights = np.stack([plan.dense_weights(a, self.n_rules) for plan, a in zip(plans, indices)]).reshape(-1, self.n_rules)
-        hits = np.array([bool(plan.hits[a]) for plan, a in zip(plans, indices)], dtype=bool)
+        weights, hits = self._dense_weights(self.engine, obs, action_index)
         device = self.rule_q.device
         return th.as_tensor(weights, device=device), th.as_tensor(hits, device=device)
+
+    def _dense_weights(
+        self, engine: FiveEngine, obs: PyTorchObs | np.ndarray, action_index: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``engine``'s ``[B, R]`` weights (10) of every rule for ``(s, A_a)`` and its ``[B]`` exact-hit flags."""
+        plans = engine.plans(obs)
+        indices = self._check_action_indices(action_index, len(plans))
+        weights = np.stack([plan.dense_weights(a, self.n_rules) for plan, a in zip(plans, indices)]).reshape(-1, self.n_rules)
+        return weights, np.array([bool(plan.hits[a]) for plan, a in zip(plans, indices)], dtype=bool)
 
     def rule_weights(self, obs: PyTorchObs | np.ndarray, action_index: Any) -> th.Tensor:
         """
@@ -714,12 +720,7 @@ class FiveRuleBase(BasePolicy):
         :param action_index: ``[B]`` indices into the action cores
         :return: ``[B, R]``, each row non-negative and summing to 1
         """
-        if self.answer_engine is self.engine:
-            return self.rule_weights(obs, action_index)
-        plans = self.answer_engine.plans(obs)
-        indices = self._check_action_indices(action_index, len(plans))
-        weights = np.stack([plan.dense_weights(a, self.n_rules) for plan, a in zip(plans, indices)]).reshape(-1, self.n_rules)
-        return th.as_tensor(weights, device=self.rule_q.device)
+        return th.as_tensor(self._dense_weights(self.answer_engine, obs, action_index)[0], device=self.rule_q.device)
 
     def _check_action_indices(self, action_index: Any, batch: int) -> list[int]:
         given = np.asarray(action_index.cpu() if isinstance(action_index, th.Tensor) else action_index).reshape(-1)

@@ -760,8 +760,8 @@ def greedy_observations(policy: FiveRuleBase, env: gym.Env, episodes: int, seed:
 
 def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
     """
-    How much the greedy policy leans on each rule: the update weights (10) of the greedy ``(s, A_a)``, summed over
-    the observations of ``episodes`` greedy episodes (:func:`greedy_observations`). On exact hits this counts the
+    How much the greedy policy leans on each rule: its weight (10) in the conclusion of the greedy ``(s, A_a)``, summed
+    over the observations of ``episodes`` greedy episodes (:func:`greedy_observations`). On exact hits this counts the
     visits of each (state, greedy action) rule; a rule the greedy path never weighs gets 0. With the policy's
     ``answer_interpolation`` both the greedy actions and the weights are the answers'
     (:meth:`~sb3_friq.policies.FiveRuleBase.answer_rule_weights`): what a removal changes is the answers.

@@ -174,11 +174,32 @@ def test_summarize_ensemble_against_pairs_each_seed_run_with_the_baselines_of_th
     summarize.main()
     out = capsys.readouterr().out
     # Pairs: (plain, 0) +20, (plain, 1) -10, (draw 1, 0) +10.
-    assert "3 seed-runs paired by seed and draw: mean -150.00 against -156.67, difference +6.67" in out
-    assert "higher in 2 and lower in 1; worst seed-run -160.00 against -170.00" in out
+    assert "3 seed-runs paired by seed and draw (1 of the candidate unpaired, left out): mean -150.00 against -156.67" in out
+    # Differences 20, -10, 10: standard deviation 15.28, standard error 15.28 / sqrt(3).
+    assert "difference +6.67 (standard error 8.82), higher in 2, lower in 1, equal in 0" in out
+    # The baseline's -170 is a paired run's; its unpaired runs do not count (b1 has none below it, so add one).
+    assert "worst paired seed-run -160.00 against -170.00" in out
+    other = folder("b2", dict(perturb=1e-6, perturb_seed=2), {0: -500.0})  # a draw the candidate lacks: no pair
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *baseline, other])
+    summarize.main()
+    assert "worst paired seed-run -160.00 against -170.00" in capsys.readouterr().out
+    (tmp_path / "longer").mkdir()
+    rows = [dict(algo="friq", seed=0, final_mean=-1.0)]
+    (tmp_path / "longer" / "Pendulum-v1.json").write_text(json.dumps(dict(protocol=dict(episodes=50), rows=rows)))
+    (tmp_path / "c0" / "Pendulum-v1.json").write_text(
+        json.dumps(dict(protocol=dict(episodes=20), rows=[dict(algo="friq", seed=0, final_mean=-150.0)]))
+    )
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", str(tmp_path / "c0"), "--against", str(tmp_path / "longer")])
+    with pytest.raises(SystemExit, match="another protocol"):
+        summarize.main()
     repeated = [baseline[1], folder("b0again", {}, {})]
     monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *repeated])
     with pytest.raises(SystemExit, match="the same draw"):
+        summarize.main()
+    twice = [dict(algo="friq", seed=0, final_mean=-150.0), dict(algo="friq", seed=0, final_mean=-100.0)]
+    (tmp_path / "b1" / "Pendulum-v1.json").write_text(json.dumps(dict(protocol=draw1, rows=twice)))
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *baseline])
+    with pytest.raises(SystemExit, match="a seed more than once"):
         summarize.main()
 
 
@@ -271,7 +292,14 @@ def test_run_set_changes_the_entries_of_the_envs_run_and_the_protocol_records_it
     }
     model, _ = run.make_model("friq", "CartPole-v1", 0, changed)
     assert model.gamma == 0.9 and model.consequent_bounds == (0.0, 20.0)
-    for bad in (["gamma"], ["=0.9"]):
+    # YAML 1.1 reads 1e-4 as a string; the values here are read as numbers.
+    exponents = run.conf_with_settings(
+        DEFAULT_CONF_FILE, ["Pendulum-v1"], ["learning_rate=1e-4", "consequent_bounds=[-8.14e2, 0]"]
+    )
+    entry = yaml.safe_load(exponents.read_text())["Pendulum-v1"]
+    assert entry["learning_rate"] == 1e-4 and entry["consequent_bounds"] == [-814.0, 0]
+    assert run.make_model("friq", "Pendulum-v1", 0, exponents)[0].consequent_bounds == (-814.0, 0.0)
+    for bad in (["gamma"], ["=0.9"], ["gamma="]):
         with pytest.raises(SystemExit, match="key=value"):
             run.conf_with_settings(DEFAULT_CONF_FILE, ["CartPole-v1"], bad)
     with pytest.raises(SystemExit, match="no entry for Nope-v0"):
@@ -282,6 +310,7 @@ def test_run_set_changes_the_entries_of_the_envs_run_and_the_protocol_records_it
     run.main()
     protocol = json.loads((tmp_path / "CartPole-v1.json").read_text())["protocol"]
     assert "'gamma': 0.9" in protocol["friq_settings"]
+    assert "FRIQ settings: sb3_friq/hyperparams/friq.yml with gamma=0.9 in CartPole-v1" in (tmp_path / "run.md").read_text()
     monkeypatch.setattr(sys, "argv", [*base, "--resume"])  # the entry as it is does not mix with the candidate
     with pytest.raises(SystemExit, match="use another --out"):
         run.main()

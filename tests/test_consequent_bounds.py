@@ -77,7 +77,9 @@ def test_bounds_given_to_load_are_checked_against_the_saved_q_init_and_bind_at_t
     model = learnt(steps=300)  # q_init 0, the consequents climb above 1 within these steps
     assert model.policy.rule_q.numpy().max() > 1.0
     model.save(tmp_path / "model")
-    with pytest.raises(ValueError, match="saved settings do not build a rule base: q_init=0 lies outside consequent_bounds"):
+    with pytest.raises(
+        ValueError, match=r"do not build a rule base: q_init=0 lies outside consequent_bounds=\(0.5, 1.0\): choose"
+    ):
         FRIQ.load(tmp_path / "model", env=model.get_env(), consequent_bounds=(0.5, 1.0))
     loaded = FRIQ.load(tmp_path / "model", env=model.get_env(), consequent_bounds=(-1.0, 1.0))
     assert np.array_equal(loaded.policy.rule_q.numpy(), model.policy.rule_q.numpy())  # loading itself clips nothing
