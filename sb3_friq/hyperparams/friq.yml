@@ -49,6 +49,10 @@ CartPole-v1:
 # with lam 2 (python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --max-candidates 0 --least-used
 # --validation-episodes 30 on tuning seed 100: 1875 -> 39 rules at 0.6 % lower on held-out episodes; k = 4: 57 rules at
 # 4.0 % lower; see benchmarks/RESULTS.md for the evaluation seeds).
+# A target rule base copied every 500 steps (issue 12, seventeenth round; the seventh round's every 1,000 steps on the
+# 13 x 13 grid without the window had ended 38 lower on seed 100): tuning seeds 100-105, plainly and with 3 perturbation
+# draws (benchmarks/run.py --perturb 1e-6), -105.40 in the mean of the 24 seed-runs against -108.72, 19 higher, 5 lower,
+# 4 of 24 below -110 against 7. One perturbed evaluation run of the entry had diverged (sixteenth round).
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
@@ -56,6 +60,7 @@ MountainCar-v0:
   gamma: 1.0
   replay: True
   batch_size: 32
+  target_update_interval: 500
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
