@@ -83,22 +83,42 @@ def finals_by_draw(folders: list[Path], env_id: str) -> tuple[Finals, dict[str, 
     return finals, shared
 
 
-def paired_summary(candidate: Finals, baseline: Finals) -> str | None:
-    """The candidate's seed-runs against the baseline's of the same seed and draw, or ``None`` if none pair up."""
+def standard_error(values: np.ndarray) -> float:
+    return float(values.std(ddof=1) / np.sqrt(len(values))) if len(values) > 1 else float("nan")
+
+
+def paired_summary(candidate: Finals, baseline: Finals, without_below: float | None = None) -> str | None:
+    """
+    The candidate's seed-runs against the baseline's of the same seed and draw, or ``None`` if none pair up: the mean
+    difference, its standard error over the pairs and over the seeds' mean differences (the draws of one seed are not
+    independent), the counts higher / lower, the worst paired seed-runs, and with ``without_below`` the same without
+    the pairs whose baseline run ended below it (a collapse).
+    """
     keys = sorted(candidate.keys() & baseline.keys())
     if not keys:
         return None
     ours, theirs = np.array([candidate[k] for k in keys]), np.array([baseline[k] for k in keys])
     diffs = ours - theirs
-    spread = diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else float("nan")
+    seeds = np.array([seed for _, seed in keys])
+    per_seed = np.array([diffs[seeds == seed].mean() for seed in np.unique(seeds)])
     unpaired = len(candidate) - len(keys)
-    return (
+    summary = (
         f"against the --against folders, {len(keys)} seed-runs paired by seed and draw"
         f"{f' ({unpaired} of the candidate unpaired, left out)' if unpaired else ''}: mean {ours.mean():.2f} against "
-        f"{theirs.mean():.2f}, difference {diffs.mean():+.2f} (standard error {spread:.2f}), higher in "
-        f"{int((diffs > 0).sum())}, lower in {int((diffs < 0).sum())}, equal in {int((diffs == 0).sum())}; worst "
-        f"paired seed-run {ours.min():.2f} against {theirs.min():.2f}"
+        f"{theirs.mean():.2f}, difference {diffs.mean():+.2f} (standard error {standard_error(diffs):.2f}; over the "
+        f"{len(per_seed)} seeds' mean differences {standard_error(per_seed):.2f}), higher in {int((diffs > 0).sum())}, "
+        f"lower in {int((diffs < 0).sum())}, equal in {int((diffs == 0).sum())}; worst paired seed-run "
+        f"{ours.min():.2f} against {theirs.min():.2f}"
     )
+    if without_below is not None:
+        kept = theirs >= without_below
+        rest = diffs[kept]
+        summary += (
+            f"; without the {int((~kept).sum())} pairs whose --against run ended below {without_below:g}: difference "
+            f"{rest.mean():+.2f} (standard error {standard_error(rest):.2f}), higher in {int((rest > 0).sum())}, "
+            f"lower in {int((rest < 0).sum())}"
+        )
+    return summary
 
 
 def main() -> None:
@@ -106,6 +126,9 @@ def main() -> None:
     parser.add_argument("folders", type=Path, nargs="+", help="benchmarks/run.py --out folders")
     parser.add_argument(
         "--against", type=Path, nargs="+", default=[], help="a baseline's folders: pair each seed-run with its seed and draw"
+    )
+    parser.add_argument(
+        "--without-below", type=float, default=None, help="with --against: also the pairs whose baseline ended >= this"
     )
     args = parser.parse_args()
     for env_id in GOALS:
@@ -130,17 +153,28 @@ def main() -> None:
             print(f"| {name} | {cells} | {finals.mean():.2f} | {'yes' if goal_met(env_id, finals) else 'no'} |")
         means = table.mean(axis=1)
         ranges = table.max(axis=0) - table.min(axis=0)
+        threshold = GOALS[env_id][1]
+        spreads = [
+            row["final_std"]
+            for folder in args.folders
+            if (folder / f"{env_id}.json").exists()
+            for row in json.loads((folder / f"{env_id}.json").read_text())["rows"]
+            if row["algo"] == "friq" and row["seed"] in seeds and "final_std" in row
+        ]
         print(
             f"{len(members)} runs of each seed: mean of all {table.mean():.2f}; folder means {means.min():.2f} to "
             f"{means.max():.2f}; goal met by {sum(goal_met(env_id, f) for f in table)} of {len(members)}; per-seed "
             f"range of the finals {', '.join(f'{r:.2f}' for r in ranges)} (median {np.median(ranges):.2f}); "
-            f"seeds whose finals all agree: {int((ranges == 0).sum())} of {len(seeds)}"
+            f"seeds whose finals all agree: {int((ranges == 0).sum())} of {len(seeds)}; seed-runs below {threshold:g}: "
+            f"{int((table < threshold).sum())} of {table.size}; worst {table.min():.2f}"
+            + (f"; median standard deviation over a seed-run's final episodes {np.median(spreads):.2f}" if spreads else "")
         )
         if args.against:
             (candidate, ours), (baseline, theirs) = finals_by_draw(args.folders, env_id), finals_by_draw(args.against, env_id)
             if any(ours[key] != theirs[key] for key in ours.keys() & theirs.keys()):
                 raise SystemExit(f"{env_id}: the --against folders ran another protocol ({theirs}) than the others ({ours})")
-            print(paired_summary(candidate, baseline) or "no seed-run of the --against folders has the same seed and draw")
+            summary = paired_summary(candidate, baseline, args.without_below)
+            print(summary or "no seed-run of the --against folders has the same seed and draw")
 
 
 if __name__ == "__main__":

@@ -175,8 +175,17 @@ def test_summarize_ensemble_against_pairs_each_seed_run_with_the_baselines_of_th
     out = capsys.readouterr().out
     # Pairs: (plain, 0) +20, (plain, 1) -10, (draw 1, 0) +10.
     assert "3 seed-runs paired by seed and draw (1 of the candidate unpaired, left out): mean -150.00 against -156.67" in out
-    # Differences 20, -10, 10: standard deviation 15.28, standard error 15.28 / sqrt(3).
-    assert "difference +6.67 (standard error 8.82), higher in 2, lower in 1, equal in 0" in out
+    # Differences 20, -10, 10: standard deviation 15.28, standard error 15.28 / sqrt(3); per seed (0: 20 and 10, 1: -10)
+    # the mean differences 15 and -10, standard error 12.5.
+    assert "difference +6.67 (standard error 8.82; over the 2 seeds' mean differences 12.50), higher in 2, lower in 1" in out
+    # Pendulum's goal threshold is -170: of the 4 candidate seed-runs in the table, -200 lies below it.
+    assert "seed-runs below -170: 1 of 4; worst -200.00" in out
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *baseline, "--without-below", "-160"])
+    summarize.main()
+    # Without the pair whose baseline ended below -160 (plain seed 0, -170): differences -10 and 10.
+    assert "without the 1 pairs whose --against run ended below -160: difference +0.00 (standard error 10.00)" in (
+        capsys.readouterr().out
+    )
     # The baseline's -170 is a paired run's; its unpaired runs do not count (b1 has none below it, so add one).
     assert "worst paired seed-run -160.00 against -170.00" in out
     other = folder("b2", dict(perturb=1e-6, perturb_seed=2), {0: -500.0})  # a draw the candidate lacks: no pair
