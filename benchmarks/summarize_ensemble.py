@@ -55,31 +55,39 @@ SHARED_PROTOCOL = ("evals", "episodes", "budget_scale")
 Finals = dict[tuple[tuple[float, int], int], float]
 
 
-def finals_by_draw(folders: list[Path], env_id: str) -> tuple[Finals, dict[str, Any]]:
+def read_runs(folders: list[Path], env_id: str) -> list[tuple[Path, dict[str, Any], list[dict[str, Any]]]]:
+    """``(folder, protocol, FRIQ's rows)`` of each folder that ran ``env_id``, each file read once."""
+    runs = []
+    for folder in folders:
+        path = folder / f"{env_id}.json"
+        if path.exists():
+            data = json.loads(path.read_text())
+            runs.append((folder, data.get("protocol", {}), [row for row in data["rows"] if row["algo"] == "friq"]))
+    return runs
+
+
+def finals_by_draw(
+    runs: list[tuple[Path, dict[str, Any], list[dict[str, Any]]]], env_id: str
+) -> tuple[Finals, dict[str, Any]]:
     """
-    ``{(draw, seed): final}`` of FRIQ's runs in ``folders``, and the protocol keys they share (:data:`SHARED_PROTOCOL`).
+    ``{(draw, seed): final}`` of :func:`read_runs`' runs, and the protocol keys they share (:data:`SHARED_PROTOCOL`).
     Two folders of one draw, a seed twice in a file, and folders of other protocols are refused.
     """
     finals: Finals = {}
     seen: dict[tuple[float, int], Path] = {}
     shared: dict[str, Any] = {}
-    for folder in folders:
-        path = folder / f"{env_id}.json"
-        if not path.exists():
-            continue
-        data = json.loads(path.read_text())
-        protocol = data.get("protocol", {})
+    for folder, protocol, rows in runs:
         draw = draw_of(protocol)
         if draw in seen:
             raise SystemExit(f"{folder} and {seen[draw]} hold the same draw {draw} of {env_id}: pass one of them")
         seen[draw] = folder
         for key in SHARED_PROTOCOL:
             if key in protocol and shared.setdefault(key, protocol[key]) != protocol[key]:
-                raise SystemExit(f"{path} has {key} {protocol[key]}, other folders {shared[key]}: no comparison")
-        seeds = [row["seed"] for row in data["rows"] if row["algo"] == "friq"]
+                raise SystemExit(f"{folder}: {env_id} has {key} {protocol[key]}, other folders {shared[key]}: no comparison")
+        seeds = [row["seed"] for row in rows]
         if len(seeds) != len(set(seeds)):
-            raise SystemExit(f"{path} holds a seed more than once")
-        finals.update({(draw, row["seed"]): row["final_mean"] for row in data["rows"] if row["algo"] == "friq"})
+            raise SystemExit(f"{folder}: {env_id} holds a seed more than once")
+        finals.update({(draw, row["seed"]): row["final_mean"] for row in rows})
     return finals, shared
 
 
@@ -113,6 +121,8 @@ def paired_summary(candidate: Finals, baseline: Finals, without_below: float | N
     if without_below is not None:
         kept = theirs >= without_below
         rest = diffs[kept]
+        if not kept.any():
+            return summary + f"; every --against run of these pairs ended below {without_below:g}"
         summary += (
             f"; without the {int((~kept).sum())} pairs whose --against run ended below {without_below:g}: difference "
             f"{rest.mean():+.2f} (standard error {standard_error(rest):.2f}), higher in {int((rest > 0).sum())}, "
@@ -132,13 +142,11 @@ def main() -> None:
     )
     args = parser.parse_args()
     for env_id in GOALS:
-        members = []
-        for folder in args.folders:
-            path = folder / f"{env_id}.json"
-            if path.exists():
-                data = json.loads(path.read_text())
-                finals = {row["seed"]: row["final_mean"] for row in data["rows"] if row["algo"] == "friq"}
-                members.append((f"{folder.name} ({label(data.get('protocol', {}))})", finals))
+        runs = read_runs(args.folders, env_id)
+        members = [
+            (f"{folder.name} ({label(protocol)})", {row["seed"]: row["final_mean"] for row in rows})
+            for folder, protocol, rows in runs
+        ]
         if not members:
             continue
         seeds = sorted(set.intersection(*(set(finals) for _, finals in members)))
@@ -154,13 +162,7 @@ def main() -> None:
         means = table.mean(axis=1)
         ranges = table.max(axis=0) - table.min(axis=0)
         threshold = GOALS[env_id][1]
-        spreads = [
-            row["final_std"]
-            for folder in args.folders
-            if (folder / f"{env_id}.json").exists()
-            for row in json.loads((folder / f"{env_id}.json").read_text())["rows"]
-            if row["algo"] == "friq" and row["seed"] in seeds and "final_std" in row
-        ]
+        spreads = [row["final_std"] for _, _, rows in runs for row in rows if row["seed"] in seeds and "final_std" in row]
         print(
             f"{len(members)} runs of each seed: mean of all {table.mean():.2f}; folder means {means.min():.2f} to "
             f"{means.max():.2f}; goal met by {sum(goal_met(env_id, f) for f in table)} of {len(members)}; per-seed "
@@ -170,7 +172,8 @@ def main() -> None:
             + (f"; median standard deviation over a seed-run's final episodes {np.median(spreads):.2f}" if spreads else "")
         )
         if args.against:
-            (candidate, ours), (baseline, theirs) = finals_by_draw(args.folders, env_id), finals_by_draw(args.against, env_id)
+            candidate, ours = finals_by_draw(runs, env_id)
+            baseline, theirs = finals_by_draw(read_runs(args.against, env_id), env_id)
             if any(ours[key] != theirs[key] for key in ours.keys() & theirs.keys()):
                 raise SystemExit(f"{env_id}: the --against folders ran another protocol ({theirs}) than the others ({ours})")
             summary = paired_summary(candidate, baseline, args.without_below)

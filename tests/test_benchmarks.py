@@ -162,7 +162,7 @@ def test_summarize_ensemble_against_pairs_each_seed_run_with_the_baselines_of_th
 
     def folder(name, protocol, finals):
         (tmp_path / name).mkdir()
-        rows = [dict(algo="friq", seed=s, final_mean=v) for s, v in finals.items()]
+        rows = [dict(algo="friq", seed=s, final_mean=v, final_std=-v / 10) for s, v in finals.items()]
         (tmp_path / name / "Pendulum-v1.json").write_text(json.dumps(dict(protocol=protocol, rows=rows)))
         return str(tmp_path / name)
 
@@ -180,12 +180,17 @@ def test_summarize_ensemble_against_pairs_each_seed_run_with_the_baselines_of_th
     assert "difference +6.67 (standard error 8.82; over the 2 seeds' mean differences 12.50), higher in 2, lower in 1" in out
     # Pendulum's goal threshold is -170: of the 4 candidate seed-runs in the table, -200 lies below it.
     assert "seed-runs below -170: 1 of 4; worst -200.00" in out
+    # The episodes' spread of the table's 4 seed-runs: 15, 16, 14 and 20, median 15.5.
+    assert "median standard deviation over a seed-run's final episodes 15.50" in out
     monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *baseline, "--without-below", "-160"])
     summarize.main()
     # Without the pair whose baseline ended below -160 (plain seed 0, -170): differences -10 and 10.
     assert "without the 1 pairs whose --against run ended below -160: difference +0.00 (standard error 10.00)" in (
         capsys.readouterr().out
     )
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *baseline, "--without-below", "0"])
+    summarize.main()
+    assert "every --against run of these pairs ended below 0" in capsys.readouterr().out
     # The baseline's -170 is a paired run's; its unpaired runs do not count (b1 has none below it, so add one).
     assert "worst paired seed-run -160.00 against -170.00" in out
     other = folder("b2", dict(perturb=1e-6, perturb_seed=2), {0: -500.0})  # a draw the candidate lacks: no pair
