@@ -40,8 +40,11 @@ from sb3_friq.friq import FRIQ
 #: The package's hyperparameter file (rl_zoo3 format, package data: installed with the wheel); the default
 #: ``--conf-file`` for ``--algo friq``.
 DEFAULT_CONF_FILE = Path(__file__).resolve().parent / "hyperparams" / "friq.yml"
-#: Upper bound on the rule count of a sampled full grid (a trial never builds more rules than this).
-DEFAULT_MAX_RULES = 50_000
+#: Upper bound on the rule count of a sampled full grid (a trial never builds more rules than this). A full-grid step
+#: costs in proportion to its rule count (every rule weighs in), so larger grids are left to the window trials.
+DEFAULT_MAX_RULES = 20_000
+#: The most cores per state dimension a full-grid trial may ask for (friq.yml's Pendulum-v1 has 13 angle cores).
+MAX_FULL_GRID_CORES = 15
 #: The same bound for trials with a neighbourhood window, whose steps cost the same whatever the grid's size (the
 #: window's 3^N x U rules weigh in): friq.yml's Acrobot-v1 entry has 13^4 x 3 = 85,683 rules (issue 12, twelfth round).
 DEFAULT_MAX_WINDOW_RULES = 200_000
@@ -57,15 +60,16 @@ class FRIQSampler:
     ``rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER["friq"]``; :meth:`convert` in ``HYPERPARAMS_CONVERTER``).
 
     Sampled: alpha (constant or linearly decaying to 0), gamma, the exploration schedule (fraction, initial and final
-    epsilon, the final one at most the initial one, so that epsilon never rises), the number of cores
-    per state dimension (one count for every dimension, capped so that the grid has at most ``max_rules``
-    rules), the Shepard power lambda (as a multiple of the antecedent count), the initial consequent (0 or
-    optimistic ``1 / (1 - gamma)``), online updates or replay (with its batch size and n-step returns); for
+    epsilon, the final one at most the initial one, so that epsilon never rises), the number of cores per state
+    dimension (one count for every dimension, up to :data:`MAX_FULL_GRID_CORES`, capped so that the grid has at most
+    ``max_rules`` rules), the Shepard power lambda (as a multiple of the antecedent count), the initial consequent (0
+    or optimistic ``1 / (1 - gamma)``), online updates or replay (with its batch size and n-step returns); for
     Discrete actions the scaling factor of the action antecedent (1 or 100), for 1-D Box actions the number of action
-    cores. Last, whether each conclusion comes from every rule or from the ``neighbourhood=1`` window around the
+    cores; whether each conclusion comes from every rule or from the ``neighbourhood=1`` window around the
     observation; window trials sample their own cores per dimension (up to :data:`MAX_WINDOW_CORES`, capped at
     ``max_window_rules``) and Shepard power (from 1 to the antecedent count: within a window a small power blends its
-    rules smoothly, issue 12's twelfth round), in place of the counts above.
+    rules smoothly, issue 12's twelfth round), in place of the counts above. Last, the target rule base's copy interval
+    (none, 250, 500, 1,000 or 2,000 steps).
     Without an environment id the space-dependent entries are left to the hyperparameter file.
 
     :param env_id: Gymnasium id of the environment being tuned (its spaces bound the grid), or None
@@ -108,8 +112,8 @@ class FRIQSampler:
         return 21
 
     def max_cores(self) -> int:
-        """The most cores per state dimension a trial may ask for (between 2 and 9)."""
-        return self._most_cores(9, self.max_rules, 7)
+        """The most cores per state dimension a full-grid trial may ask for (between 2 and 15)."""
+        return self._most_cores(MAX_FULL_GRID_CORES, self.max_rules, 7)
 
     def max_window_cores(self) -> int:
         """The most cores per state dimension a trial with a neighbourhood window may ask for (between 2 and 25)."""
@@ -156,6 +160,9 @@ class FRIQSampler:
         if trial.suggest_categorical("neighbourhood", ["none", "1"]) == "1":
             trial.suggest_int("window_cores", min(3, self.max_window_cores()), self.max_window_cores())
             trial.suggest_float("window_lam", 1.0, float((self.n_state_dims or 4) + 1))
+        # Last again: a target rule base copied every N steps (DQN's target network, which rl_zoo3's DQN sampler draws
+        # too; friq.yml's Pendulum-v1 and MountainCar-v0 use 500, issue 12's seventeenth round).
+        trial.suggest_categorical("target_update_interval", ["none", "250", "500", "1000", "2000"])
         return self.convert(trial.params)
 
     def convert(self, params: dict[str, Any], schedule_as_string: bool = False) -> dict[str, Any]:
@@ -210,6 +217,10 @@ class FRIQSampler:
         # Conclusions from the window around the observation (none for trials stored before it was sampled).
         if params.get("neighbourhood", "none") == "1":
             policy_kwargs.update(state_cores=int(params["window_cores"]), lam=float(params["window_lam"]), neighbourhood=1)
+        # Always given, as n_steps: the yml entry's interval (Pendulum-v1: 500) would otherwise hold for every trial.
+        # None for trials stored before it was sampled (they bootstrapped from the yml's interval of their day).
+        interval = params.get("target_update_interval", "none")
+        kwargs["target_update_interval"] = None if interval == "none" else int(interval)
         return kwargs
 
     def convert_for_rl_zoo3(self, params: dict[str, Any]) -> dict[str, Any]:

@@ -328,3 +328,51 @@ def test_run_set_changes_the_entries_of_the_envs_run_and_the_protocol_records_it
     monkeypatch.setattr(sys, "argv", [*base, "--resume"])  # the entry as it is does not mix with the candidate
     with pytest.raises(SystemExit, match="use another --out"):
         run.main()
+
+
+def test_study_trials_ranks_the_trials_and_writes_the_entries_they_trained_with(tmp_path, capsys):
+    import optuna
+    import pytest
+    import yaml
+
+    from sb3_friq import FRIQ
+    from sb3_friq.zoo import DEFAULT_CONF_FILE, FRIQSampler, read_hyperparams
+
+    study_trials = load("study_trials")
+    storage = f"sqlite:///{tmp_path / 'friq_optuna.db'}"
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "Pendulum-v1")
+    sampler = FRIQSampler("Pendulum-v1", wrapper_class=entry["wrapper_class"])
+    study = optuna.create_study(
+        study_name="friq_Pendulum-v1", storage=storage, sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize"
+    )
+    for value in (-500.0, -150.0, -300.0):
+        trial = study.ask()
+        sampler(trial)
+        study.tell(trial, value)
+    pruned = study.ask()
+    sampler(pruned)
+    study.tell(pruned, state=optuna.trial.TrialState.PRUNED)
+    study_trials.main(["--storage", storage, "--env", "Pendulum-v1", "--top", "2", "--write-conf", str(tmp_path / "conf")])
+    out = capsys.readouterr().out
+    assert "4 trials (complete 3, pruned 1)" in out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [row.split(" | ")[0:2] for row in rows] == [["| 1", "-150.00"], ["| 2", "-300.00"]]  # best first, top 2 only
+    assert sorted(path.name for path in (tmp_path / "conf").iterdir()) == ["trial1.yml", "trial2.yml"]
+    # The written entry is the trial's values over the yml entry (the wrapper and unsampled keys kept), and it builds
+    # the model the trial built; every other entry is the shipped file's.
+    written = yaml.safe_load((tmp_path / "conf" / "trial1.yml").read_text())
+    shipped = yaml.safe_load(DEFAULT_CONF_FILE.read_text())
+    params = study.trials[1].params
+    assert written["Pendulum-v1"] == {**shipped["Pendulum-v1"], **sampler.convert_for_rl_zoo3(params)}
+    assert {env: e for env, e in written.items() if env != "Pendulum-v1"} == {
+        env: e for env, e in shipped.items() if env != "Pendulum-v1"
+    }
+    rerun = read_hyperparams(tmp_path / "conf" / "trial1.yml", "Pendulum-v1")
+    assert rerun["wrapper_class"] is not None
+    env = rerun["wrapper_class"](__import__("gymnasium").make("Pendulum-v1"))
+    model = FRIQ("FiveRuleBase", env, seed=0, **rerun["kwargs"])
+    expected = FRIQ("FiveRuleBase", env, seed=0, **sampler.convert(params))
+    assert model.policy.n_rules == expected.policy.n_rules and model.gamma == expected.gamma
+    assert model.target_update_interval == expected.target_update_interval and model.replay == expected.replay
+    with pytest.raises(SystemExit, match="no study named 'friq_Acrobot-v1'"):
+        study_trials.main(["--storage", storage, "--env", "Acrobot-v1"])

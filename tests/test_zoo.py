@@ -228,7 +228,7 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
     sampler = FRIQSampler(env_id)
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
     env = gym.make(env_id or "CartPole-v1")
-    seen_replay, seen_averaging, seen_window = set(), set(), set()
+    seen_replay, seen_averaging, seen_window, seen_target = set(), set(), set(), set()
     for _ in range(12):
         trial = study.ask()
         kwargs = sampler(trial, 0, 1, {})
@@ -257,8 +257,13 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         seen_replay.add(model.replay)
         assert model.n_steps == trial.params.get("n_steps", 1) and (model.replay or model.n_steps == 1)
         seen_averaging.add(model.averaging_start)
+        assert model.target_update_interval == (
+            None if trial.params["target_update_interval"] == "none" else int(trial.params["target_update_interval"])
+        )
+        seen_target.add(model.target_update_interval)
         study.tell(trial, 0.0)
     assert seen_replay == {False, True}
+    assert None in seen_target and len(seen_target) >= 3
     assert seen_averaging == {None, 0.5, 0.75}
     assert seen_window == {False, True}
 
@@ -310,6 +315,12 @@ def test_sampled_epsilon_never_rises_over_the_yml_settings() -> None:
     # ... and one stored before the window was sampled, without it.
     windowless = {key: value for key, value in old.items() if key not in ("neighbourhood", "window_cores", "window_lam")}
     assert "neighbourhood" not in sampler.convert(windowless)["policy_kwargs"]
+    # ... and one stored before the target's interval was sampled, without a target rule base: the yml entry's
+    # interval (MountainCar-v0: 500) does not reach a trial that did not draw one.
+    assert read_hyperparams(DEFAULT_CONF_FILE, "MountainCar-v0")["kwargs"]["target_update_interval"] == 500
+    targetless = {key: value for key, value in old.items() if key != "target_update_interval"}
+    assert {**entry, **sampler.convert(targetless)}["target_update_interval"] is None
+    assert {**entry, **sampler.convert({**old, "target_update_interval": "1000"})}["target_update_interval"] == 1000
 
 
 def test_sampler_reaches_the_window_entries_of_the_yml() -> None:
@@ -331,10 +342,13 @@ def test_sampler_reaches_the_window_entries_of_the_yml() -> None:
 
 
 def test_sampler_caps_the_grid() -> None:
-    assert FRIQSampler("CartPole-v1").max_cores() == 9  # 9^4 * 2 = 13122 rules
-    assert FRIQSampler("Acrobot-v1").max_cores() == 5  # 5^6 * 3 = 46875 rules
-    assert FRIQSampler("Acrobot-v1", max_rules=46_874).max_cores() == 4
-    assert FRIQSampler("Pendulum-v1").max_cores() == 9  # 9^3 * 21 action cores
+    assert FRIQSampler("CartPole-v1").max_cores() == 10  # 10^4 * 2 = 20,000 rules
+    assert FRIQSampler("Acrobot-v1").max_cores() == 4  # 4^6 * 3 = 12,288 rules; 5^6 * 3 > 20,000
+    assert FRIQSampler("Acrobot-v1", max_rules=46_875).max_cores() == 5
+    assert FRIQSampler("Pendulum-v1").max_cores() == 9  # 9^3 * 21 action cores; 10^3 * 21 > 20,000
+    # friq.yml's Pendulum-v1 grid (13 angle cores after CosSinToAngle) lies inside the full-grid space: 15^2 * 21 rules.
+    angle = FRIQSampler("Pendulum-v1", wrapper_class=read_hyperparams(DEFAULT_CONF_FILE, "Pendulum-v1")["wrapper_class"])
+    assert angle.max_cores() == 15 and FRIQSampler("MountainCar-v0").max_cores() == 15
     with pytest.raises(ValueError, match="max_rules"):
         FRIQSampler(max_rules=1)
 
