@@ -9,6 +9,13 @@ trial's values put over it, as rl_zoo3 does), so that ``benchmarks/run.py --conf
         --write-conf /tmp/study/conf
     python benchmarks/run.py --algos friq --envs Pendulum-v1 --conf-file /tmp/study/conf/trial12.yml --out /tmp/t12
 
+``--enqueue key=value ...`` adds a trial with these sampled values to the study (created if missing, as rl_zoo3
+creates it), which the next worker runs first: e.g. the point of the sampler's space nearest to a ``friq.yml`` entry,
+so that the study's search starts from it (Optuna's ``enqueue_trial``). Values not given are drawn as usual.
+
+    python benchmarks/study_trials.py --storage sqlite:////tmp/study/friq_optuna.db --env Pendulum-v1 \
+        --enqueue alpha=0.5 alpha_schedule=linear one_minus_gamma=0.02 replay=true batch_size=32 n_steps=3
+
 An rl_zoo3 trial trains one unseeded model on the ``--seed`` env and scores it by its last evaluation: a noisy score
 of one run, which is why the best trials are re-run on other seeds before anything is adopted.
 """
@@ -48,6 +55,27 @@ SHOWN = (
 )
 
 
+def enqueue(storage: str, name: str, settings: list[str]) -> dict[str, Any]:
+    """
+    Add a waiting trial with the sampled values ``settings`` (``key=value``, values read as YAML) to the study.
+
+    :return: the enqueued values
+    """
+    known = set(SHOWN) | {"exploration_fraction"}
+    params: dict[str, Any] = {}
+    for setting in settings:
+        key, _, value = setting.partition("=")
+        if key not in known or not value:
+            raise SystemExit(f"--enqueue: {setting!r} is not key=value with a key of FRIQSampler ({', '.join(sorted(known))})")
+        params[key] = yaml.safe_load(value)
+        # The sampler's categorical choices are strings ("none", "500", "0.5"); a number given for one is meant as it.
+        if key in ("target_update_interval", "averaging_start", "neighbourhood") and not isinstance(params[key], str):
+            params[key] = str(params[key])
+    study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="maximize")
+    study.enqueue_trial(params)
+    return params
+
+
 def trial_entry(sampler: FRIQSampler, entry: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
     """The env's hyperparameter entry as a trial with ``params`` trained with it (the sampled values over ``entry``)."""
     return {**entry, **sampler.convert_for_rl_zoo3(params)}
@@ -67,10 +95,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE, help="the file the study ran with")
     parser.add_argument("--top", type=int, default=5, help="how many of the best complete trials to show and write")
     parser.add_argument("--write-conf", type=Path, default=None, help="folder for trial<N>.yml, one per trial shown")
+    parser.add_argument("--enqueue", nargs="+", metavar="KEY=VALUE", help="add a trial with these sampled values")
     args = parser.parse_args(argv)
     if args.top < 1:
         raise SystemExit(f"--top must be >= 1, got {args.top}")
     name = args.study_name or f"friq_{args.env.replace('/', '-')}"
+    if args.enqueue:
+        print(f"enqueued in {name}: {enqueue(args.storage, name, args.enqueue)}")
+        return
     try:
         study = optuna.load_study(study_name=name, storage=args.storage)
     except KeyError as error:

@@ -376,3 +376,16 @@ def test_study_trials_ranks_the_trials_and_writes_the_entries_they_trained_with(
     assert model.target_update_interval == expected.target_update_interval and model.replay == expected.replay
     with pytest.raises(SystemExit, match="no study named 'friq_Acrobot-v1'"):
         study_trials.main(["--storage", storage, "--env", "Acrobot-v1"])
+    # --enqueue: the next trial the sampler draws has these values (numbers for the string choices read as meant).
+    enqueued = ["cores=13", "replay=true", "n_steps=3", "batch_size=32", "target_update_interval=500", "neighbourhood=none"]
+    study_trials.main(["--storage", storage, "--env", "Pendulum-v1", "--enqueue", *enqueued])
+    kwargs = sampler(study.ask())
+    assert kwargs["policy_kwargs"]["state_cores"] == 13 and kwargs["replay"] and kwargs["n_steps"] == 3
+    assert (
+        kwargs["batch_size"] == 32
+        and kwargs["target_update_interval"] == 500
+        and "neighbourhood" not in kwargs["policy_kwargs"]
+    )
+    for bad in (["cores"], ["nope=1"], ["cores="]):
+        with pytest.raises(SystemExit, match="is not key=value with a key of FRIQSampler"):
+            study_trials.main(["--storage", storage, "--env", "Pendulum-v1", "--enqueue", *bad])
