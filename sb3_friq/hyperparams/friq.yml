@@ -124,25 +124,33 @@ Acrobot-v1:
 # initial consequents (benchmarks/run.py --perturb), some runs without it ended at -270 ... -600. Tuning
 # seeds 100-105, plainly and with 6 draws: -161.1 in the mean of the 42 seed-runs against -172.8, 28 higher, 14 lower,
 # worst -201.8 against -324.6 (every 200 steps -169.5 and every 1,000 -164.0 on 24 of them, against -165.6).
+# Found by -optimize (issue 12, eighteenth round; the lines above describe the 13 x 9 grid with 5 action cores before it):
+# python -m sb3_friq.zoo train --algo friq --env Pendulum-v1 -optimize --n-evaluations 5 --eval-episodes 20 --seed 100,
+# 82 trials, the entry's nearest point of the sampler's space enqueued as trial 15 (benchmarks/study_trials.py
+# --enqueue). Trial 43 (the study's best, -133.51 against trial 15's -154.41) is kept with its values unrounded: 14 x 14
+# cores over the angle and velocity bounds, 3 action cores (-2, 0, 2), Shepard power 4.31, minibatches of 16, gamma
+# 0.9885, alpha from 0.514 and a constant epsilon of 0.089 (588 rules). Tuning seeds 100-105, plainly and with 3
+# perturbation draws (benchmarks/run.py --perturb 1e-6): -152.29 in the mean of the 24 seed-runs against -162.34, 23
+# higher; trials 59 and 50, the next two of the study that run in under a minute: -153.24 and -152.62.
 Pendulum-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
   env_wrapper:
     - sb3_friq.wrappers.CosSinToAngle:
         pairs: [[0, 1]]
-  learning_rate: lin_0.5
-  gamma: 0.98
+  learning_rate: lin_0.5143874463542203
+  gamma: 0.988478388427446
   replay: True
-  batch_size: 32
+  batch_size: 16
   n_steps: 3
   target_update_interval: 500
-  exploration_initial_eps: 0.0
-  exploration_final_eps: 0.0
+  exploration_initial_eps: 0.08877551645771259
+  exploration_final_eps: 0.08877551645771259
   policy_kwargs: "dict(
-    state_cores=[np.linspace(-np.pi, np.pi, 13).tolist(), np.linspace(-8.0, 8.0, 9).tolist()],
-    action_cores=[-2.0, -1.0, 0.0, 1.0, 2.0],
-    scaling=['ruspini'] * 2 + [100.0],
-    q_init=0.0)"
+    state_cores=14,
+    action_cores=[-2.0, 0.0, 2.0],
+    q_init=0.0,
+    lam=4.314494495664899)"
 
 # 1-D Box force on 3 action cores, 9 x 9 state cores: 243 rules; q_init = 100 (the goal reward) is optimistic.
 # neighbourhood=1 (issue 12, fourth round): tuning seeds 100-105 ended at 92.2 in the mean against 91.3 with every rule
