@@ -43,7 +43,7 @@ DEFAULT_CONF_FILE = Path(__file__).resolve().parent / "hyperparams" / "friq.yml"
 #: Upper bound on the rule count of a sampled full grid (a trial never builds more rules than this). A full-grid step
 #: costs in proportion to its rule count (every rule weighs in), so larger grids are left to the window trials.
 DEFAULT_MAX_RULES = 20_000
-#: The most cores per state dimension a full-grid trial may ask for (friq.yml's Pendulum-v1 has 13 angle cores).
+#: The most cores per state dimension a full-grid trial may ask for (friq.yml's Pendulum-v1 had 13 angle cores, now 14).
 MAX_FULL_GRID_CORES = 15
 #: The same bound for trials with a neighbourhood window, whose steps cost the same whatever the grid's size (the
 #: window's 3^N x U rules weigh in): friq.yml's Acrobot-v1 entry has 13^4 x 3 = 85,683 rules (issue 12, twelfth round).

@@ -346,9 +346,12 @@ def test_sampler_caps_the_grid() -> None:
     assert FRIQSampler("Acrobot-v1").max_cores() == 4  # 4^6 * 3 = 12,288 rules; 5^6 * 3 > 20,000
     assert FRIQSampler("Acrobot-v1", max_rules=46_875).max_cores() == 5
     assert FRIQSampler("Pendulum-v1").max_cores() == 9  # 9^3 * 21 action cores; 10^3 * 21 > 20,000
-    # friq.yml's Pendulum-v1 grid (13 angle cores after CosSinToAngle) lies inside the full-grid space: 15^2 * 21 rules.
-    angle = FRIQSampler("Pendulum-v1", wrapper_class=read_hyperparams(DEFAULT_CONF_FILE, "Pendulum-v1")["wrapper_class"])
+    # friq.yml's Pendulum-v1 grid (14 x 14 after CosSinToAngle, found by a study in issue 12's eighteenth round; 13
+    # angle cores before it) lies inside the full-grid space: up to 15^2 * 21 rules.
+    pendulum = read_hyperparams(DEFAULT_CONF_FILE, "Pendulum-v1")
+    angle = FRIQSampler("Pendulum-v1", wrapper_class=pendulum["wrapper_class"])
     assert angle.max_cores() == 15 and FRIQSampler("MountainCar-v0").max_cores() == 15
+    assert 13 < pendulum["kwargs"]["policy_kwargs"]["state_cores"] <= angle.max_cores()
     with pytest.raises(ValueError, match="max_rules"):
         FRIQSampler(max_rules=1)
 
