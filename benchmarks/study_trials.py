@@ -13,7 +13,7 @@ trial's values put over it, as rl_zoo3 does), so that ``benchmarks/run.py --conf
 creates it), which the next worker runs first: e.g. the point of the sampler's space nearest to a ``friq.yml`` entry,
 so that the study's search starts from it (Optuna's ``enqueue_trial``). Values not given are drawn as usual.
 
-    python benchmarks/study_trials.py --storage sqlite:////tmp/study/friq_optuna.db --env Pendulum-v1 \
+    python benchmarks/study_trials.py --storage sqlite:////tmp/study/friq_optuna.db --env Pendulum-v1 \\
         --enqueue alpha=0.5 alpha_schedule=linear one_minus_gamma=0.02 replay=true batch_size=32 n_steps=3
 
 An rl_zoo3 trial trains one unseeded model on the ``--seed`` env and scores it by its last evaluation: a noisy score
@@ -59,6 +59,9 @@ def enqueue(storage: str, name: str, settings: list[str]) -> dict[str, Any]:
     """
     Add a waiting trial with the sampled values ``settings`` (``key=value``, values read as YAML) to the study.
 
+    :param storage: the study's database URL
+    :param name: the study's name (created if missing, to be maximised as rl_zoo3 creates it)
+    :param settings: ``key=value`` strings, each key one of :class:`~sb3_friq.zoo.FRIQSampler`'s sampled names
     :return: the enqueued values
     """
     known = set(SHOWN) | {"exploration_fraction"}
