@@ -159,6 +159,9 @@ def main() -> None:
         for (name, _), finals in zip(members, table):
             cells = " | ".join(f"{v:.2f}" for v in finals)
             print(f"| {name} | {cells} | {finals.mean():.2f} | {'yes' if goal_met(env_id, finals) else 'no'} |")
+        if len(members) > 1:  # each seed's mean over the runs (a paired reading against another setting's row)
+            cells = " | ".join(f"{v:.2f}" for v in table.mean(axis=0))
+            print(f"| mean over the {len(members)} runs | {cells} | {table.mean():.2f} | |")
         means = table.mean(axis=1)
         ranges = table.max(axis=0) - table.min(axis=0)
         threshold = GOALS[env_id][1]

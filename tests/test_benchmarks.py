@@ -146,6 +146,7 @@ def test_summarize_ensemble_checks_each_goal_and_the_spread_over_perturbations(t
     assert "Acrobot-v1, seeds 0, 1;" in out
     assert "| plain (as it is) | -90.00 | -80.00 | -85.00 | yes |" in out
     assert "| p1 (perturb 1e-06, draw 1) | -100.00 | -80.00 | -90.00 | no |" in out
+    assert "| mean over the 2 runs | -95.00 | -80.00 | -87.50 | |" in out
     assert "goal met by 1 of 2; per-seed range of the finals 10.00, 0.00 (median 5.00)" in out
     assert "all agree: 1 of 2" in out and "CartPole-v1" not in out
 
