@@ -390,3 +390,52 @@ def test_study_trials_ranks_the_trials_and_writes_the_entries_they_trained_with(
     for bad in (["cores"], ["nope=1"], ["cores="]):
         with pytest.raises(SystemExit, match="is not key=value with a key of FRIQSampler"):
             study_trials.main(["--storage", storage, "--env", "Pendulum-v1", "--enqueue", *bad])
+
+
+def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_preset(tmp_path, monkeypatch, capsys):
+    import json
+
+    import pytest
+
+    from sb3_friq.presets import preset
+
+    study_script = load("cartpole_study")
+    # A run scores its worst return from the first one at >= 475 on (the final included), else its final return.
+    assert study_script.run_score([100.0, 480.0, 500.0], 490.0) == 480.0
+    assert study_script.run_score([100.0, 480.0, 470.0], 500.0) == 470.0  # a drop: below 475
+    assert study_script.run_score([500.0, 500.0], 474.0) == 474.0  # the final return counts
+    assert study_script.run_score([100.0, 300.0], 200.0) == 200.0  # never reached: the final return
+    assert study_script.cores_for(5, 2.0, 1.0) == [-2.0, -1.0, 0.0, 1.0, 2.0]
+    packed = study_script.cores_for(7, 0.21, 2.0)
+    assert packed[0] == -0.21 and packed[3] == 0.0 and packed[-1] == 0.21 and packed[4] == pytest.approx(0.21 / 9, abs=1e-6)
+    # The enqueued point is the preset up to its cores' spacing (within 0.01 of each hand-placed core).
+    point = study_script.friq_kwargs(study_script.PRESET_POINT)
+    documented = preset("CartPole-v1")
+    assert point["gamma"] == documented["gamma"] and point["averaging_start"] == documented["averaging_start"]
+    assert point["policy_kwargs"]["q_init"] == pytest.approx(documented["policy_kwargs"]["q_init"])
+    for ours, theirs in zip(point["policy_kwargs"]["state_cores"], documented["policy_kwargs"]["state_cores"]):
+        assert ours == pytest.approx(theirs, abs=0.01)
+    for progress in (1.0, 0.5, 0.25, 0.0):
+        assert point["learning_rate"](progress) == pytest.approx(documented["learning_rate"](progress))
+
+    # A study over stand-in runs: the trial's value is the mean run score, pruned trials keep their runs.
+    def stand_in(kwargs, seed, steps=50_000):
+        final = 500.0 if kwargs["gamma"] > 0.95 else 300.0
+        return dict(seed=seed, evals=[480.0], final20=final, score=study_script.run_score([480.0], final), wall=0.0)
+
+    monkeypatch.setattr(study_script, "run", stand_in)
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    monkeypatch.setattr(
+        "sys.argv",
+        ["cartpole_study.py", "--storage", storage, "--enqueue-preset", "--trials", "3", "--seeds", "1", "2", "--top", "3"],
+    )
+    study_script.main()
+    out = capsys.readouterr().out
+    first = json.loads(out.splitlines()[0])
+    assert first["number"] == 0 and first["params"]["one_minus_gamma"] == 0.05 and first["value"] == 300.0
+    study = study_script.load(storage, "friq_cartpole")
+    assert len(study.trials) == 3
+    for trial in study.trials:
+        expected = 480.0 if trial.params["one_minus_gamma"] < 0.05 else 300.0
+        assert trial.value == expected and len(trial.user_attrs["runs"]) == 2
+    assert "| 0 | 300.0 | 0/2 | 0/2 | 300.0 | 300.0, 300.0 |" in out

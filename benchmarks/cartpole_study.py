@@ -1,0 +1,260 @@
+"""
+Issue 12, nineteenth round: an Optuna study of CartPole-v1's documented settings, scored on several seeds by the goal
+itself (every run ends at >= 475 and never drops below 475 after first reaching it).
+
+rl_zoo3's ``-optimize`` scores a trial by one run's last evaluation. On CartPole-v1 most settings reach 500 on one
+seed, so that score cannot tell a stable setting from a lucky run. Here every trial trains one run per tuning seed
+(``--seeds``), 50,000 steps each, evaluates it every 5,000 steps (10 deterministic episodes, ``FRIQ.predict``, as an
+``EvalCallback`` sees it) and at the end (20 episodes), and scores each run by
+
+- the lowest of its evaluations from the first one at >= 475 on, the final return included (so a run scores >= 475
+  exactly when it is "without a drop" in the sense of the eleventh round), or
+- its final return if no evaluation reached 475.
+
+The trial's value is the mean of these run scores over the seeds; after each seed the running mean is reported, and
+Optuna's median pruner stops trials that are clearly behind. The number of runs without a drop and of final returns at
+>= 475 are stored with each trial. The space (:func:`sample`) is the documented preset's neighbourhood: alpha, the
+fraction of ``learn()`` it takes to reach 0, the averaging start, gamma (with the optimistic ``q_init = 1 / (1 -
+gamma)``), epsilon's schedule, the Shepard power, a target rule base, and per state dimension the number of cores and
+their spread (``cores_for``).
+
+    python benchmarks/cartpole_study.py --storage sqlite:///study.db --trials 40 --seeds 300 301 302 303 304 305
+    python benchmarks/cartpole_study.py --storage sqlite:///study.db --enqueue-preset    # the preset's nearest point
+    python benchmarks/cartpole_study.py --storage sqlite:///study.db --top 5             # the best trials
+    python benchmarks/cartpole_study.py --storage sqlite:///study.db --show 12           # trial 12's FRIQ arguments
+
+Several processes may run the first command on one database at once (each adds its own trials). The episodes: a fresh
+10-env ``DummyVecEnv`` seeded ``1000 + seed + 7919 k`` at the ``k``-th evaluation and ``5000 + seed`` at the end, so
+every trial sees the same episodes on a seed (not those of ``averaged_evals.py``, which runs one env; the chosen
+trials are measured there, on other seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import numpy as np
+import optuna
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.utils import LinearSchedule
+
+from sb3_friq import FRIQ
+
+THRESHOLD = 475.0
+#: The outer core of each state dimension: the cart position's failure limit, the preset's velocity bounds, the pole
+#: angle's failure limit (0.2095 rad), the preset's angular velocity bound. The velocity bounds are sampled too.
+CART_LIMIT, POLE_LIMIT = 2.4, 0.21
+
+
+def cores_for(count: int, bound: float, spread: float) -> list[float]:
+    """
+    ``count`` (odd) cores symmetric about 0 from ``-bound`` to ``bound``: ``bound * sign(u) |u| ** spread`` for ``u``
+    evenly spaced in [-1, 1]. A spread of 1 spaces them evenly, a larger one packs them towards 0 (the preset's pole
+    angle cores, -0.21, -0.1, -0.04, 0, ..., lie near a spread of 1.6; its angular velocity cores near 1.7).
+    """
+    u = np.linspace(-1.0, 1.0, count)
+    return [round(float(v), 6) for v in bound * np.sign(u) * np.abs(u) ** spread]
+
+
+def sample(trial: optuna.Trial) -> dict[str, Any]:
+    """Draw a trial's values (stored in ``trial.params``); :func:`friq_kwargs` turns them into FRIQ arguments."""
+    trial.suggest_float("alpha", 0.1, 1.0, log=True)
+    trial.suggest_float("learning_rate_fraction", 0.4, 1.0)
+    trial.suggest_categorical("averaging_start", ["none", "0.1", "0.25", "0.5"])
+    trial.suggest_float("one_minus_gamma", 0.01, 0.1, log=True)
+    trial.suggest_float("exploration_initial_eps", 0.0, 1.0)
+    trial.suggest_float("exploration_fraction", 0.02, 0.3)
+    trial.suggest_float("exploration_final_eps", 0.0, 0.05)
+    trial.suggest_float("lam", 3.0, 10.0)
+    trial.suggest_categorical("target_update_interval", ["none", "250", "1000"])
+    for name, choices in (("x", [3, 5, 7]), ("v", [3, 5, 7]), ("theta", [5, 7, 9, 11]), ("omega", [5, 7, 9, 11])):
+        trial.suggest_categorical(f"{name}_cores", choices)
+    trial.suggest_float("v_bound", 1.0, 3.0)
+    trial.suggest_float("omega_bound", 1.5, 3.5)
+    for name in ("x", "v", "theta", "omega"):
+        trial.suggest_float(f"{name}_spread", 1.0, 2.5)
+    return friq_kwargs(trial.params)
+
+
+def friq_kwargs(params: dict[str, Any]) -> dict[str, Any]:
+    """FRIQ keyword arguments for a trial's values (``trial.params``)."""
+    gamma = 1.0 - float(params["one_minus_gamma"])
+    bounds = dict(x=CART_LIMIT, v=float(params["v_bound"]), theta=POLE_LIMIT, omega=float(params["omega_bound"]))
+    state_cores = [
+        cores_for(int(params[f"{name}_cores"]), bounds[name], float(params[f"{name}_spread"]))
+        for name in ("x", "v", "theta", "omega")
+    ]
+    averaging = params["averaging_start"]
+    interval = params["target_update_interval"]
+    initial_eps = float(params["exploration_initial_eps"])
+    return dict(
+        learning_rate=LinearSchedule(float(params["alpha"]), 0.0, float(params["learning_rate_fraction"])),
+        averaging_start=None if averaging == "none" else float(averaging),
+        gamma=gamma,
+        exploration_initial_eps=initial_eps,
+        exploration_fraction=float(params["exploration_fraction"]),
+        exploration_final_eps=min(initial_eps, float(params["exploration_final_eps"])),
+        target_update_interval=None if interval == "none" else int(interval),
+        policy_kwargs=dict(
+            state_cores=state_cores,
+            scaling=["ruspini"] * 4 + [100.0],  # the preset's: the two actions never interpolate into each other
+            q_init=1.0 / (1.0 - gamma),  # optimistic (the preset's 20 at gamma 0.95)
+            lam=float(params["lam"]),
+        ),
+    )
+
+
+#: The point of the space nearest the documented preset (sb3_friq.presets: alpha 0.5 reaching 0 at 3/4 of learn(), the
+#: mean from a quarter on, gamma 0.95, the default epsilon 1 -> 0.01 over 10 %, the default lam 5, 5/5/7/7 cores).
+PRESET_POINT: dict[str, Any] = dict(
+    alpha=0.5,
+    learning_rate_fraction=0.75,
+    averaging_start="0.25",
+    one_minus_gamma=0.05,
+    exploration_initial_eps=1.0,
+    exploration_fraction=0.1,
+    exploration_final_eps=0.01,
+    lam=5.0,
+    target_update_interval="none",
+    x_cores=5,
+    v_cores=5,
+    theta_cores=7,
+    omega_cores=7,
+    v_bound=2.0,
+    omega_bound=2.0,
+    x_spread=1.58,
+    v_spread=2.0,
+    theta_spread=1.6,
+    omega_spread=1.7,
+)
+
+
+class Evaluations(BaseCallback):
+    """Evaluates ``FRIQ.predict`` every ``eval_freq`` steps on 10 episodes of a fresh 10-env VecEnv."""
+
+    def __init__(self, seed: int, eval_freq: int = 5000) -> None:
+        super().__init__()
+        self.seed, self.eval_freq = seed, eval_freq
+        self.curve: list[float] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self.eval_freq == 0:
+            episode_seed = 1000 + self.seed + 7919 * (self.num_timesteps // self.eval_freq)
+            self.curve.append(evaluate(self.model, episode_seed, 10))
+        return True
+
+
+def evaluate(model: FRIQ, seed: int, episodes: int) -> float:
+    env = make_vec_env("CartPole-v1", n_envs=10, seed=seed)
+    try:
+        return float(evaluate_policy(model, env, n_eval_episodes=episodes)[0])
+    finally:
+        env.close()
+
+
+def run_score(curve: list[float], final: float) -> float:
+    """The lowest return from the first one at >= 475 on (the final included), or the final return if none reached it."""
+    values = [*curve, final]
+    first = next((i for i, value in enumerate(values) if value >= THRESHOLD), None)
+    return final if first is None else min(values[first:])
+
+
+def run(kwargs: dict[str, Any], seed: int, steps: int = 50_000) -> dict[str, Any]:
+    """One run of FRIQ with ``kwargs`` on ``seed``: its curve, final return, score and wall time."""
+    model = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, **kwargs)
+    callback = Evaluations(seed)
+    start = time.perf_counter()
+    model.learn(steps, callback=callback)
+    wall = time.perf_counter() - start
+    final = evaluate(model, 5000 + seed, 20)
+    return dict(
+        seed=seed,
+        evals=[round(v, 1) for v in callback.curve],
+        final20=final,
+        score=run_score(callback.curve, final),
+        wall=round(wall, 1),
+    )
+
+
+def objective(trial: optuna.Trial, seeds: list[int]) -> float:
+    kwargs = sample(trial)
+    runs = []
+    for step, seed in enumerate(seeds):
+        result = run(kwargs, seed)
+        runs.append(result)
+        mean = float(np.mean([r["score"] for r in runs]))
+        trial.report(mean, step)
+        trial.set_user_attr("runs", runs)
+        if trial.should_prune():
+            raise optuna.TrialPruned()
+    trial.set_user_attr("no_drop", sum(r["score"] >= THRESHOLD for r in runs))
+    trial.set_user_attr("final_475", sum(r["final20"] >= THRESHOLD for r in runs))
+    return float(np.mean([r["score"] for r in runs]))
+
+
+def load(storage: str, name: str) -> optuna.Study:
+    return optuna.create_study(
+        storage=storage,
+        study_name=name,
+        direction="maximize",
+        load_if_exists=True,
+        sampler=optuna.samplers.TPESampler(n_startup_trials=10),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=10, n_warmup_steps=1),
+    )
+
+
+def top(study: optuna.Study, k: int) -> list[str]:
+    """A Markdown table of the ``k`` best complete trials."""
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    done.sort(key=lambda t: -t.value)
+    lines = ["| trial | score | no drop | final >= 475 | final mean | finals |", "|---|---|---|---|---|---|"]
+    for t in done[:k]:
+        finals = [r["final20"] for r in t.user_attrs["runs"]]
+        lines.append(
+            f"| {t.number} | {t.value:.1f} | {t.user_attrs['no_drop']}/{len(finals)}"
+            f" | {t.user_attrs['final_475']}/{len(finals)}"
+            f" | {np.mean(finals):.1f} | {', '.join(f'{v:.1f}' for v in finals)} |"
+        )
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--storage", required=True, help="Optuna storage URL, e.g. sqlite:///study.db")
+    parser.add_argument("--study-name", default="friq_cartpole")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[300, 301, 302, 303, 304, 305])
+    parser.add_argument("--trials", type=int, default=0, help="trials this process runs")
+    parser.add_argument("--enqueue-preset", action="store_true", help="enqueue the preset's nearest point")
+    parser.add_argument("--top", type=int, default=0, help="print the best TOP complete trials")
+    parser.add_argument("--show", type=int, help="print this trial's values and FRIQ arguments")
+    args = parser.parse_args()
+    study = load(args.storage, args.study_name)
+    if args.enqueue_preset:
+        study.enqueue_trial(PRESET_POINT)
+    if args.trials:
+        th.set_num_threads(1)
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+        def report(_: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+            print(
+                json.dumps(dict(number=trial.number, state=trial.state.name, value=trial.value, params=trial.params)),
+                flush=True,
+            )
+
+        study.optimize(lambda trial: objective(trial, args.seeds), n_trials=args.trials, callbacks=[report])
+    if args.top:
+        print("\n".join(top(study, args.top)))
+    if args.show is not None:
+        trial = study.trials[args.show]
+        print(json.dumps(trial.params, indent=1))
+        print(friq_kwargs(trial.params))
+
+
+if __name__ == "__main__":
+    main()
