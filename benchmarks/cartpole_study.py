@@ -22,6 +22,12 @@ their spread (``cores_for``).
     python benchmarks/cartpole_study.py --storage sqlite:///study.db --enqueue-preset    # the preset's nearest point
     python benchmarks/cartpole_study.py --storage sqlite:///study.db --top 5             # the best trials
     python benchmarks/cartpole_study.py --storage sqlite:///study.db --show 12           # trial 12's FRIQ arguments
+    python benchmarks/cartpole_study.py --storage sqlite:///study.db --rerun 12 7 --seeds 310 311 --out runs.jsonl
+    python benchmarks/cartpole_study.py --summarize runs.jsonl --seeds 310 311
+
+``--rerun`` runs the documented preset (``sb3_friq.presets``, as ``preset``) and the given trials on ``--seeds``, one
+JSON line per run, appended to ``--out``; ``--summarize`` tables such files (the first row of a setting and seed wins)
+with each setting's seeds higher / lower than the preset's.
 
 Several processes may run the first command on one database at once (each adds its own trials). The episodes: a fresh
 10-env ``DummyVecEnv`` seeded ``1000 + seed + 7919 k`` at the ``k``-th evaluation and ``5000 + seed`` at the end, so
@@ -224,16 +230,66 @@ def top(study: optuna.Study, k: int) -> list[str]:
     return lines
 
 
+def rerun(study: optuna.Study, numbers: list[int], seeds: list[int], out: str) -> None:
+    """The preset and the trials ``numbers`` on ``seeds``, appended to ``out`` as JSON lines."""
+    from sb3_friq.presets import preset
+
+    settings = {"preset": preset("CartPole-v1")}
+    settings.update({f"trial{number}": friq_kwargs(study.trials[number].params) for number in numbers})
+    with open(out, "a") as file:
+        for seed in seeds:
+            for name, kwargs in settings.items():
+                print(json.dumps(dict(setting=name, **run(kwargs, seed))), file=file, flush=True)
+
+
+def summarize(paths: list[str], seeds: list[int]) -> list[str]:
+    """A Markdown table of :func:`rerun`'s runs on ``seeds``, each setting paired seed by seed with ``preset``."""
+    runs: dict[str, dict[int, dict[str, Any]]] = {}
+    for path in paths:
+        with open(path) as file:
+            for line in file:
+                if line.strip().startswith("{"):
+                    row = json.loads(line)
+                    runs.setdefault(row["setting"], {}).setdefault(int(row["seed"]), row)
+    base = runs.get("preset", {})
+    lines = [
+        "| setting | seeds | no drop | final >= 475 | final mean | mean score | seeds higher / lower than the preset |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, by_seed in runs.items():
+        chosen = [by_seed[seed] for seed in seeds if seed in by_seed]
+        if not chosen:
+            continue
+        pairs = [(row["final20"], base[row["seed"]]["final20"]) for row in chosen if row["seed"] in base]
+        paired = "" if name == "preset" else f"{sum(a > b for a, b in pairs)} / {sum(a < b for a, b in pairs)}"
+        lines.append(
+            f"| {name} | {len(chosen)} | {sum(row['score'] >= THRESHOLD for row in chosen)}"
+            f" | {sum(row['final20'] >= THRESHOLD for row in chosen)} | {np.mean([row['final20'] for row in chosen]):.1f}"
+            f" | {np.mean([row['score'] for row in chosen]):.1f} | {paired} |"
+        )
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--storage", required=True, help="Optuna storage URL, e.g. sqlite:///study.db")
+    parser.add_argument("--storage", help="Optuna storage URL, e.g. sqlite:///study.db")
     parser.add_argument("--study-name", default="friq_cartpole")
     parser.add_argument("--seeds", type=int, nargs="+", default=[300, 301, 302, 303, 304, 305])
     parser.add_argument("--trials", type=int, default=0, help="trials this process runs")
     parser.add_argument("--enqueue-preset", action="store_true", help="enqueue the preset's nearest point")
     parser.add_argument("--top", type=int, default=0, help="print the best TOP complete trials")
     parser.add_argument("--show", type=int, help="print this trial's values and FRIQ arguments")
+    parser.add_argument("--rerun", type=int, nargs="+", metavar="N", help="run the preset and these trials on --seeds")
+    parser.add_argument("--out", help="the JSON-lines file --rerun appends to")
+    parser.add_argument("--summarize", nargs="+", metavar="FILE", help="table these --rerun files on --seeds")
     args = parser.parse_args()
+    if args.summarize:
+        print("\n".join(summarize(args.summarize, args.seeds)))
+        return
+    if not args.storage:
+        parser.error("--storage is needed (except with --summarize)")
+    if args.rerun and not args.out:
+        parser.error("--rerun needs --out")
     study = load(args.storage, args.study_name)
     if args.enqueue_preset:
         study.enqueue_trial(PRESET_POINT)
@@ -248,6 +304,9 @@ def main() -> None:
             )
 
         study.optimize(lambda trial: objective(trial, args.seeds), n_trials=args.trials, callbacks=[report])
+    if args.rerun:
+        th.set_num_threads(1)
+        rerun(study, args.rerun, args.seeds, args.out)
     if args.top:
         print("\n".join(top(study, args.top)))
     if args.show is not None:

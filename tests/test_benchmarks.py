@@ -439,3 +439,17 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
         expected = 480.0 if trial.params["one_minus_gamma"] < 0.05 else 300.0
         assert trial.value == expected and len(trial.user_attrs["runs"]) == 2
     assert "| 0 | 300.0 | 0/2 | 0/2 | 300.0 | 300.0, 300.0 |" in out
+
+    # --rerun runs the preset and the named trials on other seeds; --summarize pairs each with the preset seed by seed.
+    out = tmp_path / "runs.jsonl"
+    monkeypatch.setattr(
+        "sys.argv", ["cartpole_study.py", "--storage", storage, "--rerun", "0", "1", "--seeds", "7", "--out", str(out)]
+    )
+    study_script.main()
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [(row["setting"], row["seed"]) for row in rows] == [("preset", 7), ("trial0", 7), ("trial1", 7)]
+    assert rows[0]["final20"] == 300.0  # the preset's gamma is 0.95: the stand-in's 300
+    lines = study_script.summarize([str(out)], seeds=[7])
+    assert "| preset | 1 | 0 | 0 | 300.0 | 300.0 |  |" in lines
+    higher = "1 / 0" if study.trials[1].params["one_minus_gamma"] < 0.05 else "0 / 0"
+    assert any(line.startswith("| trial1 | 1 |") and line.endswith(f"| {higher} |") for line in lines)
