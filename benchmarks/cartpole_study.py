@@ -26,13 +26,13 @@ their spread (``cores_for``).
     python benchmarks/cartpole_study.py --summarize runs.jsonl --seeds 310 311
 
 ``--rerun`` runs the documented preset (``sb3_friq.presets``, as ``preset``) and the given trials on ``--seeds``, one
-JSON line per run, appended to ``--out``; ``--summarize`` tables such files (the first row of a setting and seed wins)
-with each setting's seeds higher / lower than the preset's.
+JSON line per run, appended to ``--out``. ``--export 12 7 --out study_runs.jsonl`` writes the runs those trials scored
+in the study (on the study's seeds) in the same format. ``--summarize`` tables such files (the first row of a setting
+and seed wins) with each setting's seeds higher / lower than the preset's.
 
 Several processes may run the first command on one database at once (each adds its own trials). The episodes: a fresh
 10-env ``DummyVecEnv`` seeded ``1000 + seed + 7919 k`` at the ``k``-th evaluation and ``5000 + seed`` at the end, so
-every trial sees the same episodes on a seed (not those of ``averaged_evals.py``, which runs one env; the chosen
-trials are measured there, on other seeds).
+every trial sees the same episodes on a seed (not those of ``averaged_evals.py``, which runs one env).
 """
 
 from __future__ import annotations
@@ -242,6 +242,14 @@ def rerun(study: optuna.Study, numbers: list[int], seeds: list[int], out: str) -
                 print(json.dumps(dict(setting=name, **run(kwargs, seed))), file=file, flush=True)
 
 
+def export(study: optuna.Study, numbers: list[int], out: str) -> None:
+    """The runs the trials ``numbers`` scored in the study, appended to ``out`` as :func:`rerun` writes them."""
+    with open(out, "a") as file:
+        for number in numbers:
+            for row in study.trials[number].user_attrs.get("runs", []):
+                print(json.dumps(dict(setting=f"trial{number}", **row)), file=file)
+
+
 def summarize(paths: list[str], seeds: list[int]) -> list[str]:
     """A Markdown table of :func:`rerun`'s runs on ``seeds``, each setting paired seed by seed with ``preset``."""
     runs: dict[str, dict[int, dict[str, Any]]] = {}
@@ -280,7 +288,8 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=0, help="print the best TOP complete trials")
     parser.add_argument("--show", type=int, help="print this trial's values and FRIQ arguments")
     parser.add_argument("--rerun", type=int, nargs="+", metavar="N", help="run the preset and these trials on --seeds")
-    parser.add_argument("--out", help="the JSON-lines file --rerun appends to")
+    parser.add_argument("--export", type=int, nargs="+", metavar="N", help="write these trials' study runs to --out")
+    parser.add_argument("--out", help="the JSON-lines file --rerun and --export append to")
     parser.add_argument("--summarize", nargs="+", metavar="FILE", help="table these --rerun files on --seeds")
     args = parser.parse_args()
     if args.summarize:
@@ -288,8 +297,8 @@ def main() -> None:
         return
     if not args.storage:
         parser.error("--storage is needed (except with --summarize)")
-    if args.rerun and not args.out:
-        parser.error("--rerun needs --out")
+    if (args.rerun or args.export) and not args.out:
+        parser.error("--rerun and --export need --out")
     study = load(args.storage, args.study_name)
     if args.enqueue_preset:
         study.enqueue_trial(PRESET_POINT)
@@ -304,6 +313,8 @@ def main() -> None:
             )
 
         study.optimize(lambda trial: objective(trial, args.seeds), n_trials=args.trials, callbacks=[report])
+    if args.export:
+        export(study, args.export, args.out)
     if args.rerun:
         th.set_num_threads(1)
         rerun(study, args.rerun, args.seeds, args.out)

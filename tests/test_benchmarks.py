@@ -453,3 +453,10 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     assert "| preset | 1 | 0 | 0 | 300.0 | 300.0 |  |" in lines
     higher = "1 / 0" if study.trials[1].params["one_minus_gamma"] < 0.05 else "0 / 0"
     assert any(line.startswith("| trial1 | 1 |") and line.endswith(f"| {higher} |") for line in lines)
+
+    # --export writes the runs a trial scored in the study, in the rerun format.
+    exported = tmp_path / "study_runs.jsonl"
+    monkeypatch.setattr("sys.argv", ["cartpole_study.py", "--storage", storage, "--export", "0", "--out", str(exported)])
+    study_script.main()
+    rows = [json.loads(line) for line in exported.read_text().splitlines()]
+    assert [(row["setting"], row["seed"], row["final20"]) for row in rows] == [("trial0", 1, 300.0), ("trial0", 2, 300.0)]
