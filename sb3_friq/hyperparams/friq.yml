@@ -53,6 +53,11 @@ CartPole-v1:
 # 13 x 13 grid without the window had ended 38 lower on seed 100): tuning seeds 100-105, plainly and with 3 perturbation
 # draws (benchmarks/run.py --perturb 1e-6), -105.40 in the mean of the 24 seed-runs against -108.72, 19 higher, 5 lower,
 # 4 of 24 below -110 against 7. One perturbed evaluation run of the entry had diverged (sixteenth round).
+# The greedy answers from the mean of the consequents over the last quarter of learn() (averaging_start: 0.75; issue
+# 12, nineteenth round; the ninth round's mean on the 13 x 13 grid without the window had been no higher): tuning
+# seeds 100-105, plainly and with 3 draws, -102.89 in the mean of the 24 seed-runs against -105.40, 21 higher, 2 below
+# -110 (the last half, 0.5: -103.97); evaluation seeds 0-4, plainly and with 3 draws: -100.88 against -104.51, 19 of
+# 20 higher, every seed at >= -110 in all 4 runs (before: 2 of 4), worst -107.60.
 MountainCar-v0:
   n_timesteps: !!float 1.2e5
   policy: 'FiveRuleBase'
@@ -61,6 +66,7 @@ MountainCar-v0:
   replay: True
   batch_size: 32
   target_update_interval: 500
+  averaging_start: 0.75
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   policy_kwargs: "dict(
