@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from cartpole_study import read_runs
 from cartpole_sweep import SETTINGS
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -130,13 +131,7 @@ def summarize(paths: list[str], seeds: list[int], baseline: str) -> list[str]:
     runs without a drop, the final returns at >= 475 and their mean, and the seeds where ``baseline``
     (``"setting:curve"``) ends higher or lower. The first row of a setting and seed wins.
     """
-    runs: dict[str, dict[int, dict[str, Any]]] = {}
-    for path in paths:
-        with open(path) as file:
-            for line in file:
-                if line.strip().startswith("{"):
-                    row = json.loads(line)
-                    runs.setdefault(row["setting"], {}).setdefault(int(row["seed"]), row)
+    runs = read_runs(paths)
     base_setting, _, base_curve = baseline.partition(":")
     base = {seed: row["final20"][base_curve] for seed, row in runs.get(base_setting, {}).items()}
     lines = [

@@ -250,8 +250,8 @@ def export(study: optuna.Study, numbers: list[int], out: str) -> None:
                 print(json.dumps(dict(setting=f"trial{number}", **row)), file=file)
 
 
-def summarize(paths: list[str], seeds: list[int]) -> list[str]:
-    """A Markdown table of :func:`rerun`'s runs on ``seeds``, each setting paired seed by seed with ``preset``."""
+def read_runs(paths: list[str]) -> dict[str, dict[int, dict[str, Any]]]:
+    """The JSON-lines runs in ``paths`` by setting and seed; the first row of a setting and seed wins."""
     runs: dict[str, dict[int, dict[str, Any]]] = {}
     for path in paths:
         with open(path) as file:
@@ -259,6 +259,12 @@ def summarize(paths: list[str], seeds: list[int]) -> list[str]:
                 if line.strip().startswith("{"):
                     row = json.loads(line)
                     runs.setdefault(row["setting"], {}).setdefault(int(row["seed"]), row)
+    return runs
+
+
+def summarize(paths: list[str], seeds: list[int]) -> list[str]:
+    """A Markdown table of :func:`rerun`'s runs on ``seeds``, each setting paired seed by seed with ``preset``."""
+    runs = read_runs(paths)
     base = runs.get("preset", {})
     lines = [
         "| setting | seeds | no drop | final >= 475 | final mean | mean score | seeds higher / lower than the preset |",
