@@ -5,7 +5,8 @@ unreduced one.
 
 Training: FRIQ with the package defaults (``--settings defaults``) or the env's friq.yml entry (``--settings yml``),
 for the env's budget (benchmarks/run.py's). Validation of each candidate: 10 greedy episodes (--validation-episodes)
-on reset seeds 20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's.
+on reset seeds 20,000 + i, the mean return at most 5 % of ``|reference|`` below the unreduced rule base's
+(--validation-tolerance: another fraction; a smaller one leaves a margin for the held-out episodes' own noise).
 Strategies: k-means over the rules (halving, then bisection), then half-group removal and removal by smallest |q|
 (with --least-used, first the group removal of the rules the greedy validation episodes weigh least). The unreduced
 and the reduced rule base are then both evaluated on 20 other greedy episodes (reset seeds 30,000 + i;
@@ -99,6 +100,7 @@ def run(
     held_out_episodes: int = 20,
     nearest_rules: int | None = None,
     verbose: int = 0,
+    validation_tolerance: float = 0.05,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -119,7 +121,8 @@ def run(
     rules_before = model.policy.n_rules
     held_out = range(30_000, 30_000 + held_out_episodes)
     before = greedy_returns(model, make_env, held_out)
-    validator = GreedyValidator(make_env, episodes=validation_episodes, seed=20_000, success="reward", reward_tolerance=0.05,
+    validator = GreedyValidator(make_env, episodes=validation_episodes, seed=20_000, success="reward",
+                                reward_tolerance=validation_tolerance,
                                 relative_tolerance=True, max_steps=1_000)  # fmt: skip
     start = time.perf_counter()
     try:
@@ -162,13 +165,20 @@ def main() -> None:
     parser.add_argument("--held-out-episodes", type=int, default=20, help="held-out greedy episodes (return_*: the first 20)")
     parser.add_argument("--nearest-rules", type=int, default=None, help="nearest_rules=K over the entry's (0: none)")
     parser.add_argument(
+        "--validation-tolerance",
+        type=float,
+        default=0.05,
+        help="a candidate passes within this fraction of |reference| below the unreduced return (default 0.05, the goal's)",
+    )
+    parser.add_argument(
         "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
     )
     args = parser.parse_args()
     th.set_num_threads(1)
     for seed in args.seeds:
         options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit,
-                       held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules)  # fmt: skip
+                       held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules,
+                       validation_tolerance=args.validation_tolerance)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose,

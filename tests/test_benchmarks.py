@@ -460,3 +460,30 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     study_script.main()
     rows = [json.loads(line) for line in exported.read_text().splitlines()]
     assert [(row["setting"], row["seed"], row["final20"]) for row in rows] == [("trial0", 1, 300.0), ("trial0", 2, 300.0)]
+
+
+def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(monkeypatch, capsys):
+    import json
+    import sys
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    reduction_script = load("gym_reduction")
+    tolerances = []
+
+    class RecordingValidator(reduction_script.GreedyValidator):
+        def __init__(self, *args, **kwargs):
+            tolerances.append(kwargs["reward_tolerance"])
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(reduction_script, "GreedyValidator", RecordingValidator)
+    argv = ["gym_reduction.py", "--env", "CartPole-v1", "--settings", "defaults", "--seeds", "3", "--budget", "300"]
+    argv += ["--max-candidates", "1", "--validation-episodes", "1", "--held-out-episodes", "1"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--validation-tolerance", "0.025"])
+    reduction_script.main()
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert tolerances == [0.025] and result["validation_tolerance"] == 0.025
+    assert result["rules_after"] <= result["rules_before"]
+    monkeypatch.setattr(sys, "argv", argv)  # the goal's 5 % unless asked otherwise
+    reduction_script.main()
+    assert tolerances == [0.025, 0.05]
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["validation_tolerance"] == 0.05
