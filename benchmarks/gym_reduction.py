@@ -26,6 +26,10 @@ instead of from every rule. --nearest-rules 0 builds it without (friq.yml's Moun
 
 --verbose 2: every candidate's outcome on stderr as it is validated (a long reduction stopped by hand keeps its log).
 
+--path-prototypes: before every other strategy, PathPrototypes: k-means centres of the greedy validation episodes'
+states, each with one rule per action core carrying the answers there (k halving from the largest below the rule count;
+--prototype-ks K ...: each of these k, largest first, the smallest that passes kept).
+
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
 """
@@ -54,6 +58,7 @@ from sb3_friq.reduction import (
     GreedyValidator,
     KMeans,
     LeastUsedRemoval,
+    PathPrototypes,
     reduce_rule_base,
 )
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
@@ -101,6 +106,8 @@ def run(
     nearest_rules: int | None = None,
     verbose: int = 0,
     validation_tolerance: float = 0.05,
+    path_prototypes: bool = False,
+    prototype_ks: tuple[int, ...] | None = None,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -129,6 +136,8 @@ def run(
         strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
         if least_used:  # the rules the greedy path over the validation episodes weighs least go first
             strategies = (LeastUsedRemoval(), *strategies)
+        if path_prototypes:  # before them: k prototype states of the greedy path times the action cores
+            strategies = (PathPrototypes(ks=prototype_ks), *strategies)
         # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
         # seeds (25,000 + i) than the validation's and the held-out ones; ConsequentRefit's defaults otherwise.
         consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
@@ -161,6 +170,16 @@ def main() -> None:
     parser.add_argument("--max-candidates", type=int, default=60, help="candidates per strategy at most (0: no limit)")
     parser.add_argument("--least-used", action="store_true", help="least-used group removal first (LeastUsedRemoval)")
     parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
+    parser.add_argument(
+        "--path-prototypes", action="store_true", help="first a new rule base on the greedy path's states (PathPrototypes)"
+    )
+    parser.add_argument(
+        "--prototype-ks",
+        type=int,
+        nargs="*",
+        default=None,
+        help="with --path-prototypes: these k, all tried (default: the search)",
+    )
     parser.add_argument("--refit", action="store_true", help="refit each candidate's consequents (ConsequentRefit)")
     parser.add_argument("--held-out-episodes", type=int, default=20, help="held-out greedy episodes (return_*: the first 20)")
     parser.add_argument("--nearest-rules", type=int, default=None, help="nearest_rules=K over the entry's (0: none)")
@@ -178,7 +197,8 @@ def main() -> None:
     for seed in args.seeds:
         options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit,
                        held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules,
-                       validation_tolerance=args.validation_tolerance)  # fmt: skip
+                       validation_tolerance=args.validation_tolerance, path_prototypes=args.path_prototypes,
+                       prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose,

@@ -21,6 +21,7 @@ A validator is any callable ``validate(policy) -> bool`` that receives the
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 import warnings
@@ -1160,6 +1161,142 @@ class KMeans(ReductionStrategy):
                     failed = middle
 
 
+def path_prototypes(
+    policy: FiveRuleBase, observations: np.ndarray, k: int, seed: int = 0, max_iter: int = 100
+) -> tuple[np.ndarray, np.ndarray]:
+    """
+    A rule base of ``k`` prototype states times every action core: k-means (k-means++ seeding with
+    ``np.random.default_rng(seed)``) over ``observations`` in the vague coordinates of the state antecedents, where
+    FIVE measures its distances (3); each centre, mapped back to original units, carries one rule per action core
+    whose consequent is the rule base's greedy answer value there (:meth:`~sb3_friq.policies.FiveRuleBase.answer_q_values`,
+    conclusion (9)). Observations beyond a dimension's outermost cores are first moved onto them, where the rules must
+    lie. Centres that land on the same point count once.
+
+    :param policy: the rule base whose answers the prototypes carry (left unchanged)
+    :param observations: ``[N, D]`` states, e.g. :func:`greedy_observations`
+    :param k: prototypes, ``1 <= k <= N``
+    :param seed: seed of the k-means++ seeding
+    :param max_iter: Lloyd iterations at most
+    :return: ``[P * U, m]`` rule points and ``[P * U]`` consequents (``P <= k`` distinct centres; for each centre the
+        action cores in order)
+    """
+    observations = np.asarray(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
+    if not (isinstance(k, int | np.integer) and 1 <= int(k) <= len(observations)):
+        raise ValueError(f"path_prototypes needs 1 <= k <= {len(observations)} (the observations), got {k!r}")
+    low = np.array([cores[0] for cores in policy.state_cores], dtype=np.float64)
+    high = np.array([cores[-1] for cores in policy.state_cores], dtype=np.float64)
+    states = np.clip(observations, low, high)
+    state_scalings = policy.scalings[: policy.n_state_dims]
+    with th.no_grad():
+        coordinates = five.vague_coordinates(th.as_tensor(states), state_scalings).numpy()
+    labels = _kmeans(coordinates, int(k), np.random.default_rng(seed), max_iter)
+    counts = np.bincount(labels, minlength=int(k)).astype(np.float64)
+    sums = np.zeros((int(k), coordinates.shape[1]))
+    np.add.at(sums, labels, coordinates)
+    centres = sums / counts[:, None]
+    prototypes = np.empty_like(centres)
+    for d in range(policy.n_state_dims):
+        prototypes[:, d] = _from_vague(policy, d, centres[:, d], low[d], high[d])
+        # A cluster whose members share a value keeps it exactly (the bisection back from the vague coordinate
+        # would leave it a rounding off, and an observed state is then no exact hit).
+        lowest, highest = np.full(int(k), np.inf), np.full(int(k), -np.inf)
+        np.minimum.at(lowest, labels, states[:, d])
+        np.maximum.at(highest, labels, states[:, d])
+        shared = lowest == highest
+        prototypes[shared, d] = lowest[shared]
+    prototypes = np.clip(prototypes, low, high)
+    _, first = np.unique(prototypes, axis=0, return_index=True)
+    prototypes = prototypes[np.sort(first)]
+    values = policy.answer_q_values(prototypes).detach().cpu().numpy().astype(np.float64)  # [P, U] (9)
+    n_actions = policy.n_actions
+    points = np.concatenate(
+        [
+            np.repeat(prototypes, n_actions, axis=0),
+            np.tile(np.asarray(policy.action_cores, dtype=np.float64), len(prototypes))[:, None],
+        ],
+        axis=1,
+    )
+    return points, values.reshape(-1)
+
+
+@dataclass(frozen=True)
+class PathPrototypes(ReductionStrategy):
+    """
+    PATH_PROTOTYPES: a new rule base on the states the greedy policy visits (:func:`path_prototypes`): ``k`` k-means
+    centres of the observations of greedy episodes of the rules as they are when the strategy starts, each with one
+    rule per action core carrying the greedy answer values there. Where a large grid spends most of its rules on
+    states no episode reaches (and removing them one group at a time takes thousands of validations), this proposes
+    small rule bases directly, ``k x U`` rules each. With :class:`ConsequentRefit` the consequents are then fit to the
+    unreduced answers between the prototypes too.
+
+    ``ks=None`` (default): ``k`` from the largest with ``k x U`` below the current rule count (at most the
+    observations), halving while the candidates pass, then bisection between the last failing and the smallest
+    passing ``k`` when ``refine``. Explicit ``ks`` are all tried, largest first.
+
+    :param env: the env of the episodes, or a callable that makes it; ``None``: the validator's own (a
+        :class:`GreedyValidator`, with its episodes, seed and ``max_steps`` unless given here)
+    :param episodes: greedy episodes (``None``: the validator's, else 5)
+    :param seed: reset seed of the first episode (``None``: the validator's, else 0)
+    :param max_steps: episodes are cut after this many steps (``None``: the validator's, else 10,000)
+    :param ks: prototype counts to try, or ``None`` for the search above
+    :param kmeans_seed: seed of the k-means++ seeding (the same ``k`` always gives the same prototypes)
+    :param max_iter: Lloyd iterations at most
+    :param refine: bisect after the halving search
+    """
+
+    env: Any = None
+    episodes: int | None = None
+    seed: int | None = None
+    max_steps: int | None = None
+    ks: tuple[int, ...] | None = None
+    kmeans_seed: int = 0
+    max_iter: int = 100
+    refine: bool = True
+
+    @property
+    def label(self) -> str:
+        return f"path_prototypes(seed={self.kmeans_seed})"
+
+    def run(self, session: _Session) -> None:
+        env, episodes, seed, max_steps = _episode_settings(
+            "PathPrototypes", self.env, self.episodes, self.seed, self.max_steps, session.validator
+        )
+        policy = session.policy
+        # The path of the rules as they are now (the accepted ones are in the policy here), and their answers on it:
+        # every candidate is built from these, not from the previous candidate.
+        observations = greedy_observations(policy, env, episodes, seed, max_steps)
+        reference = copy.deepcopy(policy)
+        distinct = len(np.unique(observations, axis=0))
+        largest = min(distinct, (session.n_rules - 1) // policy.n_actions)
+        if largest < 1:
+            return
+        memo: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def candidate(k: int) -> tuple[np.ndarray, np.ndarray]:
+            if k not in memo:
+                memo[k] = path_prototypes(reference, observations, k, self.kmeans_seed, self.max_iter)
+            return memo[k]
+
+        if self.ks is not None:
+            sizes = sorted({int(k) for k in self.ks if 1 <= int(k) <= largest}, reverse=True)
+            _smallest_passing(session, candidate, sizes, "prototypes, k =")
+            return
+        best, failed, k = None, 0, largest
+        while k >= 1:
+            if session.try_candidate(*candidate(k), f"prototypes, k = {k}"):
+                best, k = k, k // 2
+            else:
+                failed = k
+                break
+        if self.refine and failed and best is not None:
+            while best - failed > 1:
+                middle = (best + failed) // 2
+                if session.try_candidate(*candidate(middle), f"prototypes, k = {middle}"):
+                    best = middle
+                else:
+                    failed = middle
+
+
 @dataclass(frozen=True)
 class BuildUp(ReductionStrategy):
     """
@@ -1223,6 +1360,7 @@ DUPLICATES = SimilarRules(distance=five.HIT_TOLERANCE, keep="mean")
 SIMILAR_RULES = SimilarRules()
 KMEANS = KMeans()
 BUILD_UP = BuildUp()
+PATH_PROTOTYPES = PathPrototypes()
 
 #: Strategies by name, for ``strategies=("half_group_removal", "min_q")``.
 STRATEGIES: dict[str, ReductionStrategy] = {
@@ -1235,6 +1373,7 @@ STRATEGIES: dict[str, ReductionStrategy] = {
     "similar_rules": SIMILAR_RULES,
     "kmeans": KMEANS,
     "build_up": BUILD_UP,
+    "path_prototypes": PATH_PROTOTYPES,
 }
 #: What :func:`reduce_rule_base` runs by default: cheap merges and group searches first (a few dozen validations),
 #: then single removals (one validation per rule left).

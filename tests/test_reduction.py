@@ -26,7 +26,10 @@ from sb3_friq.reduction import (
     KMeans,
     LeastUsedRemoval,
     MinQ,
+    PathPrototypes,
     SimilarRules,
+    greedy_observations,
+    path_prototypes,
     reduce_rule_base,
     rule_usage,
 )
@@ -44,6 +47,7 @@ ALL_STRATEGIES = (
     KMEANS,
     BUILD_UP,
     LeastUsedRemoval(env=lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=30), episodes=1),
+    PathPrototypes(env=lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=30), episodes=1),
 )
 
 
@@ -464,3 +468,57 @@ def test_least_used_removal_needs_an_env_without_a_greedy_validator():
         reduce_rule_base(grid_policy(), Recorder(lambda points, q: True), strategies=(LeastUsedRemoval(),))
     with pytest.raises(ValueError, match="episodes"):
         reduce_rule_base(grid_policy(), GreedyValidator(grid_env), strategies=(LeastUsedRemoval(episodes=0),))
+
+
+def greedy_path(policy: FiveRuleBase) -> np.ndarray:
+    return greedy_observations(policy, grid_env(), episodes=1, seed=0, max_steps=30)
+
+
+def test_path_prototypes_on_every_visited_state_are_those_states_with_their_values():
+    policy = grid_policy()
+    path = greedy_path(policy)
+    assert len(path) == 6 and len(np.unique(path, axis=0)) == 6  # (0, 0) ... the state before the goal
+    points, q = path_prototypes(policy, path, k=6)
+    # One prototype per visited state (k-means with k = the distinct points), each with every action core; on grid
+    # points the answer is the rule's own consequent (exact hit), so the values are the optimal ones.
+    assert len(q) == 24 and points.shape == (24, 3)
+    assert {tuple(p) for p in points[:, :2].tolist()} == {tuple(s) for s in path.tolist()}
+    np.testing.assert_array_equal(points[:4, 2], [0.0, 1.0, 2.0, 3.0])
+    expected = {tuple(p): v for p, v in zip(policy.rule_points.numpy().tolist(), grid_values(policy))}
+    np.testing.assert_allclose(q, [expected[tuple(p)] for p in points.tolist()])
+    # Fewer prototypes sit between the visited states and carry the interpolated answers there.
+    points, q = path_prototypes(policy, path, k=2)
+    assert len(q) == 8
+    np.testing.assert_allclose(q, policy.answer_q_values(points[::4, :2]).numpy().reshape(-1))
+
+
+def test_path_prototypes_move_observations_onto_the_outermost_cores_and_check_k():
+    policy = grid_policy()
+    points, _ = path_prototypes(policy, np.array([[-5.0, 9.0]]), k=1)
+    np.testing.assert_array_equal(points[:, :2], [[0.0, 3.0]] * 4)  # the cores span 0 ... 3
+    for k in (0, 3):
+        with pytest.raises(ValueError, match="1 <= k <= 2"):
+            path_prototypes(policy, np.zeros((2, 2)), k=k)
+
+
+def test_path_prototypes_search_builds_every_candidate_from_the_rules_it_started_with():
+    policy = grid_policy()
+    path = greedy_path(policy)
+    recorder = Recorder(lambda points, q: len(q) >= 12)
+    report = reduce_rule_base(policy, recorder, strategies=(PathPrototypes(env=grid_env, episodes=1),))
+    # k = 6 (the visited states; 6 x 4 < 64), halving while it passes (3, then 1 fails), bisection tries 2.
+    assert [c.rules_after for c in report.candidates] == [24, 12, 4, 8]
+    assert [c.accepted for c in report.candidates] == [True, True, False, False]
+    assert policy.n_rules == 12
+    # The kept candidate is the one built from the unreduced rules, not from the 24 accepted before it.
+    expected_points, expected_q = path_prototypes(grid_policy(), path, k=3)
+    assert same_rules(rules_of(policy), (expected_points, expected_q))
+    check_report(report, policy, 64)
+
+
+def test_path_prototypes_keep_the_grid_worlds_greedy_return():
+    policy = grid_policy()
+    validator = GreedyValidator(grid_env)
+    report = reduce_rule_base(policy, validator, strategies=(PathPrototypes(),))
+    assert report.accepted >= 1 and policy.n_rules <= 24
+    assert validator(policy) and validator.last_evaluation.rewards == [-5.0]
