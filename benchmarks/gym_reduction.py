@@ -61,6 +61,7 @@ from sb3_friq.reduction import (
     PathPrototypes,
     reduce_rule_base,
 )
+from sb3_friq.rule_io import export_rules
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -108,6 +109,7 @@ def run(
     validation_tolerance: float = 0.05,
     path_prototypes: bool = False,
     prototype_ks: tuple[int, ...] | None = None,
+    export_dir: str | None = None,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -151,6 +153,9 @@ def run(
         report, reduced_ok = str(error), False
     reduce_s = time.perf_counter() - start
     after = greedy_returns(model, make_env, held_out)
+    if export_dir is not None:  # the reduced controller, readable: one row per rule (sb3_friq.rule_io)
+        Path(export_dir).mkdir(parents=True, exist_ok=True)
+        export_rules(model.policy, Path(export_dir) / f"{env_id}_{settings}_seed{seed}_reduced.csv")
     return dict(
         env=env_id, settings=settings, seed=seed, rules_before=rules_before, rules_after=model.policy.n_rules,
         return_before=float(np.mean(before[:20])), return_after=float(np.mean(after[:20])), reduced=reduced_ok,
@@ -189,6 +194,7 @@ def main() -> None:
         default=0.05,
         help="a candidate passes within this fraction of |reference| below the unreduced return (default 0.05, the goal's)",
     )
+    parser.add_argument("--export-rules", default=None, help="a folder: write each reduced rule base there as CSV")
     parser.add_argument(
         "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
     )
@@ -201,7 +207,7 @@ def main() -> None:
                        prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
-            verbose=args.verbose,
+            verbose=args.verbose, export_dir=args.export_rules,
         )  # fmt: skip
         print(json.dumps(dict(result, **options)), flush=True)
 

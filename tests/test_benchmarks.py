@@ -462,9 +462,11 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     assert [(row["setting"], row["seed"], row["final20"]) for row in rows] == [("trial0", 1, 300.0), ("trial0", 2, 300.0)]
 
 
-def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(monkeypatch, capsys):
+def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(monkeypatch, capsys, tmp_path):
     import json
     import sys
+
+    from sb3_friq.rule_io import read_rules
 
     monkeypatch.syspath_prepend(str(BENCHMARKS))
     reduction_script = load("gym_reduction")
@@ -478,11 +480,14 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     monkeypatch.setattr(reduction_script, "GreedyValidator", RecordingValidator)
     argv = ["gym_reduction.py", "--env", "CartPole-v1", "--settings", "defaults", "--seeds", "3", "--budget", "300"]
     argv += ["--max-candidates", "1", "--validation-episodes", "1", "--held-out-episodes", "1"]
-    monkeypatch.setattr(sys, "argv", [*argv, "--validation-tolerance", "0.025"])
+    monkeypatch.setattr(sys, "argv", [*argv, "--validation-tolerance", "0.025", "--export-rules", str(tmp_path)])
     reduction_script.main()
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert tolerances == [0.025] and result["validation_tolerance"] == 0.025
     assert result["rules_after"] <= result["rules_before"]
+    # The reduced controller is written out, one row per rule.
+    exported = read_rules(tmp_path / "CartPole-v1_defaults_seed3_reduced.csv")
+    assert len(exported["q"]) == result["rules_after"]
     monkeypatch.setattr(sys, "argv", argv)  # the goal's 5 % unless asked otherwise
     reduction_script.main()
     assert tolerances == [0.025, 0.05]
