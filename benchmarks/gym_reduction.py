@@ -30,6 +30,9 @@ instead of from every rule. --nearest-rules 0 builds it without (friq.yml's Moun
 states, each with one rule per action core carrying the answers there (k halving from the largest below the rule count;
 --prototype-ks K ...: each of these k, largest first, the smallest that passes kept).
 
+--perturb X --perturb-seed K: a perturbed twin of the training run (every initial consequent moved by its own uniform draw
+from [-X, X], as benchmarks/run.py --perturb). --export-rules DIR: each reduced rule base as CSV (sb3_friq.rule_io).
+
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
 """
@@ -65,7 +68,7 @@ from sb3_friq.rule_io import export_rules
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import ENVS
+from run import ENVS, perturb_consequents
 
 
 def env_maker(env_id: str, env_kwargs: dict[str, Any] | None, wrapper: Any) -> Callable[[], gym.Env]:
@@ -110,6 +113,8 @@ def run(
     path_prototypes: bool = False,
     prototype_ks: tuple[int, ...] | None = None,
     export_dir: str | None = None,
+    perturb: float = 0.0,
+    perturb_seed: int = 0,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -124,6 +129,8 @@ def run(
     make_env = env_maker(env_id, entry["env_kwargs"], wrapper)
     env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, env_kwargs=entry["env_kwargs"], wrapper_class=wrapper)
     model = FRIQ(entry["policy"], env, seed=seed, **entry["kwargs"])
+    if perturb:  # a perturbed twin of the run (benchmarks/run.py --perturb): ensembles of a chaotic training
+        perturb_consequents(model, perturb, perturb_seed)
     start = time.perf_counter()
     model.learn(budget or ENVS[env_id]["budget"])
     train_s = time.perf_counter() - start
@@ -194,6 +201,8 @@ def main() -> None:
         default=0.05,
         help="a candidate passes within this fraction of |reference| below the unreduced return (default 0.05, the goal's)",
     )
+    parser.add_argument("--perturb", type=float, default=0.0, help="move every initial consequent as run.py --perturb")
+    parser.add_argument("--perturb-seed", type=int, default=0, help="seeds the --perturb draws")
     parser.add_argument("--export-rules", default=None, help="a folder: write each reduced rule base there as CSV")
     parser.add_argument(
         "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
@@ -204,7 +213,8 @@ def main() -> None:
         options = dict(least_used=args.least_used, validation_episodes=args.validation_episodes, refit=args.refit,
                        held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules,
                        validation_tolerance=args.validation_tolerance, path_prototypes=args.path_prototypes,
-                       prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None)  # fmt: skip
+                       prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None, perturb=args.perturb,
+                       perturb_seed=args.perturb_seed)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose, export_dir=args.export_rules,

@@ -488,7 +488,8 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     # The reduced controller is written out, one row per rule.
     exported = read_rules(tmp_path / "CartPole-v1_defaults_seed3_reduced.csv")
     assert len(exported["q"]) == result["rules_after"]
-    monkeypatch.setattr(sys, "argv", argv)  # the goal's 5 % unless asked otherwise
+    monkeypatch.setattr(sys, "argv", [*argv, "--perturb", "1e-6", "--perturb-seed", "2"])  # 5 % unless asked otherwise
     reduction_script.main()
     assert tolerances == [0.025, 0.05]
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["validation_tolerance"] == 0.05
+    perturbed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert perturbed["validation_tolerance"] == 0.05 and (perturbed["perturb"], perturbed["perturb_seed"]) == (1e-6, 2)
