@@ -493,3 +493,25 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     assert tolerances == [0.025, 0.05]
     perturbed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert perturbed["validation_tolerance"] == 0.05 and (perturbed["perturb"], perturbed["perturb_seed"]) == (1e-6, 2)
+
+
+def test_summarize_reduction_checks_both_halves_of_the_goal(tmp_path):
+    import json
+
+    summary = load("summarize_reduction")
+    base = dict(env="Acrobot-v1", rules_before=85683, held_out_episodes=100, return_before=-90.0, return_after=-90.0)
+    runs = [
+        dict(base, seed=0, rules_after=26, held_out_before=-90.0, held_out_after=-94.0),  # 4.4 % lower: met
+        dict(base, seed=1, rules_after=83, held_out_before=-90.0, held_out_after=-95.0),  # 5.6 % lower: missed
+        dict(base, seed=2, rules_after=101, held_out_before=-90.0, held_out_after=-80.0),  # too many rules
+        dict(base, seed=0, rules_after=17, held_out_before=-90.0, held_out_after=-85.0, perturb=1e-6, perturb_seed=1),
+    ]
+    path = tmp_path / "runs.jsonl"
+    path.write_text("\n".join(json.dumps(run) for run in runs) + "\n")
+    lines = summary.summarize(summary.read_runs([str(path)]))
+    rows = [line for line in lines if line.startswith("| Acrobot-v1")]
+    assert [row.split(" | ")[1:3] for row in rows] == [["0", "plain"], ["1", "plain"], ["2", "plain"], ["0", "1"]]
+    assert [row.rstrip(" |").rsplit(" | ", 1)[1] for row in rows] == ["met", "missed", "missed", "met"]
+    assert "-4.4 %" in rows[0] and "+5.6 %" in rows[3]
+    assert lines[-1] == "Acrobot-v1: 2 of 4 runs at most 100 rules within 5 %"
+    assert summary.summarize(summary.read_runs([str(path)]), tolerance=0.06)[-1].startswith("Acrobot-v1: 3 of 4")
