@@ -5,9 +5,10 @@ The table of benchmarks/gym_reduction.py's runs (issue 12's goal: at most 100 ru
     python benchmarks/summarize_reduction.py benchmarks/results/issue12/reduction_round20_acrobot_*.jsonl
     python benchmarks/summarize_reduction.py FILES --max-rules 100 --tolerance 0.05
 
-Each row: the env, the seed and perturbation draw of the training run, the rules before and after, the held-out return
-before and after (every held-out episode the run had; the first 20 too where it had more), the change as a fraction of
-|before| and whether the run meets the goal. Runs are ordered by env, perturbation draw and seed.
+Each row: the env, the seed and perturbation draw of the training run, how it was reduced (validation episodes and
+tolerance, strategies), the rules before and after, the held-out return before and after (every held-out episode the
+run had; the first 20 too where it had more), the change as a fraction of |before| and whether the run meets the goal.
+Runs are ordered by env, perturbation draw and seed.
 """
 
 from __future__ import annotations
@@ -38,18 +39,26 @@ def meets_goal(run: dict[str, Any], max_rules: int, tolerance: float) -> bool:
     return run["rules_after"] <= max_rules and change(run["held_out_before"], run["held_out_after"]) >= -tolerance
 
 
+def protocol(run: dict[str, Any]) -> str:
+    """How the run was reduced: validation episodes and tolerance (runs before it was an option: 5 %), the strategies."""
+    parts = [f"{run.get('validation_episodes', 10)} ep. within {100 * run.get('validation_tolerance', 0.05):g} %"]
+    parts += [name for name, used in (("prototypes", run.get("path_prototypes")), ("least used", run.get("least_used")),
+                                      ("refit", run.get("refit"))) if used]  # fmt: skip
+    return ", ".join(parts)
+
+
 def summarize(runs: list[dict[str, Any]], max_rules: int = 100, tolerance: float = 0.05) -> list[str]:
     """The table's lines, then one line per env: the runs that meet the goal."""
     ordered = sorted(runs, key=lambda r: (r["env"], r.get("perturb_seed", 0) if r.get("perturb") else 0, r["seed"]))
     lines = [
-        "| env | seed | draw | rules | held-out before -> after | change | first 20: before -> after | goal |",
-        "|---|---:|---:|---|---|---:|---|---|",
+        "| env | seed | draw | reduction | rules | held-out before -> after | change | first 20: before -> after | goal |",
+        "|---|---:|---:|---|---|---|---:|---|---|",
     ]
     for run in ordered:
         draw = run.get("perturb_seed", 0) if run.get("perturb") else "plain"
         first = f"{run['return_before']:.2f} -> {run['return_after']:.2f}" if run["held_out_episodes"] > 20 else ""
         lines.append(
-            f"| {run['env']} | {run['seed']} | {draw} | {run['rules_before']} -> {run['rules_after']} | "
+            f"| {run['env']} | {run['seed']} | {draw} | {protocol(run)} | {run['rules_before']} -> {run['rules_after']} | "
             f"{run['held_out_before']:.2f} -> {run['held_out_after']:.2f} ({run['held_out_episodes']}) | "
             f"{100 * change(run['held_out_before'], run['held_out_after']):+.1f} % | {first} | "
             f"{'met' if meets_goal(run, max_rules, tolerance) else 'missed'} |"
