@@ -635,6 +635,35 @@ def _smallest_passing(
     return best
 
 
+def _halve_then_bisect(
+    session: _Session,
+    make: Callable[[int], tuple[np.ndarray, np.ndarray]],
+    start: int,
+    passing: int | None,
+    label: str,
+    refine: bool,
+) -> None:
+    """
+    Try the candidates ``make(k)`` for ``k = start, start // 2, ...`` while they pass; then, with ``refine``, bisect
+    between the first failing ``k`` and the smallest passing one (``passing``: a size known to pass before the search,
+    or ``None``), assuming that a larger ``k`` passes when a smaller one does. Every kept candidate is validated.
+    """
+    best, failed, k = passing, 0, start
+    while k >= 1:
+        if session.try_candidate(*make(k), f"{label} {k}"):
+            best, k = k, k // 2
+        else:
+            failed = k
+            break
+    if refine and failed and best is not None:
+        while best - failed > 1:
+            middle = (best + failed) // 2
+            if session.try_candidate(*make(middle), f"{label} {middle}"):
+                best = middle
+            else:
+                failed = middle
+
+
 # ---------------------------------------------------------------------------------------------------- strategies
 class ReductionStrategy:
     """
@@ -1144,21 +1173,8 @@ class KMeans(ReductionStrategy):
             sizes = sorted({int(k) for k in self.ks if 1 <= int(k) < count}, reverse=True)
             _smallest_passing(session, candidate, sizes, "k-means, k =")
             return
-        best, failed = count, 0
-        k = count // 2
-        while k >= 1:
-            if session.try_candidate(*candidate(k), f"k-means, k = {k}"):
-                best, k = k, k // 2
-            else:
-                failed = k
-                break
-        if self.refine and failed:
-            while best - failed > 1:
-                middle = (best + failed) // 2
-                if session.try_candidate(*candidate(middle), f"k-means, k = {middle}"):
-                    best = middle
-                else:
-                    failed = middle
+        # The current rules (k = count) pass: bisection may go back above a first failing count // 2.
+        _halve_then_bisect(session, candidate, count // 2, count, "k-means, k =", self.refine)
 
 
 def path_prototypes(
@@ -1281,20 +1297,7 @@ class PathPrototypes(ReductionStrategy):
             sizes = sorted({int(k) for k in self.ks if 1 <= int(k) <= largest}, reverse=True)
             _smallest_passing(session, candidate, sizes, "prototypes, k =")
             return
-        best, failed, k = None, 0, largest
-        while k >= 1:
-            if session.try_candidate(*candidate(k), f"prototypes, k = {k}"):
-                best, k = k, k // 2
-            else:
-                failed = k
-                break
-        if self.refine and failed and best is not None:
-            while best - failed > 1:
-                middle = (best + failed) // 2
-                if session.try_candidate(*candidate(middle), f"prototypes, k = {middle}"):
-                    best = middle
-                else:
-                    failed = middle
+        _halve_then_bisect(session, candidate, largest, None, "prototypes, k =", self.refine)
 
 
 @dataclass(frozen=True)
