@@ -33,6 +33,9 @@ states, each with one rule per action core carrying the answers there (k halving
 --perturb X --perturb-seed K: a perturbed twin of the training run (every initial consequent moved by its own uniform draw
 from [-X, X], as benchmarks/run.py --perturb). --export-rules DIR: each reduced rule base as CSV (sb3_friq.rule_io).
 
+--sequential-validation: the validator runs its episodes one after the other on one env, as before issue 12's twenty-first
+round, instead of side by side with one batched greedy action per step (GreedyValidator's lockstep; the same episodes).
+
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
 """
@@ -115,6 +118,7 @@ def run(
     export_dir: str | None = None,
     perturb: float = 0.0,
     perturb_seed: int = 0,
+    sequential_validation: bool = False,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -139,7 +143,8 @@ def run(
     before = greedy_returns(model, make_env, held_out)
     validator = GreedyValidator(make_env, episodes=validation_episodes, seed=20_000, success="reward",
                                 reward_tolerance=validation_tolerance,
-                                relative_tolerance=True, max_steps=1_000)  # fmt: skip
+                                relative_tolerance=True, max_steps=1_000,
+                                lockstep=not sequential_validation)  # fmt: skip
     start = time.perf_counter()
     try:
         strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
@@ -203,6 +208,9 @@ def main() -> None:
     )
     parser.add_argument("--perturb", type=float, default=0.0, help="move every initial consequent as run.py --perturb")
     parser.add_argument("--perturb-seed", type=int, default=0, help="seeds the --perturb draws")
+    parser.add_argument(
+        "--sequential-validation", action="store_true", help="validation episodes one after the other (no lockstep)"
+    )
     parser.add_argument("--export-rules", default=None, help="a folder: write each reduced rule base there as CSV")
     parser.add_argument(
         "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
@@ -214,7 +222,7 @@ def main() -> None:
                        held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules,
                        validation_tolerance=args.validation_tolerance, path_prototypes=args.path_prototypes,
                        prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None, perturb=args.perturb,
-                       perturb_seed=args.perturb_seed)  # fmt: skip
+                       perturb_seed=args.perturb_seed, sequential_validation=args.sequential_validation)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose, export_dir=args.export_rules,

@@ -78,6 +78,12 @@ class GreedyValidator:
     Within one validation the rules do not change, so the greedy action of each observation value is computed
     once and reused (quantised observations repeat).
 
+    With an env factory the episodes run in lockstep (``lockstep``): one env per episode, made once, and one batched
+    ``predict`` per step for the observations of every episode still running, instead of one call per observation.
+    Each episode still sees only its own env, resets and actions, so the episodes are those of the sequential
+    evaluation; only the greedy actions are computed over a batch, which can round a near-tie between two actions'
+    values the other way (the two evaluations are compared in ``tests/test_reduction.py``).
+
     The *reference* is the evaluation of the unreduced rule base: :func:`reduce_rule_base` calls
     :meth:`calibrate` before its first change (a validator called without calibration calibrates on its first
     policy). Success criteria (``success``):
@@ -100,6 +106,8 @@ class GreedyValidator:
     :param reference_reward: a fixed reference mean reward; ``None``: measured by :meth:`calibrate`
     :param max_steps: episodes are cut after this many steps (a reduced policy may never reach a terminal state)
     :param cache_actions: memoise the greedy action per observation value within one validation
+    :param lockstep: run the episodes side by side with batched greedy actions (``None``: when ``env`` is a factory,
+        which the one env per episode needs; ``False``: one episode after the other on one env)
     """
 
     def __init__(
@@ -113,6 +121,7 @@ class GreedyValidator:
         reference_reward: float | None = None,
         max_steps: int = 100_000,
         cache_actions: bool = True,
+        lockstep: bool | None = None,
     ) -> None:
         if not (isinstance(episodes, int) and episodes >= 1):
             raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
@@ -126,6 +135,12 @@ class GreedyValidator:
             raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
         if not (isinstance(env, gym.Env) or callable(env)):
             raise ValueError(f"env must be a gymnasium.Env or a callable that returns one, got {env!r}")
+        if lockstep not in (None, True, False):
+            raise ValueError(f"lockstep must be True, False or None (when env is a factory), got {lockstep!r}")
+        if lockstep and isinstance(env, gym.Env):
+            raise ValueError("lockstep=True needs an env factory (one env per episode), got a single gymnasium.Env")
+        self.lockstep = (not isinstance(env, gym.Env)) if lockstep is None else bool(lockstep)
+        self._episode_envs: list[gym.Env] = []
         self._env_or_factory = env
         self._env: gym.Env | None = env if isinstance(env, gym.Env) else None
         self.episodes = episodes
@@ -146,11 +161,14 @@ class GreedyValidator:
     def env(self) -> gym.Env:
         """The environment of the episodes (made on first use when a factory was given)."""
         if self._env is None:
-            env = self._env_or_factory()  # type: ignore[operator]
-            if not isinstance(env, gym.Env):
-                raise ValueError(f"the env factory must return a gymnasium.Env, got {env!r}")
-            self._env = env
+            self._env = self._make_env()
         return self._env
+
+    def _make_env(self) -> gym.Env:
+        env = self._env_or_factory()  # type: ignore[operator]
+        if not isinstance(env, gym.Env):
+            raise ValueError(f"the env factory must return a gymnasium.Env, got {env!r}")
+        return env
 
     def evaluate(self, policy: Any) -> Evaluation:
         """
@@ -159,6 +177,8 @@ class GreedyValidator:
         :param policy: anything with ``predict(obs, deterministic=True)``: a :class:`FiveRuleBase` or a FRIQ model
         :return: the episodes' rewards, lengths and ``is_success`` flags
         """
+        if self.lockstep:
+            return self._evaluate_lockstep(policy)
         env = self.env
         cache: dict[bytes, Any] = {}
         rewards, lengths, successes = [], [], []
@@ -184,6 +204,34 @@ class GreedyValidator:
             lengths.append(steps)
             successes.append(success)
         return Evaluation(rewards, lengths, successes)
+
+    def episode_envs(self, episodes: int) -> list[gym.Env]:
+        """
+        The first ``episodes`` of the envs the lockstep episodes run in (one per episode, made on first use and kept).
+
+        :param episodes: how many
+        """
+        while len(self._episode_envs) < episodes:
+            self._episode_envs.append(self._make_env())
+        return self._episode_envs[:episodes]
+
+    def _evaluate_lockstep(self, policy: Any) -> Evaluation:
+        """The episodes of :meth:`evaluate` side by side: one env each, one batched ``predict`` per step."""
+        cache: dict[bytes, Any] = {}
+
+        def act(batch: np.ndarray) -> Any:
+            if not self.cache_actions:
+                return policy.predict(batch, deterministic=True)[0]
+            keys = [observation.tobytes() for observation in batch]
+            actions = [cache.get(key) for key in keys]
+            missing = [j for j, action in enumerate(actions) if action is None]
+            if missing:
+                computed, _ = policy.predict(batch[missing], deterministic=True)
+                for j, action in zip(missing, computed, strict=True):
+                    actions[j] = cache[keys[j]] = action
+            return actions
+
+        return lockstep_episodes(self.episode_envs(self.episodes), self.seed, self.max_steps, act)
 
     def calibrate(self, policy: Any) -> Evaluation:
         """
@@ -243,6 +291,53 @@ class GreedyValidator:
             f"reward_tolerance={self.reward_tolerance}{' (relative)' if self.relative_tolerance else ''}, "
             f"reference_reward={self.reference_reward})"
         )
+
+
+def lockstep_episodes(
+    envs: Sequence[gym.Env],
+    seed: int,
+    max_steps: int,
+    act: Callable[[np.ndarray], Any],
+    record: list[list[np.ndarray]] | None = None,
+) -> Evaluation:
+    """
+    One episode per env, side by side: env ``i`` is reset with ``seed + i``, and at every step ``act`` gets the
+    stacked observations of the episodes still running (in env order) and returns one action for each. An episode
+    ends when it terminates, is truncated or reaches ``max_steps`` steps. Each episode sees only its own env, resets
+    and actions: they are the episodes one after the other would give, with the actions computed over a batch.
+
+    :param envs: one env per episode
+    :param seed: reset seed of the first episode
+    :param max_steps: steps per episode at most
+    :param act: ``[B, ...]`` observations to ``B`` actions
+    :param record: a list that receives, per episode, the observations acted on, in order
+    :return: the episodes' rewards, lengths and ``is_success`` flags
+    """
+    n = len(envs)
+    observations = [np.asarray(env.reset(seed=seed + episode)[0]) for episode, env in enumerate(envs)]
+    rewards, lengths = [0.0] * n, [0] * n
+    successes: list[bool | None] = [None] * n
+    if record is not None:
+        record.extend([] for _ in range(n))
+    running = list(range(n))
+    while running:
+        batch = np.stack([observations[episode] for episode in running])
+        actions = act(batch)
+        still_running = []
+        for episode, action in zip(running, actions, strict=True):
+            if record is not None:
+                record[-n + episode].append(observations[episode])
+            obs, reward, terminated, truncated, info = envs[episode].step(action)
+            observations[episode] = np.asarray(obs)
+            rewards[episode] += float(reward)
+            lengths[episode] += 1
+            if terminated or truncated or lengths[episode] >= max_steps:
+                flag = info.get("is_success")
+                successes[episode] = None if flag is None else bool(flag)
+            else:
+                still_running.append(episode)
+        running = still_running
+    return Evaluation(rewards, lengths, successes)
 
 
 # ---------------------------------------------------------------------------------------------------- report
@@ -769,26 +864,41 @@ class HalfGroupRemoval(ReductionStrategy):
                 group //= 2
 
 
-def greedy_observations(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
+def greedy_observations(
+    policy: FiveRuleBase, env: gym.Env | Sequence[gym.Env], episodes: int, seed: int, max_steps: int
+) -> np.ndarray:
     """
     The observations the greedy policy acts on in ``episodes`` episodes (episode ``i`` reset with ``seed + i``, cut
-    at ``max_steps``), in order.
+    at ``max_steps``), in order: episode 0's, then episode 1's, ...
 
+    :param env: one env for the episodes one after the other, or one env per episode for the episodes side by side
+        (:func:`lockstep_episodes`, one batched greedy action per step; the same observations)
     :return: ``[T, N]`` float64 observations
     """
+
+    def act(batch: np.ndarray) -> np.ndarray:
+        return policy.action_from_index(policy.greedy_indices(batch.reshape(len(batch), -1)))
+
+    if not isinstance(env, gym.Env):
+        if len(env) != episodes:
+            raise ValueError(f"greedy_observations needs one env per episode: {episodes} episodes, {len(env)} envs")
+        record: list[list[np.ndarray]] = []
+        lockstep_episodes(env, seed, max_steps, act, record)
+        observations = [np.asarray(obs, dtype=np.float64).reshape(-1) for episode in record for obs in episode]
+        return np.array(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
     observations = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         for _ in range(max_steps):
             observations.append(np.asarray(obs, dtype=np.float64).reshape(-1))
-            action = policy.action_from_index(policy.greedy_indices(np.asarray(obs).reshape(1, -1)))[0]
+            action = act(np.asarray(obs).reshape(1, -1))[0]
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
     return np.array(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
 
 
-def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max_steps: int) -> np.ndarray:
+def rule_usage(policy: FiveRuleBase, env: gym.Env | Sequence[gym.Env], episodes: int, seed: int, max_steps: int) -> np.ndarray:
     """
     How much the greedy policy leans on each rule: its weight (10) in the conclusion of the greedy ``(s, A_a)``, summed
     over the observations of ``episodes`` greedy episodes (:func:`greedy_observations`). On exact hits this counts the
@@ -809,10 +919,11 @@ def rule_usage(policy: FiveRuleBase, env: gym.Env, episodes: int, seed: int, max
 
 def _episode_settings(
     owner: str, env: Any, episodes: int | None, seed: int | None, max_steps: int | None, validator: Any
-) -> tuple[gym.Env, int, int, int]:
+) -> tuple[gym.Env | list[gym.Env], int, int, int]:
     """
     The env, episodes, first reset seed and step limit of greedy episodes that ``owner`` runs itself: those given,
-    else the validator's (a :class:`GreedyValidator`), else 5 episodes from seed 0 cut at 10,000 steps.
+    else the validator's (a :class:`GreedyValidator`), else 5 episodes from seed 0 cut at 10,000 steps. The
+    validator's env is its lockstep envs, one per episode, when it runs in lockstep.
 
     :param env: a Gymnasium env, a callable that makes one, or ``None`` for the validator's
     """
@@ -821,7 +932,7 @@ def _episode_settings(
             raise ValueError(
                 f"{owner} needs an env for its greedy episodes: pass {owner}(env=...) or validate with a GreedyValidator"
             )
-        made = validator.env
+        made: gym.Env | list[gym.Env] | None = None  # the validator's, once the episodes are known
     else:
         made = env if isinstance(env, gym.Env) else env()
         if not isinstance(made, gym.Env):
@@ -833,6 +944,8 @@ def _episode_settings(
     for name, value in (("episodes", episodes), ("max_steps", max_steps)):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{owner}'s {name} must be an integer >= 1, got {value!r}")
+    if made is None:
+        made = validator.episode_envs(episodes) if validator.lockstep else validator.env
     return made, episodes, int(seed), max_steps
 
 
@@ -1537,6 +1650,7 @@ __all__ = [
     "StrategyResult",
     "Validator",
     "greedy_observations",
+    "lockstep_episodes",
     "reduce_rule_base",
     "rule_base_of",
     "rule_usage",

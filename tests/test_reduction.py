@@ -346,6 +346,106 @@ def test_greedy_validator_reads_is_success():
     assert validator.last_evaluation.lengths == [30]
 
 
+def cartpole_rule_base(seed: int) -> FiveRuleBase:
+    """A small CartPole-v1 rule base with random consequents: greedy episodes of many lengths."""
+    import gymnasium as gym
+
+    env = gym.make("CartPole-v1")
+    cores = [[-2.4, 0.0, 2.4], [-2.0, 0.0, 2.0], [-0.21, -0.05, 0.0, 0.05, 0.21], [-2.0, -0.5, 0.0, 0.5, 2.0]]
+    policy = FiveRuleBase(env.observation_space, env.action_space, state_cores=cores, scaling=["ruspini"] * 4 + [100.0])
+    generator = np.random.default_rng(seed)
+    policy.set_rules(policy.rule_points, th.as_tensor(generator.normal(size=policy.n_rules)))
+    return policy
+
+
+@pytest.mark.parametrize("cache_actions", [True, False])
+@pytest.mark.parametrize("max_steps", [40, 100_000])
+def test_lockstep_episodes_are_the_sequential_ones(cache_actions: bool, max_steps: int) -> None:
+    import gymnasium as gym
+
+    def make_env() -> gym.Env:
+        return gym.make("CartPole-v1")
+
+    for seed in range(3):
+        policy = cartpole_rule_base(seed)
+        options = dict(episodes=8, seed=100 * seed, max_steps=max_steps, cache_actions=cache_actions)
+        lockstep = GreedyValidator(make_env, lockstep=True, **options).evaluate(policy)
+        sequential = GreedyValidator(make_env, lockstep=False, **options).evaluate(policy)
+        assert lockstep == sequential
+        assert len(set(lockstep.lengths)) > 1  # the episodes end at different steps: some run on without the others
+        assert max(lockstep.lengths) <= max_steps
+    assert max_steps > 40 or lockstep.lengths.count(40) > 0  # the step limit cuts the long ones
+
+
+def test_greedy_observations_in_lockstep_are_the_sequential_ones() -> None:
+    import gymnasium as gym
+
+    for seed in range(3):
+        policy = cartpole_rule_base(seed)
+        envs = [gym.make("CartPole-v1") for _ in range(5)]
+        lockstep = greedy_observations(policy, envs, episodes=5, seed=7 * seed, max_steps=60)
+        sequential = greedy_observations(policy, gym.make("CartPole-v1"), episodes=5, seed=7 * seed, max_steps=60)
+        assert lockstep.shape == sequential.shape and lockstep.shape[0] > 5 and np.array_equal(lockstep, sequential)
+        assert np.array_equal(rule_usage(policy, envs, 5, 7 * seed, 60), rule_usage(policy, envs[0], 5, 7 * seed, 60))
+    with pytest.raises(ValueError, match="one env per episode: 3 episodes, 5 envs"):
+        greedy_observations(policy, envs, episodes=3, seed=0, max_steps=60)
+
+
+def test_a_reduction_with_a_lockstep_validator_is_the_sequential_one() -> None:
+    import gymnasium as gym
+
+    outcomes = []
+    for lockstep in (True, False):
+        policy = cartpole_rule_base(1)
+        validator = GreedyValidator(lambda: gym.make("CartPole-v1"), episodes=4, seed=3, success="reward",
+                                    reward_tolerance=0.2, relative_tolerance=True, lockstep=lockstep)  # fmt: skip
+        strategies = (PathPrototypes(ks=(8, 4)), LeastUsedRemoval(), HALF_GROUP_REMOVAL)
+        report = reduce_rule_base(policy, validator, strategies=strategies)
+        outcomes.append((rules_of(policy), [(c.description, c.accepted) for c in report.candidates]))
+    (lockstep_rules, lockstep_verdicts), (sequential_rules, sequential_verdicts) = outcomes
+    assert lockstep_verdicts == sequential_verdicts and same_rules(lockstep_rules, sequential_rules)
+    assert any(accepted for _, accepted in lockstep_verdicts) and len(lockstep_rules[1]) < 450
+
+
+def test_lockstep_makes_one_env_per_episode_once_and_one_predict_per_step() -> None:
+    made: list[Any] = []
+
+    def make_env() -> TimeLimit:
+        made.append(grid_env())
+        return made[-1]
+
+    policy = grid_policy()
+    calls: list[int] = []
+    predict = policy.predict
+
+    def counting_predict(observation: np.ndarray, deterministic: bool = True) -> Any:
+        calls.append(len(observation))
+        return predict(observation, deterministic=deterministic)
+
+    policy.predict = counting_predict  # type: ignore[method-assign]
+    validator = GreedyValidator(make_env, episodes=3, cache_actions=False)
+    assert validator.lockstep
+    for _ in range(2):
+        assert validator.evaluate(policy).lengths == [6, 6, 6]
+    assert len(made) == 3  # made on the first validation, reused after
+    assert calls == [3] * 12  # 6 steps a validation, each one batch of the 3 episodes
+
+
+def test_lockstep_reads_is_success_and_is_refused_a_single_env() -> None:
+    validator = GreedyValidator(lambda: TimeLimit(SuccessGridWorld(SIZE), max_episode_steps=30), episodes=2)
+    policy = grid_policy()
+    assert validator.lockstep and validator(policy) and validator.criterion == "is_success"
+    assert validator.last_evaluation.successes == [True, True]
+    policy.set_rules(policy.rule_points, th.zeros(policy.n_rules, dtype=th.float64))
+    assert not validator(policy) and validator.last_evaluation.successes == [None, None]
+    assert validator.last_evaluation.lengths == [30, 30]
+    assert not GreedyValidator(grid_env()).lockstep  # an env instance: one episode after the other
+    with pytest.raises(ValueError, match="lockstep=True needs an env factory"):
+        GreedyValidator(grid_env(), lockstep=True)
+    with pytest.raises(ValueError, match="lockstep must be"):
+        GreedyValidator(grid_env, lockstep="yes")  # type: ignore[arg-type]
+
+
 def test_greedy_validator_reward_tolerance():
     validator = GreedyValidator(grid_env, success="reward", reward_tolerance=2.0, reference_reward=-10.0)
     assert validator.passes(Evaluation([-12.0], [12], [None])) and not validator.passes(Evaluation([-12.5], [12], [None]))
