@@ -472,10 +472,13 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     reduction_script = load("gym_reduction")
     tolerances = []
 
+    lockstep = []
+
     class RecordingValidator(reduction_script.GreedyValidator):
         def __init__(self, *args, **kwargs):
             tolerances.append(kwargs["reward_tolerance"])
             super().__init__(*args, **kwargs)
+            lockstep.append(self.lockstep)
 
     monkeypatch.setattr(reduction_script, "GreedyValidator", RecordingValidator)
     argv = ["gym_reduction.py", "--env", "CartPole-v1", "--settings", "defaults", "--seeds", "3", "--budget", "300"]
@@ -493,6 +496,27 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     assert tolerances == [0.025, 0.05]
     perturbed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert perturbed["validation_tolerance"] == 0.05 and (perturbed["perturb"], perturbed["perturb_seed"]) == (1e-6, 2)
+    # The validation episodes run in lockstep unless --sequential-validation asks for one after the other.
+    monkeypatch.setattr(sys, "argv", [*argv, "--validation-tolerance", "0.025", "--sequential-validation"])
+    reduction_script.main()
+    sequential = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert lockstep == [True, True, False] and sequential["sequential_validation"] and not result["sequential_validation"]
+    assert {
+        key: value
+        for key, value in sequential.items()
+        if key not in ("train_s", "reduce_s", "report", "sequential_validation")
+    } == {
+        key: value for key, value in result.items() if key not in ("train_s", "reduce_s", "report", "sequential_validation")
+    }  # the same run, reduced the same way
+
+
+def test_validation_speed_times_both_modes_on_the_same_episodes(monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    speed = load("validation_speed")
+    row = speed.measure("CartPole-v1", seed=0, repeats=1, budget=300)
+    assert row["same_episodes"] and row["episodes"] == speed.EPISODES["CartPole-v1"] == 30 and row["rules"] == 2450
+    assert row["steps"] >= 30 and row["sequential_s"] > 0 and row["lockstep_s"] > 0
+    assert row["speed_up"] > 0
 
 
 def test_summarize_reduction_checks_both_halves_of_the_goal(tmp_path):
