@@ -31,7 +31,8 @@ states, each with one rule per action core carrying the answers there (k halving
 --prototype-ks K ...: each of these k, largest first, the smallest that passes kept).
 
 --perturb X --perturb-seed K: a perturbed twin of the training run (every initial consequent moved by its own uniform draw
-from [-X, X], as benchmarks/run.py --perturb). --export-rules DIR: each reduced rule base as CSV (sb3_friq.rule_io).
+from [-X, X], as benchmarks/run.py --perturb). --export-rules DIR: each reduced rule base as CSV (sb3_friq.rule_io),
+named <env>_<settings>_seed<s>[_perturb<k>]_reduced.csv.
 
 --sequential-validation: the validator runs its episodes one after the other on one env, as before issue 12's twenty-first
 round, instead of side by side with one batched greedy action per step (GreedyValidator's lockstep; the same episodes).
@@ -167,7 +168,8 @@ def run(
     after = greedy_returns(model, make_env, held_out)
     if export_dir is not None:  # the reduced controller, readable: one row per rule (sb3_friq.rule_io)
         Path(export_dir).mkdir(parents=True, exist_ok=True)
-        export_rules(model.policy, Path(export_dir) / f"{env_id}_{settings}_seed{seed}_reduced.csv")
+        draw = f"_perturb{perturb_seed}" if perturb else ""  # a perturbed twin keeps the plain run's file
+        export_rules(model.policy, Path(export_dir) / f"{env_id}_{settings}_seed{seed}{draw}_reduced.csv")
     return dict(
         env=env_id, settings=settings, seed=seed, rules_before=rules_before, rules_after=model.policy.n_rules,
         return_before=float(np.mean(before[:20])), return_after=float(np.mean(after[:20])), reduced=reduced_ok,

@@ -491,11 +491,16 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     # The reduced controller is written out, one row per rule.
     exported = read_rules(tmp_path / "CartPole-v1_defaults_seed3_reduced.csv")
     assert len(exported["q"]) == result["rules_after"]
-    monkeypatch.setattr(sys, "argv", [*argv, "--perturb", "1e-6", "--perturb-seed", "2"])  # 5 % unless asked otherwise
+    plain_rules = (tmp_path / "CartPole-v1_defaults_seed3_reduced.csv").read_text()
+    perturb = ["--perturb", "1e-6", "--perturb-seed", "2", "--export-rules", str(tmp_path)]
+    monkeypatch.setattr(sys, "argv", [*argv, *perturb])  # 5 % unless asked otherwise
     reduction_script.main()
     assert tolerances == [0.025, 0.05]
     perturbed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert perturbed["validation_tolerance"] == 0.05 and (perturbed["perturb"], perturbed["perturb_seed"]) == (1e-6, 2)
+    # A perturbed twin writes its own file and leaves the plain run's.
+    assert len(read_rules(tmp_path / "CartPole-v1_defaults_seed3_perturb2_reduced.csv")["q"]) == perturbed["rules_after"]
+    assert (tmp_path / "CartPole-v1_defaults_seed3_reduced.csv").read_text() == plain_rules
     # The validation episodes run in lockstep unless --sequential-validation asks for one after the other.
     monkeypatch.setattr(sys, "argv", [*argv, "--validation-tolerance", "0.025", "--sequential-validation"])
     reduction_script.main()
