@@ -289,7 +289,7 @@ class GreedyValidator:
         return (
             f"GreedyValidator(episodes={self.episodes}, seed={self.seed}, success={self.success!r}, "
             f"reward_tolerance={self.reward_tolerance}{' (relative)' if self.relative_tolerance else ''}, "
-            f"reference_reward={self.reference_reward})"
+            f"reference_reward={self.reference_reward}, lockstep={self.lockstep})"
         )
 
 

@@ -439,6 +439,7 @@ def test_lockstep_reads_is_success_and_is_refused_a_single_env() -> None:
     policy.set_rules(policy.rule_points, th.zeros(policy.n_rules, dtype=th.float64))
     assert not validator(policy) and validator.last_evaluation.successes == [None, None]
     assert validator.last_evaluation.lengths == [30, 30]
+    assert "lockstep=True" in repr(validator) and "lockstep=False" in repr(GreedyValidator(grid_env()))
     assert not GreedyValidator(grid_env()).lockstep  # an env instance: one episode after the other
     with pytest.raises(ValueError, match="lockstep=True needs an env factory"):
         GreedyValidator(grid_env(), lockstep=True)
