@@ -404,15 +404,22 @@ def settings(env_id: str, candidate: str, conf_file: Path) -> dict[str, Any]:
 
 
 def build(env_id: str, candidate: str, seed: int, conf_file: Path, **replaced: Any) -> tuple[FRIQ, dict[str, Any]]:
-    """The candidate's FRIQ on its training env (``replaced``: keys over the candidate's), and make_vec_env's env keys."""
+    """
+    The candidate's FRIQ on its training env, and make_vec_env's env keys. ``replaced``: keys over the candidate's;
+    a replaced ``policy_kwargs`` replaces only the keys it gives.
+    """
     entry = settings(env_id, candidate, conf_file)
     make = dict(env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"])
     env = make_vec_env(env_id, n_envs=entry["n_envs"], seed=seed, **make)
-    return FRIQ(entry["policy"], env, seed=seed, **{**entry["kwargs"], **replaced}), make
+    kwargs = {**entry["kwargs"], **replaced}
+    if "policy_kwargs" in replaced:
+        kwargs["policy_kwargs"] = {**entry["kwargs"].get("policy_kwargs", {}), **replaced["policy_kwargs"]}
+    return FRIQ(entry["policy"], env, seed=seed, **kwargs), make
 
 
-def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path) -> dict[str, Any]:
-    model, make = build(env_id, candidate, seed, conf_file)
+def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path, **replaced: Any) -> dict[str, Any]:
+    """One run of the candidate (``replaced`` as :func:`build`'s), evaluated as the module's docstring says."""
+    model, make = build(env_id, candidate, seed, conf_file, **replaced)
     eval_env = make_vec_env(env_id, n_envs=1, seed=10_000 + seed, **make)
     callback = TimedEvalCallback(
         eval_env, n_eval_episodes=10, eval_freq=max(1, budget // 10 // model.n_envs), log_path=tempfile.mkdtemp(),

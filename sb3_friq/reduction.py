@@ -751,12 +751,28 @@ def _halve_then_bisect(
             failed = k
             break
     if refine and failed and best is not None:
-        while best - failed > 1:
-            middle = (best + failed) // 2
-            if session.try_candidate(*make(middle), f"{label} {middle}"):
-                best = middle
-            else:
-                failed = middle
+        _bisect(session, make, lambda size: f"{label} {size}", best, failed)
+
+
+def _bisect(
+    session: _Session,
+    make: Callable[[int], tuple[np.ndarray, np.ndarray]],
+    label: Callable[[int], str],
+    passed: int,
+    failed: int,
+) -> int:
+    """
+    Bisect between a failing size ``failed`` and a passing one ``passed`` for the smallest size whose candidate
+    ``make(size)`` passes, assuming that a larger size passes when a smaller one does; return it. Every kept candidate
+    is validated (``session.try_candidate``).
+    """
+    while passed - failed > 1:
+        middle = (passed + failed) // 2
+        if session.try_candidate(*make(middle), label(middle)):
+            passed = middle
+        else:
+            failed = middle
+    return passed
 
 
 # ---------------------------------------------------------------------------------------------------- strategies
@@ -1458,12 +1474,7 @@ class BuildUp(ReductionStrategy):
             failed, size = size, size * 2
         if passed is None or not self.refine:
             return
-        while passed - failed > 1:
-            middle = (passed + failed) // 2
-            if session.try_candidate(*candidate(middle), f"build up from {middle} max/min-q rules"):
-                passed = middle
-            else:
-                failed = middle
+        _bisect(session, candidate, lambda size: f"build up from {size} max/min-q rules", passed, failed)
 
 
 MIN_Q = MinQ()

@@ -544,3 +544,78 @@ def test_summarize_reduction_checks_both_halves_of_the_goal(tmp_path):
     assert "-4.4 %" in rows[0] and "+5.6 %" in rows[3]
     assert lines[-1] == "Acrobot-v1: 2 of 4 runs at most 100 rules within 5 %"
     assert summary.summarize(summary.read_runs([str(path)]), tolerance=0.06)[-1].startswith("Acrobot-v1: 3 of 4")
+
+
+def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry(tmp_path, monkeypatch, capsys):
+    import json
+
+    import numpy as np
+    import pytest
+
+    from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    study_script = load("acrobot_study")
+    sweep = load("sweep")
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "Acrobot-v1")["kwargs"]
+
+    # The enqueued point is the friq.yml entry itself: every key it replaces has the entry's value.
+    values = study_script.entry_values(study_script.ENTRY_POINT)
+    for key in ("gamma", "batch_size", "n_steps", "exploration_initial_eps", "exploration_final_eps"):
+        assert values[key] == pytest.approx(entry[key]), key
+    assert values["target_update_interval"] is None and values["averaging_start"] is None
+    assert "target_update_interval" not in entry and "averaging_start" not in entry
+    for progress in (1.0, 0.6, 0.1):
+        assert values["learning_rate"](progress) == pytest.approx(entry["learning_rate"](progress))
+    for ours, theirs in zip(values["policy_kwargs"]["state_cores"], entry["policy_kwargs"]["state_cores"], strict=True):
+        np.testing.assert_allclose(ours, theirs)
+    assert values["policy_kwargs"]["lam"] == entry["policy_kwargs"]["lam"]
+
+    # A trial written back as a yml entry reads as the entry with the trial's values over it.
+    point = dict(study_script.ENTRY_POINT, alpha=0.3, learning_rate_fraction=0.8, velocity2_bound=10.0, lam=2.5,
+                 target_update_interval="250", epsilon=0.02)  # fmt: skip
+    conf = tmp_path / "friq.yml"
+    import yaml
+
+    with open(DEFAULT_CONF_FILE) as file:
+        full = yaml.safe_load(file)
+    full["Acrobot-v1"] = study_script.yml_entry(study_script.entry_values(point))
+    conf.write_text(yaml.safe_dump(full, sort_keys=False))
+    written = read_hyperparams(conf, "Acrobot-v1")
+    kwargs = written["kwargs"]
+    assert written["wrapper_class"] is not None and written["n_timesteps"] == 100_000
+    # lin_0.3 with learning_rate_fraction 0.8: the LinearSchedule(0.3, 0, 0.8) of the trial (tests/test_zoo.py).
+    assert kwargs["learning_rate"](1.0) == pytest.approx(0.3) and kwargs["learning_rate_fraction"] == 0.8
+    assert kwargs["target_update_interval"] == 250 and kwargs["exploration_final_eps"] == 0.02
+    policy = kwargs["policy_kwargs"]
+    assert policy["lam"] == 2.5 and policy["neighbourhood"] == 1 and policy["answer_interpolation"] == {"neighbourhood": None}
+    assert policy["state_cores"][3][0] == -10.0 and policy["state_cores"][2] == entry["policy_kwargs"]["state_cores"][2]
+    assert policy["scaling"] == entry["policy_kwargs"]["scaling"]
+
+    # sweep.build puts a replaced policy_kwargs over the entry's, key by key.
+    model, _ = sweep.build("CartPole-v1", "yml", 0, DEFAULT_CONF_FILE, policy_kwargs=dict(lam=3.5))
+    cartpole = read_hyperparams(DEFAULT_CONF_FILE, "CartPole-v1")["kwargs"]["policy_kwargs"]
+    assert model.policy.lam == 3.5
+    assert [list(c) for c in model.policy.state_cores] == [list(c) for c in cartpole["state_cores"]]
+    assert model.policy.scaling == cartpole["scaling"]
+
+    # A study over stand-in runs: the trial's value is the mean final return over the seeds.
+    def stand_in(values, seed):
+        final = -80.0 - seed if values["n_steps"] == 8 else -120.0
+        return dict(env="Acrobot-v1", candidate="yml", seed=seed, evals=[], final20=final, rules=7, wall=1.0)
+
+    monkeypatch.setattr(study_script, "run", stand_in)
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    monkeypatch.setattr(
+        "sys.argv",
+        ["acrobot_study.py", "--storage", storage, "--enqueue-entry", "--trials", "3", "--seeds", "1", "2", "--top", "3"],
+    )
+    study_script.main()
+    out = capsys.readouterr().out
+    first = json.loads(out.splitlines()[0])
+    assert first["number"] == 0 and first["params"] == study_script.ENTRY_POINT and first["value"] == -81.5
+    study = study_script.load(storage, "friq_acrobot")
+    for trial in study.trials:
+        assert trial.value == (-81.5 if trial.params["n_steps"] == 8 else -120.0)
+        assert [run["seed"] for run in trial.user_attrs["runs"]] == [1, 2]
+    assert "| 0 | -81.50 | -81.00, -82.00 | 7 | 1 |" in out

@@ -324,6 +324,16 @@ def test_build_up_starts_from_the_max_and_min_q_rules():
     assert [c.accepted for c in report.candidates] == [True, False]  # 2 rules, then bisection tries 1
 
 
+def test_build_up_doubles_then_bisects_to_the_smallest_passing_size():
+    policy = grid_policy()
+    recorder = Recorder(lambda points, q: len(q) >= 11)
+    report = reduce_rule_base(policy, recorder, strategies=(BUILD_UP,))
+    # Doubling: 2, 4, 8 fail and 16 passes; bisection between 8 and 16: 12 passes, 10 fails, 11 passes.
+    assert [c.rules_after for c in report.candidates] == [2, 4, 8, 16, 12, 10, 11]
+    assert [c.accepted for c in report.candidates] == [False, False, False, True, True, False, True]
+    assert policy.n_rules == 11
+
+
 def test_greedy_validation_on_the_grid_world():
     policy = grid_policy()
     validator = GreedyValidator(grid_env, episodes=2)
