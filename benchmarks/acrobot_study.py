@@ -89,8 +89,8 @@ def entry_values(params: dict[str, Any]) -> dict[str, Any]:
     )
 
 
-#: The entry itself in the study's space (``friq.yml``: lin_0.5, gamma 0.99, batches of 8, 8-step returns, no
-#: exploration, no target rule base, no averaging, 13^4 cores over +-pi, +-6, +-12, lam 2).
+#: The entry the study started from (``friq.yml`` before the twenty-second round: lin_0.5, gamma 0.99, batches of 8,
+#: 8-step returns, no exploration, no target rule base, no averaging, 13^4 cores over +-pi, +-6, +-12, lam 2).
 ENTRY_POINT: dict[str, Any] = dict(
     alpha=0.5,
     learning_rate_fraction=1.0,
@@ -145,6 +145,7 @@ def yml_entry(values: dict[str, Any], conf_file: Path = DEFAULT_CONF_FILE) -> di
     schedule = values.pop("learning_rate")
     alpha, fraction = float(schedule.start), float(schedule.end_fraction)
     entry["learning_rate"] = f"lin_{alpha!r}"
+    entry.pop("learning_rate_fraction", None)
     if fraction != 1.0:
         entry["learning_rate_fraction"] = fraction
     extra = values.pop("policy_kwargs")

@@ -558,30 +558,33 @@ def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry
     study_script = load("acrobot_study")
     sweep = load("sweep")
     entry = read_hyperparams(DEFAULT_CONF_FILE, "Acrobot-v1")["kwargs"]
+    import yaml
 
-    # The enqueued point is the friq.yml entry itself: every key it replaces has the entry's value.
-    values = study_script.entry_values(study_script.ENTRY_POINT)
-    for key in ("gamma", "batch_size", "n_steps", "exploration_initial_eps", "exploration_final_eps"):
-        assert values[key] == pytest.approx(entry[key]), key
-    assert values["target_update_interval"] is None and values["averaging_start"] is None
-    assert "target_update_interval" not in entry and "averaging_start" not in entry
-    for progress in (1.0, 0.6, 0.1):
-        assert values["learning_rate"](progress) == pytest.approx(entry["learning_rate"](progress))
-    for ours, theirs in zip(values["policy_kwargs"]["state_cores"], entry["policy_kwargs"]["state_cores"], strict=True):
+    def written_back(point):
+        """friq.yml with the study point's entry, read as the zoo reads it."""
+        conf = tmp_path / "friq.yml"
+        with open(DEFAULT_CONF_FILE) as file:
+            full = yaml.safe_load(file)
+        full["Acrobot-v1"] = study_script.yml_entry(study_script.entry_values(point))
+        conf.write_text(yaml.safe_dump(full, sort_keys=False))
+        return read_hyperparams(conf, "Acrobot-v1")
+
+    # The enqueued point, written over today's entry, is the entry the study started from (before the twenty-second
+    # round: lin_0.5, gamma 0.99, batches of 8, 8-step returns, no exploration, 13^4 cores over +-pi, +-6, +-12, lam 2).
+    start = written_back(study_script.ENTRY_POINT)["kwargs"]
+    assert "learning_rate_fraction" not in start and start["learning_rate"](0.5) == pytest.approx(0.25)
+    assert (start["gamma"], start["batch_size"], start["n_steps"]) == (0.99, 8, 8)
+    assert start["exploration_initial_eps"] == start["exploration_final_eps"] == 0.0
+    assert "target_update_interval" not in start and "averaging_start" not in start
+    expected = [np.linspace(-b, b, 13) for b in (np.pi, np.pi, 6.0, 12.0)]
+    for ours, theirs in zip(start["policy_kwargs"]["state_cores"], expected, strict=True):
         np.testing.assert_allclose(ours, theirs)
-    assert values["policy_kwargs"]["lam"] == entry["policy_kwargs"]["lam"]
+    assert start["policy_kwargs"]["lam"] == 2.0
 
     # A trial written back as a yml entry reads as the entry with the trial's values over it.
     point = dict(study_script.ENTRY_POINT, alpha=0.3, learning_rate_fraction=0.8, velocity2_bound=10.0, lam=2.5,
                  target_update_interval="250", epsilon=0.02)  # fmt: skip
-    conf = tmp_path / "friq.yml"
-    import yaml
-
-    with open(DEFAULT_CONF_FILE) as file:
-        full = yaml.safe_load(file)
-    full["Acrobot-v1"] = study_script.yml_entry(study_script.entry_values(point))
-    conf.write_text(yaml.safe_dump(full, sort_keys=False))
-    written = read_hyperparams(conf, "Acrobot-v1")
+    written = written_back(point)
     kwargs = written["kwargs"]
     assert written["wrapper_class"] is not None and written["n_timesteps"] == 100_000
     # lin_0.3 with learning_rate_fraction 0.8: the LinearSchedule(0.3, 0, 0.8) of the trial (tests/test_zoo.py).
@@ -589,7 +592,7 @@ def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry
     assert kwargs["target_update_interval"] == 250 and kwargs["exploration_final_eps"] == 0.02
     policy = kwargs["policy_kwargs"]
     assert policy["lam"] == 2.5 and policy["neighbourhood"] == 1 and policy["answer_interpolation"] == {"neighbourhood": None}
-    assert policy["state_cores"][3][0] == -10.0 and policy["state_cores"][2] == entry["policy_kwargs"]["state_cores"][2]
+    assert policy["state_cores"][3][0] == -10.0 and policy["state_cores"][2] == list(np.linspace(-6.0, 6.0, 13))
     assert policy["scaling"] == entry["policy_kwargs"]["scaling"]
 
     # sweep.build puts a replaced policy_kwargs over the entry's, key by key.
@@ -619,3 +622,25 @@ def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry
         assert trial.value == (-81.5 if trial.params["n_steps"] == 8 else -120.0)
         assert [run["seed"] for run in trial.user_attrs["runs"]] == [1, 2]
     assert "| 0 | -81.50 | -81.00, -82.00 | 7 | 1 |" in out
+
+
+def test_the_acrobot_entry_is_the_study_trial_it_names_unrounded(monkeypatch):
+    import numpy as np
+    import pytest
+
+    from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    study_script = load("acrobot_study")
+    storage = f"sqlite:///{BENCHMARKS / 'results' / 'issue12' / 'acrobot_round22_study' / 'study.db'}"
+    trial = study_script.load(storage, "friq_acrobot").trials[19]
+    values = study_script.entry_values(trial.params)
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "Acrobot-v1")["kwargs"]
+    assert entry["learning_rate_fraction"] == values["learning_rate"].end_fraction
+    assert entry["learning_rate"](1.0) == values["learning_rate"].start
+    for key in ("gamma", "batch_size", "n_steps", "exploration_initial_eps", "exploration_final_eps"):
+        assert entry[key] == values[key], key
+    assert entry["policy_kwargs"]["lam"] == values["policy_kwargs"]["lam"]
+    for ours, theirs in zip(entry["policy_kwargs"]["state_cores"], values["policy_kwargs"]["state_cores"], strict=True):
+        np.testing.assert_array_equal(ours, theirs)  # exactly: a chaotic run follows the last bit
+    assert np.prod([len(c) for c in entry["policy_kwargs"]["state_cores"]]) * 3 == pytest.approx(61_347)
