@@ -622,25 +622,3 @@ def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry
         assert trial.value == (-81.5 if trial.params["n_steps"] == 8 else -120.0)
         assert [run["seed"] for run in trial.user_attrs["runs"]] == [1, 2]
     assert "| 0 | -81.50 | -81.00, -82.00 | 7 | 1 |" in out
-
-
-def test_the_acrobot_entry_is_the_study_trial_it_names_unrounded(monkeypatch):
-    import numpy as np
-    import pytest
-
-    from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
-
-    monkeypatch.syspath_prepend(str(BENCHMARKS))
-    study_script = load("acrobot_study")
-    storage = f"sqlite:///{BENCHMARKS / 'results' / 'issue12' / 'acrobot_round22_study' / 'study.db'}"
-    trial = study_script.load(storage, "friq_acrobot").trials[19]
-    values = study_script.entry_values(trial.params)
-    entry = read_hyperparams(DEFAULT_CONF_FILE, "Acrobot-v1")["kwargs"]
-    assert entry["learning_rate_fraction"] == values["learning_rate"].end_fraction
-    assert entry["learning_rate"](1.0) == values["learning_rate"].start
-    for key in ("gamma", "batch_size", "n_steps", "exploration_initial_eps", "exploration_final_eps"):
-        assert entry[key] == values[key], key
-    assert entry["policy_kwargs"]["lam"] == values["policy_kwargs"]["lam"]
-    for ours, theirs in zip(entry["policy_kwargs"]["state_cores"], values["policy_kwargs"]["state_cores"], strict=True):
-        np.testing.assert_array_equal(ours, theirs)  # exactly: a chaotic run follows the last bit
-    assert np.prod([len(c) for c in entry["policy_kwargs"]["state_cores"]]) * 3 == pytest.approx(61_347)

@@ -98,35 +98,30 @@ MountainCar-v0:
 # python benchmarks/interpolation_swap.py --env Acrobot-v1 --seeds 100 ... 105 --every-rule --episodes 100: the same
 # learnt rules returned -87.45 in the mean over 100 held-out episodes per seed against -93.54 from the window, every seed
 # higher; the 7^4 window (neighbourhood 3) -90.84, lam 1.5 and 2.5 over every rule -90.37 and -91.28.
-# Found by benchmarks/acrobot_study.py (issue 12, twenty-second round; the lines above describe the entry before it):
-# an Optuna study of this entry's neighbourhood scored by the mean final return on tuning seeds 100-102, 29 trials,
-# the entry itself as trial 0 (-91.08). Trial 19 (-86.90) is kept with its values unrounded: 11 velocity cores over
-# +-6.46 and +-8.92 (was 13 over +-6 and +-12; 61,347 rules), Shepard power 1.93, gamma 0.99213, alpha from 0.504
-# reaching 0 at 98.3 % of learn(), a constant epsilon of 0.0074. Tuning seeds 100-105: -89.12 in the mean against the
-# entry's -90.03; evaluation seeds 0-4 (benchmarks/run.py): -88.90 against -91.62, 3 seeds higher, 2 lower. Both gains
-# lie inside the seed-to-seed scatter (benchmarks/RESULTS.md, "Issue 12, twenty-second round").
+# benchmarks/acrobot_study.py (issue 12, twenty-second round): an Optuna study of this entry's neighbourhood, 29 trials
+# scored on tuning seeds 100-102. Its best (trial 19: 11 velocity cores over +-6.46 and +-8.92, lam 1.93, gamma 0.9921,
+# a constant epsilon of 0.0074) ended at -89.12 against -90.03 on seeds 100-105 and at -88.91 against -91.62 on
+# evaluation seeds 0-4, but at -94.30 against -91.61 over the plain run and perturbation draws 1-3: not adopted.
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
   env_wrapper:
     - sb3_friq.wrappers.CosSinToAngle:
         pairs: [[0, 1], [2, 3]]
-  learning_rate: lin_0.5041144867323546
-  learning_rate_fraction: 0.9834746093861149
-  gamma: 0.9921348285151206
+  learning_rate: lin_0.5
+  gamma: 0.99
   replay: True
   batch_size: 8
   n_steps: 8
-  exploration_initial_eps: 0.007424121854878802
-  exploration_final_eps: 0.007424121854878802
+  exploration_initial_eps: 0.0
+  exploration_final_eps: 0.0
   policy_kwargs: "dict(
     state_cores=[np.linspace(-np.pi, np.pi, 13).tolist(), np.linspace(-np.pi, np.pi, 13).tolist(),
-                 np.linspace(-6.464338394483307, 6.464338394483307, 11).tolist(),
-                 np.linspace(-8.916266957531914, 8.916266957531914, 11).tolist()],
+                 np.linspace(-6.0, 6.0, 13).tolist(), np.linspace(-12.0, 12.0, 13).tolist()],
     scaling=['ruspini'] * 4 + [100.0],
     q_init=0.0,
     neighbourhood=1,
-    lam=1.9309749870033004,
+    lam=2.0,
     answer_interpolation=dict(neighbourhood=None))"
 
 # The angle instead of its cosine and sine (sb3_friq.wrappers.CosSinToAngle: the observation becomes theta, theta_dot;
