@@ -56,13 +56,28 @@ Finals = dict[tuple[tuple[float, int], int], float]
 
 
 def read_runs(folders: list[Path], env_id: str) -> list[tuple[Path, dict[str, Any], list[dict[str, Any]]]]:
-    """``(folder, protocol, FRIQ's rows)`` of each folder that ran ``env_id``, each file read once."""
-    runs = []
+    """
+    ``(folder, protocol, FRIQ's rows)`` of each folder that ran ``env_id``, each file read once. Folders of one draw
+    that hold other seeds (one run split over processes: ``--seeds 3 --first-seed 0`` and ``--seeds 2 --first-seed 3``)
+    become one entry, named ``first+second``; one seed in two of them is refused.
+    """
+    runs: list[tuple[Path, dict[str, Any], list[dict[str, Any]]]] = []
     for folder in folders:
         path = folder / f"{env_id}.json"
-        if path.exists():
-            data = json.loads(path.read_text())
-            runs.append((folder, data.get("protocol", {}), [row for row in data["rows"] if row["algo"] == "friq"]))
+        if not path.exists():
+            continue
+        data = json.loads(path.read_text())
+        protocol, rows = data.get("protocol", {}), [row for row in data["rows"] if row["algo"] == "friq"]
+        same = next((i for i, (_, other, _) in enumerate(runs) if draw_of(other) == draw_of(protocol)), None)
+        if same is None:
+            runs.append((folder, protocol, rows))
+            continue
+        earlier, other, earlier_rows = runs[same]
+        if {row["seed"] for row in rows} & {row["seed"] for row in earlier_rows}:
+            raise SystemExit(f"{folder} and {earlier} hold the same draw {draw_of(protocol)} of {env_id}: pass one of them")
+        if any(protocol.get(key) != other.get(key) for key in SHARED_PROTOCOL):
+            raise SystemExit(f"{folder} and {earlier} hold one draw of {env_id} under other protocols: no comparison")
+        runs[same] = (earlier.with_name(f"{earlier.name}+{folder.name}"), other, earlier_rows + rows)
     return runs
 
 

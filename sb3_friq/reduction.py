@@ -760,11 +760,11 @@ def _bisect(
     label: Callable[[int], str],
     passed: int,
     failed: int,
-) -> int:
+) -> None:
     """
     Bisect between a failing size ``failed`` and a passing one ``passed`` for the smallest size whose candidate
-    ``make(size)`` passes, assuming that a larger size passes when a smaller one does; return it. Every kept candidate
-    is validated (``session.try_candidate``).
+    ``make(size)`` passes, assuming that a larger size passes when a smaller one does. The session keeps each passing
+    candidate (``session.try_candidate``), so the last one kept is the smallest.
     """
     while passed - failed > 1:
         middle = (passed + failed) // 2
@@ -772,7 +772,6 @@ def _bisect(
             passed = middle
         else:
             failed = middle
-    return passed
 
 
 # ---------------------------------------------------------------------------------------------------- strategies

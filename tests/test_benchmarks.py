@@ -207,9 +207,23 @@ def test_summarize_ensemble_against_pairs_each_seed_run_with_the_baselines_of_th
     monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", str(tmp_path / "c0"), "--against", str(tmp_path / "longer")])
     with pytest.raises(SystemExit, match="another protocol"):
         summarize.main()
-    repeated = [baseline[1], folder("b0again", {}, {})]
+    repeated = [baseline[1], folder("b0again", {}, {0: -170.0})]  # seed 0 of the plain draw twice
     monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *candidate, "--against", *repeated])
     with pytest.raises(SystemExit, match="the same draw"):
+        summarize.main()
+    # One draw split over two folders of other seeds (run.py in two processes) reads as one run of that draw.
+    split = [folder("c0a", {}, {0: -150.0}), folder("c0b", {}, {1: -160.0}), candidate[1]]
+    capsys.readouterr()
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", *split, "--against", *baseline])
+    summarize.main()
+    merged = capsys.readouterr().out
+    assert "| c0a+c0b (as it is) | -150.00 | -160.00 | -155.00 |" in merged
+    # Pairs: seeds 0 and 1 as they are (-150 against -170, -160 against -150) and seed 0 of draw 1 (-140 against -150).
+    assert "3 seed-runs paired by seed and draw" in merged and "difference +6.67" in merged
+    assert "higher in 2, lower in 1" in merged
+    folder("c0c", {"episodes": 50}, {1: -160.0})
+    monkeypatch.setattr(sys, "argv", ["summarize_ensemble.py", split[0], str(tmp_path / "c0c")])
+    with pytest.raises(SystemExit, match="under other protocols"):
         summarize.main()
     twice = [dict(algo="friq", seed=0, final_mean=-150.0), dict(algo="friq", seed=0, final_mean=-100.0)]
     (tmp_path / "b1" / "Pendulum-v1.json").write_text(json.dumps(dict(protocol=draw1, rows=twice)))
