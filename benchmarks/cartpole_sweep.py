@@ -190,6 +190,17 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "defaults+neighbourhood1+lam2": dict(policy_kwargs=dict(neighbourhood=1, lam=2.0)),
     # Not run yet (the one above fell to 3 of 13 seeds at >= 475):
     "defaults+cores7+neighbourhood1+lam2": dict(policy_kwargs=dict(state_cores=7, neighbourhood=1, lam=2.0)),
+    # Issue 12, twenty-third round: where the defaults' cart cores should lie. The defaults spread them over the bounds
+    # (+-4.8, +-2.4, 0), so no core lies between the centre and the failure limit, and the rules at +-2.4 and +-4.8 are
+    # hardly ever updated from q_init. CART_CORES replaces the cart's cores only, after the defaults placed all four
+    # dimensions on the same seed's random rollout (the others keep theirs, q_init keeps the derived 100).
+    "defaults+cart-same": dict(cart_cores=None),  # keeps the placed cart cores: must repeat "defaults" run for run
+    "defaults+cart-limits": dict(cart_cores=[-2.4, -1.2, 0.0, 1.2, 2.4]),
+    # Watkins's Q(lambda) with replacing traces on today's defaults (optimistic q_init, the mean over the last half);
+    # the second round tried traces only with q_init = 0. A failure (the cart leaving +-2.4 after a slow drift) reaches
+    # the rules of the drift's earlier states within one episode instead of over many.
+    "defaults+replacing0.5": dict(trace_decay=0.5, trace_kind="replacing"),
+    "defaults+replacing0.8": dict(trace_decay=0.8, trace_kind="replacing"),
 }
 
 
@@ -207,8 +218,22 @@ def cart_exits(model: FRIQ, seed: int, episodes: int = 10) -> int:
     return exits
 
 
+def with_cart_cores(kwargs: dict[str, Any], seed: int) -> dict[str, Any]:
+    """``kwargs`` with its ``cart_cores`` in place of the cart position's cores that FRIQ places on ``seed``'s rollout."""
+    kwargs = dict(kwargs)
+    cart_cores = kwargs.pop("cart_cores")
+    placed = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, **kwargs).policy
+    state_cores = [list(dim) for dim in placed.state_cores]
+    if cart_cores is not None:
+        state_cores[0] = list(cart_cores)
+    kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), state_cores=state_cores, q_init=placed.q_init)
+    return kwargs
+
+
 def run(name: str, seed: int, steps: int) -> dict[str, Any]:
     kwargs = dict(SETTINGS[name])
+    if "cart_cores" in kwargs:
+        kwargs = with_cart_cores(kwargs, seed)
     model = FRIQ("FiveRuleBase", "CartPole-v1", seed=seed, **kwargs)
     eval_env = make_vec_env("CartPole-v1", n_envs=1, seed=1000 + seed)
     callback = EvalCallback(eval_env, n_eval_episodes=10, eval_freq=5000, verbose=0, log_path=tempfile.mkdtemp())
