@@ -201,6 +201,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # the rules of the drift's earlier states within one episode instead of over many.
     "defaults+replacing0.5": dict(trace_decay=0.5, trace_kind="replacing"),
     "defaults+replacing0.8": dict(trace_decay=0.8, trace_kind="replacing"),
+    # Both lifted the tuning seeds from 20 to 29-30 of 34 at >= 475; a longer trace, and accumulating traces (each
+    # visit adds its weight, so a state revisited within the trace counts more than once).
+    "defaults+replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
+    "defaults+accumulating0.8": dict(trace_decay=0.8, trace_kind="accumulating"),
 }
 
 
