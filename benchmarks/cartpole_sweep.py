@@ -205,6 +205,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # visit adds its weight, so a state revisited within the trace counts more than once).
     "defaults+replacing0.9": dict(trace_decay=0.9, trace_kind="replacing"),
     "defaults+accumulating0.8": dict(trace_decay=0.8, trace_kind="accumulating"),
+    # The defaults before the twenty-third round made replacing Q(0.9) traces part of them (trace_decay="auto").
+    "defaults+no-traces": dict(trace_decay=0.0),
 }
 
 

@@ -50,6 +50,12 @@ DEFAULT_LEARNING_RATE = LinearSchedule(0.5, 0.0, 1.0)
 #: (issue 12, ninth round: chosen among 0.5, 0.75 and 0.9 on CartPole-v1's tuning seeds 106-139, benchmarks/RESULTS.md).
 DEFAULT_AVERAGING_START = 0.5
 
+#: trace_decay="auto" with the default alpha, online (replay=False) and without incremental construction: Watkins's
+#: Q(lambda) with replacing traces of this lambda (issue 12, twenty-third round: chosen among replacing 0.5, 0.8 and 0.9
+#: and accumulating 0.8 on CartPole-v1's tuning seeds 106-139, benchmarks/RESULTS.md).
+DEFAULT_TRACE_DECAY = 0.9
+DEFAULT_TRACE_KIND = "replacing"
+
 #: The default scaling factor of a Discrete action antecedent (the neighbouring action core is 100 units away).
 DISCRETE_ACTION_FACTOR = 100.0
 
@@ -104,7 +110,8 @@ class FRIQ(OffPolicyAlgorithm):
     counted cores (5 per dimension) on a 2,000-step random rollout where the bounds are unbounded or loose
     (:mod:`sb3_friq.core_placement`); an optimistic ``q_init = max(r_max, 0) / (1 - gamma)`` from that rollout's
     rewards (:meth:`_optimistic_q_init`); a Discrete action antecedent scaled by 100 so that each action's conclusion
-    comes from its own rules; alpha decaying linearly from 0.5 to 0 over ``learn()`` so that the greedy policy settles.
+    comes from its own rules; alpha decaying linearly from 0.5 to 0 over ``learn()`` so that the greedy policy settles,
+    with the consequents' mean over its last half (``averaging_start``) and replacing Q(0.9) traces (``trace_decay``).
     Explicit ``state_cores``, ``q_init``, ``scaling`` or ``learning_rate`` replace them; with explicit cores the env is
     never stepped before learning and ``q_init`` stays 0.
 
@@ -126,17 +133,21 @@ class FRIQ(OffPolicyAlgorithm):
         + gamma^{n-1} r_{t+n-1} + gamma^n max_u Q~(s_{t+n}, A_u)`` (fewer steps where the episode ends first), SB3's
         :class:`~stable_baselines3.common.buffers.NStepReplayBuffer` as DQN's ``n_steps`` uses it; uncorrected for
         the actions taken after ``t`` (as in DQN). 1 (default): the one-step target (11)
-    :param trace_decay: lambda of Watkins's Q(lambda) over the rules, in [0, 1]; 0 (default) is the paper's update (11),
+    :param trace_decay: lambda of Watkins's Q(lambda) over the rules, in [0, 1]; 0 is the paper's update (11),
         bit for bit. With lambda > 0 every env keeps a trace ``e`` over the rules: per transition
         ``e_k <- gamma * lambda * e_k + w_k(s, a)`` (accumulating; ``e`` is first zeroed if ``a`` was exploratory, i.e.
         ``Q~(s, a) < max_u Q~(s, A_u)`` when it was chosen, warm-up actions included), then every rule moves by
         ``alpha * td_error * e_k``, and ``e`` is zeroed after the last transition of an episode (terminated or
         truncated; a truncated one still bootstraps). On exact hits of a full grid this is tabular Watkins's Q(lambda)
         step for step. The cost stays ``O(R)`` per transition (three passes over the rules); online only
-        (``replay=False``), not with incremental construction
-    :param trace_kind: with ``trace_decay > 0``: ``"accumulating"`` (default, the update above) or ``"replacing"``,
+        (``replay=False``), not with incremental construction. ``"auto"`` (default): :data:`DEFAULT_TRACE_DECAY` with
+        the default ``learning_rate``, part of its schedule, where traces can run (``replay=False``, no
+        ``construct=True``); 0 with any other ``learning_rate``
+    :param trace_kind: with ``trace_decay > 0``: ``"accumulating"`` (the update above) or ``"replacing"``,
         ``e_k <- max(gamma * lambda * e_k, w_k(s, a))`` (Singh & Sutton, 1996): a rule's trace never exceeds 1, so a
-        state that stays near the same rules for many steps (mountain car) does not multiply the step ``alpha * td_error``
+        state that stays near the same rules for many steps (mountain car) does not multiply the step ``alpha * td_error``.
+        ``"auto"`` (default): :data:`DEFAULT_TRACE_KIND` where ``trace_decay="auto"`` turned traces on, else
+        ``"accumulating"``
     :param alpha_half_visits: ``None`` (default): every rule learns at ``alpha``. A number ``h > 0``: rule ``k`` learns at
         ``alpha / (1 + N_k / h)``, where ``N_k`` is the sum of its weights (10) over the updates so far (on exact hits,
         its visit count), so that each rule's consequent settles once it has been used ``h`` times or more, wherever it
@@ -226,8 +237,8 @@ class FRIQ(OffPolicyAlgorithm):
         gradient_steps: int = 1,
         replay: bool = False,
         n_steps: int = 1,
-        trace_decay: float = 0.0,
-        trace_kind: str = "accumulating",
+        trace_decay: float | str = "auto",
+        trace_kind: str = "auto",
         alpha_half_visits: float | None = None,
         action_gap: float = 0.0,
         target_update_interval: int | None = None,
@@ -257,6 +268,16 @@ class FRIQ(OffPolicyAlgorithm):
         if isinstance(averaging_start, str) and averaging_start == "auto":
             # Part of the default alpha schedule (decaying to 0 over learn()); a chosen alpha averages only when asked.
             averaging_start = DEFAULT_AVERAGING_START if learning_rate is DEFAULT_LEARNING_RATE else None
+        if isinstance(trace_decay, str) and trace_decay == "auto":
+            # Also part of the default alpha schedule, where Q(lambda) can run (it follows each env's transitions in
+            # order, over a fixed set of rules).
+            constructs = isinstance(policy_kwargs, dict) and bool(policy_kwargs.get("construct", False))
+            default_traces = learning_rate is DEFAULT_LEARNING_RATE and not replay and not constructs
+            trace_decay = DEFAULT_TRACE_DECAY if default_traces else 0.0
+            if isinstance(trace_kind, str) and trace_kind == "auto":
+                trace_kind = DEFAULT_TRACE_KIND if default_traces else "accumulating"
+        elif isinstance(trace_kind, str) and trace_kind == "auto":
+            trace_kind = "accumulating"
         checked = check_hyperparameters(
             dict(
                 learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,

@@ -6,8 +6,9 @@ import torch as th
 
 from sb3_friq import FRIQ
 
-#: CartPole-v1 pays 1 per step: with gamma 0.9 and q_init 0 the consequents climb towards 10.
-SETTINGS = dict(gamma=0.9, learning_starts=0, policy_kwargs=dict(state_cores=3, q_init=0.0), seed=0)
+#: CartPole-v1 pays 1 per step: with gamma 0.9 and q_init 0 the consequents climb towards 10. The update (11) without
+#: the default alpha's traces (the traced update is clipped the same way, last test).
+SETTINGS = dict(gamma=0.9, learning_starts=0, trace_decay=0.0, policy_kwargs=dict(state_cores=3, q_init=0.0), seed=0)
 
 
 class CheckedFRIQ(FRIQ):
@@ -98,3 +99,10 @@ def test_a_q_init_outside_the_bounds_is_refused_and_arrays_are_taken():
 def test_bad_bounds_are_refused(bounds):
     with pytest.raises(ValueError, match="consequent_bounds"):
         FRIQ("FiveRuleBase", "CartPole-v1", consequent_bounds=bounds)
+
+
+def test_the_traced_update_is_clipped_too():
+    free = learnt(trace_decay=0.9, trace_kind="replacing").policy.rule_q.numpy()
+    bounded = learnt(trace_decay=0.9, trace_kind="replacing", consequent_bounds=(0.0, 3.0)).policy.rule_q.numpy()
+    assert free.max() > 3.0
+    assert bounded.min() >= 0.0 and bounded.max() <= 3.0 and bounded.max() > 2.9

@@ -124,7 +124,7 @@ def test_the_default_alpha_decays_from_one_half_to_zero():
     assert model.lr_schedule(1.0) == pytest.approx(0.5) and model.lr_schedule(0.5) == pytest.approx(0.25)
     assert model.lr_schedule(0.0) == pytest.approx(0.0)
     with pytest.warns(UserWarning, match="trace_kind='replacing' acts only with trace_decay > 0"):
-        FRIQ("FiveRuleBase", "CartPole-v1", trace_kind="replacing", policy_kwargs=dict(state_cores=3), seed=0)
+        FRIQ("FiveRuleBase", "CartPole-v1", trace_decay=0.0, trace_kind="replacing", policy_kwargs=dict(state_cores=3), seed=0)
 
 
 def test_takagi_sugeno_gets_no_action_scaling():

@@ -54,8 +54,11 @@ def test_online_learning_equals_the_plain_dense_update(case):
     make_env, kwargs = CASES[case]
     runs = []
     for cls in (FRIQ, PlainFRIQ):
-        # PlainFRIQ's train() is the update alone: compare the updates, without the default's averaging at the end.
-        model = cls("FiveRuleBase", make_env(), exploration_fraction=0.5, seed=3, averaging_start=None, **kwargs)
+        # PlainFRIQ's train() is the update (11) alone: compare the updates, without the default's averaging at the end
+        # and its traces.
+        model = cls(
+            "FiveRuleBase", make_env(), exploration_fraction=0.5, seed=3, averaging_start=None, trace_decay=0.0, **kwargs
+        )
         model.learn(600)
         runs.append(model)
     fast, plain = runs

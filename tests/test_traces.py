@@ -6,9 +6,11 @@ import torch as th
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_friq import FRIQ
+from sb3_friq.friq import DEFAULT_AVERAGING_START, DEFAULT_TRACE_DECAY, DEFAULT_TRACE_KIND
 from tests.envs import GridWorld
 
 SIZE, MAX_STEPS = 4, 20
@@ -167,8 +169,10 @@ def test_trace_decay_zero_is_the_paper_update_bit_for_bit():
         model.learn(600)
         return model.policy.rule_q.numpy().copy()
 
-    np.testing.assert_array_equal(rules(), rules(trace_decay=0.0))
-    assert not np.array_equal(rules(), rules(trace_decay=0.7))
+    # The default alpha brings replacing traces with it (trace_decay="auto"); spelt out as another object, it does not.
+    without_traces = rules(learning_rate=LinearSchedule(0.5, 0.0, 1.0), averaging_start=DEFAULT_AVERAGING_START)
+    np.testing.assert_array_equal(rules(trace_decay=0.0), without_traces)
+    assert not np.array_equal(rules(trace_decay=0.0), rules(trace_decay=0.7))
 
 
 def test_traces_without_decay_equal_update_11_on_interpolated_plans():
@@ -178,10 +182,38 @@ def test_traces_without_decay_equal_update_11_on_interpolated_plans():
         model.learn(500)
         return model.policy.rule_q.numpy().copy(), model._hit_count
 
-    plain, hits = rules()
+    plain, hits = rules(trace_decay=0.0)
     traced, _ = rules(trace_decay=0.9)
     assert hits < 50  # mostly interpolated
     np.testing.assert_allclose(traced, plain, rtol=0, atol=1e-12)
+
+
+def test_auto_traces_come_with_the_default_alpha_where_they_can_act():
+    def traces(**kwargs):
+        model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **kwargs)
+        return model.trace_decay, model.trace_kind
+
+    assert traces() == (DEFAULT_TRACE_DECAY, DEFAULT_TRACE_KIND) == (0.9, "replacing")
+    assert traces(trace_kind="accumulating") == (DEFAULT_TRACE_DECAY, "accumulating")
+    assert traces(trace_decay=0.5) == (0.5, "accumulating")  # an explicit lambda keeps the accumulating update
+    assert traces(trace_decay=0.0) == (0.0, "accumulating")
+    assert traces(learning_rate=0.3) == (0.0, "accumulating")
+    assert traces(learning_rate=LinearSchedule(0.5, 0.0, 1.0)) == (0.0, "accumulating")
+    assert traces(replay=True) == (0.0, "accumulating")
+    assert traces(policy_kwargs=dict(construct=True)) == (0.0, "accumulating")
+    with pytest.raises(ValueError, match="trace_decay must be in"):
+        traces(trace_decay="automatic")
+
+
+def test_default_traces_are_the_explicit_ones_step_for_step():
+    def rules(**kwargs):
+        model = FRIQ("FiveRuleBase", "CartPole-v1", exploration_fraction=0.5, seed=2, **kwargs)
+        model.learn(400)
+        return model.policy.rule_q.numpy().copy()
+
+    defaults = rules()
+    np.testing.assert_array_equal(defaults, rules(trace_decay=DEFAULT_TRACE_DECAY, trace_kind=DEFAULT_TRACE_KIND))
+    assert not np.array_equal(defaults, rules(trace_decay=DEFAULT_TRACE_DECAY, trace_kind="accumulating"))
 
 
 def test_traces_with_several_envs_and_train_freq():
