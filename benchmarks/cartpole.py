@@ -10,6 +10,7 @@ no training) so that speeds can be read as ratios on a shared, noisy machine.
 
     python benchmarks/cartpole.py            # 5 seeds (about 15 minutes on 2 cores)
     python benchmarks/cartpole.py --quick    # 2 seeds, 10,000 steps: cartpole_quick.* (the full run's files stay)
+    python benchmarks/cartpole.py --friq defaults    # FRIQ("FiveRuleBase", env) with no settings: cartpole_defaults.*
 """
 
 from __future__ import annotations
@@ -66,11 +67,11 @@ class TimedEvalCallback(EvalCallback):
         return result
 
 
-def run(algo: str, seed: int, steps: int, eval_freq: int, log_dir: Path) -> dict[str, Any]:
+def run(algo: str, seed: int, steps: int, eval_freq: int, log_dir: Path, friq: str = "preset") -> dict[str, Any]:
     env = make_vec_env(ENV_ID, n_envs=1, seed=seed)
     eval_env = make_vec_env(ENV_ID, n_envs=1, seed=10_000 + seed)
     if algo == "FRIQ":
-        model = FRIQ("FiveRuleBase", env, seed=seed, **preset(ENV_ID))
+        model = FRIQ("FiveRuleBase", env, seed=seed, **(preset(ENV_ID) if friq == "preset" else {}))
     else:
         model = DQN("MlpPolicy", env, seed=seed, **DQN_ZOO)
     callback = TimedEvalCallback(
@@ -114,21 +115,23 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, torch {th.__version__} with 1 thread, Python {platform.python_version()}"
 
 
-def result_paths(out: Path, quick: bool) -> dict[str, Path]:
+def result_paths(out: Path, quick: bool, friq: str = "preset") -> dict[str, Path]:
     """
     Where a run writes: ``cartpole.*`` for the full run (the committed results), ``cartpole_quick.*`` for ``--quick``,
-    as the other benchmarks' quick modes do.
+    as the other benchmarks' quick modes do; ``cartpole_defaults.*`` (and ``cartpole_defaults_quick.*``) with
+    ``--friq defaults``.
 
     :param out: the results folder
     :param quick: the ``--quick`` mode
+    :param friq: FRIQ's settings, ``"preset"`` or ``"defaults"``
     :return: the table, the JSON data, the figure and the evaluation logs' folder
     """
-    name = "cartpole_quick" if quick else "cartpole"
+    name = "cartpole" + ("_defaults" if friq == "defaults" else "") + ("_quick" if quick else "")
     return dict(
         table=out / f"{name}.md",
         data=out / f"{name}.json",
         figure=out / f"{name}_curves.png",
-        evaluations=out / ("eval_quick" if quick else "eval"),
+        evaluations=out / (f"eval{name[len('cartpole') :]}" if name != "cartpole" else "eval"),
     )
 
 
@@ -139,12 +142,15 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=50_000)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 10,000 steps")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    parser.add_argument(
+        "--friq", choices=["preset", "defaults"], default="preset", help="FRIQ's settings: the preset, or none at all"
+    )
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps = 2, 10_000
     th.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    paths = result_paths(args.out, args.quick)
+    paths = result_paths(args.out, args.quick, args.friq)
     eval_freq = max(1000, args.steps // 10)
 
     floor = loop_floor(min(args.steps, 20_000))
@@ -152,7 +158,7 @@ def main() -> None:
     results = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         for algo in ("FRIQ", "DQN"):
-            result = run(algo, seed, args.steps, eval_freq, paths["evaluations"])
+            result = run(algo, seed, args.steps, eval_freq, paths["evaluations"], args.friq)
             results.append(result)
             print(
                 f"{algo:4s} seed {seed}: final {result['final_mean']:6.1f} +- {result['final_std']:5.1f}, "
@@ -203,7 +209,8 @@ def main() -> None:
     ax.axhline(THRESHOLD, color="grey", ls="--", lw=1)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation reward (20 greedy episodes)")
-    ax.set_title("CartPole-v1: FRIQ (preset) vs DQN (RL Zoo settings), min-max band over seeds")
+    title = "preset" if args.friq == "preset" else "no arguments"
+    ax.set_title(f"CartPole-v1: FRIQ ({title}) vs DQN (RL Zoo settings), min-max band over seeds")
     ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(paths["figure"], dpi=110)

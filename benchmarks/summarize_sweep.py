@@ -27,14 +27,19 @@ def parse_seeds(spec: str) -> list[int]:
     return seeds
 
 
-def load_finals(paths: list[Path]) -> dict[str, dict[int, float]]:
-    """The final return per setting and seed; the first row wins where a setting and seed repeat."""
+def load_finals(paths: list[Path], env: str | None = None) -> dict[str, dict[int, float]]:
+    """
+    The final return per setting and seed; the first row wins where a setting and seed repeat. ``env``: only the rows
+    of that env (``sweep.py``'s rows name it), where a file holds several.
+    """
     finals: dict[str, dict[int, float]] = {}
     for path in paths:
         for line in path.read_text().splitlines():
             if not line.strip().startswith("{"):
                 continue
             row = json.loads(line)
+            if env is not None and row.get("env") != env:
+                continue
             value = row.get("final20", row.get("final"))
             setting = row.get("setting", row.get("candidate"))  # sweep.py names a row's setting "candidate"
             if setting is not None and "seed" in row and value is not None:
@@ -48,8 +53,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=parse_seeds, required=True, help='e.g. "106-139" or "0-4,140-159"')
     parser.add_argument("--baseline", default=None, help="the setting the others are compared with, seed by seed")
     parser.add_argument("--threshold", type=float, default=475.0)
+    parser.add_argument("--env", default=None, help="only the rows of this env (sweep.py's rows name theirs)")
     args = parser.parse_args()
-    finals = load_finals(args.files)
+    finals = load_finals(args.files, args.env)
     baseline = finals.get(args.baseline, {}) if args.baseline else {}
     print(f"| setting | seeds | >= {args.threshold:g} | mean | higher / lower than {args.baseline} |")
     print("|---|---|---|---|---|")

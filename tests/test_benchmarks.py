@@ -24,6 +24,10 @@ def test_cartpole_quick_writes_its_own_files(tmp_path):
         "eval_quick",
     }
     assert not set(full.values()) & set(quick.values())
+    # FRIQ without settings (--friq defaults) writes beside them, overwriting neither.
+    defaults, defaults_quick = (cartpole.result_paths(tmp_path, quick=q, friq="defaults") for q in (False, True))
+    assert defaults["table"].name == "cartpole_defaults.md" and defaults_quick["evaluations"].name == "eval_defaults_quick"
+    assert len(set(full.values()) | set(quick.values()) | set(defaults.values()) | set(defaults_quick.values())) == 16
     # The committed results are the full run's.
     assert (BENCHMARKS / "results" / full["table"].name).is_file()
 
@@ -117,6 +121,12 @@ def test_summarize_sweep_keeps_the_first_row_and_compares_seed_by_seed(tmp_path,
     lines = capsys.readouterr().out.splitlines()
     assert "| base | 2 (of 3) | 1 | 450.0 |  |" in lines
     assert "| new | 3 | 2 | 473.3 | 1 / 1 |" in lines
+    # --env keeps one env's rows of a file that holds several (benchmarks/defaults_elsewhere.py's).
+    mixed = tmp_path / "mixed.jsonl"
+    mixed.write_text(
+        "\n".join(json.dumps(dict(env=env, candidate="c", seed=1, final20=value)) for env, value in (("A", -1.0), ("B", -2.0)))
+    )
+    assert summarize.load_finals([mixed], env="B") == {"c": {1: -2.0}} and summarize.load_finals([mixed])["c"] == {1: -1.0}
 
 
 def test_summarize_ensemble_checks_each_goal_and_the_spread_over_perturbations(tmp_path, capsys, monkeypatch):
