@@ -26,9 +26,10 @@ their spread (``cores_for``).
     python benchmarks/cartpole_study.py --summarize runs.jsonl --seeds 310 311
 
 ``--rerun`` runs the documented preset (``sb3_friq.presets``, as ``preset``) and the given trials on ``--seeds``, one
-JSON line per run, appended to ``--out``. ``--export 12 7 --out study_runs.jsonl`` writes the runs those trials scored
-in the study (on the study's seeds) in the same format. ``--summarize`` tables such files (the first row of a setting
-and seed wins) with each setting's seeds higher / lower than the preset's.
+JSON line per run, appended to ``--out``. ``--variants preset preset+replacing0.9 --seeds 300 301 --out runs.jsonl``
+runs named settings (:func:`variants`) without a study, in the same format. ``--export 12 7 --out study_runs.jsonl``
+writes the runs those trials scored in the study (on the study's seeds) in the same format. ``--summarize`` tables
+such files (the first row of a setting and seed wins) with each setting's seeds higher / lower than the preset's.
 
 Several processes may run the first command on one database at once (each adds its own trials). The episodes: a fresh
 10-env ``DummyVecEnv`` seeded ``1000 + seed + 7919 k`` at the ``k``-th evaluation and ``5000 + seed`` at the end, so
@@ -230,6 +231,32 @@ def top(study: optuna.Study, k: int) -> list[str]:
     return lines
 
 
+def variants() -> dict[str, dict[str, Any]]:
+    """
+    Named settings for ``--variants`` besides the study's trials: the preset, and (issue 12, twenty-third round) the
+    preset with Watkins's Q(lambda) and replacing traces, which lifted the no-argument defaults.
+    """
+    from sb3_friq.presets import preset
+
+    documented = preset("CartPole-v1")
+    named = {"preset": documented}
+    for decay in (0.5, 0.9):
+        named[f"preset+replacing{decay}"] = dict(documented, trace_decay=decay, trace_kind="replacing")
+    return named
+
+
+def run_variants(names: list[str], seeds: list[int], out: str) -> None:
+    """The named :func:`variants` on ``seeds``, appended to ``out`` as :func:`rerun` writes them."""
+    named = variants()
+    unknown = sorted(set(names) - set(named))
+    if unknown:
+        raise ValueError(f"unknown variants {unknown}; known: {sorted(named)}")
+    with open(out, "a") as file:
+        for seed in seeds:
+            for name in names:
+                print(json.dumps(dict(setting=name, **run(named[name], seed))), file=file, flush=True)
+
+
 def rerun(study: optuna.Study, numbers: list[int], seeds: list[int], out: str) -> None:
     """The preset and the trials ``numbers`` on ``seeds``, appended to ``out`` as JSON lines."""
     from sb3_friq.presets import preset
@@ -297,9 +324,16 @@ def main() -> None:
     parser.add_argument("--export", type=int, nargs="+", metavar="N", help="write these trials' study runs to --out")
     parser.add_argument("--out", help="the JSON-lines file --rerun and --export append to")
     parser.add_argument("--summarize", nargs="+", metavar="FILE", help="table these --rerun files on --seeds")
+    parser.add_argument("--variants", nargs="+", metavar="NAME", help="run these named settings on --seeds into --out")
     args = parser.parse_args()
     if args.summarize:
         print("\n".join(summarize(args.summarize, args.seeds)))
+        return
+    if args.variants:
+        if not args.out:
+            parser.error("--variants needs --out")
+        th.set_num_threads(1)
+        run_variants(args.variants, args.seeds, args.out)
         return
     if not args.storage:
         parser.error("--storage is needed (except with --summarize)")

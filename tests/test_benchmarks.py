@@ -485,6 +485,27 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     rows = [json.loads(line) for line in exported.read_text().splitlines()]
     assert [(row["setting"], row["seed"], row["final20"]) for row in rows] == [("trial0", 1, 300.0), ("trial0", 2, 300.0)]
 
+    # --variants runs named settings without a study: the preset with replacing traces differs from it in those keys only.
+    named = study_script.variants()
+    traced = named["preset+replacing0.9"]
+    assert set(named["preset"]) == set(documented) and set(traced) == set(documented) | {"trace_decay", "trace_kind"}
+    for key, value in documented.items():
+        if key == "learning_rate":  # a schedule object: compare its values
+            assert [traced[key](p) for p in (1.0, 0.5, 0.0)] == [value(p) for p in (1.0, 0.5, 0.0)]
+        else:
+            assert traced[key] == value and named["preset"][key] == value
+    assert (traced["trace_decay"], traced["trace_kind"]) == (0.9, "replacing")
+    variant_runs = tmp_path / "variants.jsonl"
+    monkeypatch.setattr(
+        "sys.argv",
+        ["cartpole_study.py", "--variants", "preset+replacing0.9", "preset", "--seeds", "4", "--out", str(variant_runs)],
+    )
+    study_script.main()
+    rows = [json.loads(line) for line in variant_runs.read_text().splitlines()]
+    assert [(row["setting"], row["seed"]) for row in rows] == [("preset+replacing0.9", 4), ("preset", 4)]
+    with pytest.raises(ValueError, match="unknown variants"):
+        study_script.run_variants(["preset+dutch"], [4], str(variant_runs))
+
 
 def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(monkeypatch, capsys, tmp_path):
     import json
