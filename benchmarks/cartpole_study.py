@@ -234,7 +234,7 @@ def top(study: optuna.Study, k: int) -> list[str]:
 def variants() -> dict[str, dict[str, Any]]:
     """
     Named settings for ``--variants`` besides the study's trials: the preset, and (issue 12, twenty-third round) the
-    preset with Watkins's Q(lambda) and replacing traces, which lifted the no-argument defaults.
+    preset with Watkins's Q(lambda) and replacing traces, which lifted the no-argument defaults, and those defaults.
     """
     from sb3_friq.presets import preset
 
@@ -242,6 +242,10 @@ def variants() -> dict[str, dict[str, Any]]:
     named = {"preset": documented}
     for decay in (0.5, 0.9):
         named[f"preset+replacing{decay}"] = dict(documented, trace_decay=decay, trace_kind="replacing")
+    # The package defaults (replacing Q(0.9) traces since that round), as they are and with the preset's schedule:
+    # alpha reaching 0 at three quarters of learn(), so that the last quarter cannot flip the greedy policy.
+    named["defaults"] = {}
+    named["defaults+fraction0.75"] = dict(learning_rate_fraction=0.75)
     return named
 
 
