@@ -246,6 +246,10 @@ def variants() -> dict[str, dict[str, Any]]:
     # alpha reaching 0 at three quarters of learn(), so that the last quarter cannot flip the greedy policy.
     named["defaults"] = {}
     named["defaults+fraction0.75"] = dict(learning_rate_fraction=0.75)
+    # ... and with the mean of the consequents from earlier on (evaluations within the window answer from the mean, so a
+    # longer window smooths what they see).
+    named["defaults+avg0.25"] = dict(averaging_start=0.25)
+    named["defaults+avg0.1"] = dict(averaging_start=0.1)
     return named
 
 
