@@ -117,8 +117,9 @@ def friq_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     )
 
 
-#: The point of the space nearest the documented preset (sb3_friq.presets: alpha 0.5 reaching 0 at 3/4 of learn(), the
-#: mean from a quarter on, gamma 0.95, the default epsilon 1 -> 0.01 over 10 %, the default lam 5, 5/5/7/7 cores).
+#: The point of the space nearest the hand-placed preset (``preset("CartPole-v1", hand_placed=True)``, the documented
+#: settings when the study ran: alpha 0.5 reaching 0 at 3/4 of learn(), the mean from a quarter on, gamma 0.95, the
+#: default epsilon 1 -> 0.01 over 10 %, the default lam 5, 5/5/7/7 cores).
 PRESET_POINT: dict[str, Any] = dict(
     alpha=0.5,
     learning_rate_fraction=0.75,
@@ -238,7 +239,7 @@ def variants() -> dict[str, dict[str, Any]]:
     """
     from sb3_friq.presets import preset
 
-    documented = preset("CartPole-v1")
+    documented = preset("CartPole-v1", hand_placed=True)  # the nineteenth round's "preset" rows
     named = {"preset": documented}
     for decay in (0.5, 0.9):
         named[f"preset+replacing{decay}"] = dict(documented, trace_decay=decay, trace_kind="replacing")
@@ -269,7 +270,7 @@ def rerun(study: optuna.Study, numbers: list[int], seeds: list[int], out: str) -
     """The preset and the trials ``numbers`` on ``seeds``, appended to ``out`` as JSON lines."""
     from sb3_friq.presets import preset
 
-    settings = {"preset": preset("CartPole-v1")}
+    settings = {"preset": preset("CartPole-v1", hand_placed=True)}
     settings.update({f"trial{number}": friq_kwargs(study.trials[number].params) for number in numbers})
     with open(out, "a") as file:
         for seed in seeds:

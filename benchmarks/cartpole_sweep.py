@@ -8,9 +8,11 @@ with the cart outside +-2.4 (x_exits). Prints one JSON line per run.
     python benchmarks/cartpole_sweep.py --settings preset --seeds 0 1 2 3 4 5 6 7
     python benchmarks/cartpole_sweep.py --list
 
-"defaults" is whatever the package defaults are when it runs; "old-defaults" pins the alpha, scaling and q_init of the
-defaults before issue 12 (the cores follow the package's placement when it runs: since the second round of issue 12
-the pole angle's cores lie on data, sb3_friq.core_placement; the "cand-*" settings likewise).
+"preset" and the "preset+..." settings are the hand-placed preset (``preset("CartPole-v1", hand_placed=True)``, the
+documented settings until issue 12's twenty-third round). "defaults" is whatever the package defaults are when it
+runs; "old-defaults" pins the alpha, scaling and q_init of the defaults before issue 12 (the cores follow the
+package's placement when it runs: since the second round of issue 12 the pole angle's cores lie on data,
+sb3_friq.core_placement; the "cand-*" settings likewise).
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ from stable_baselines3.common.utils import LinearSchedule
 
 from sb3_friq import FRIQ
 from sb3_friq.presets import preset
+
+
+def hand_placed_preset() -> dict[str, Any]:
+    """The hand-placed CartPole-v1 preset (2450 rules), the documented settings until issue 12's twenty-third round."""
+    return preset("CartPole-v1", hand_placed=True)
+
 
 ACTION_FACTOR = ["ruspini"] * 4 + [100.0]
 CORES_5 = [[-2.4, -0.8, 0, 0.8, 2.4], [-2, -0.5, 0, 0.5, 2], [-0.21, -0.07, 0, 0.07, 0.21], [-2, -0.5, 0, 0.5, 2]]
@@ -62,7 +70,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "cores5577+gamma0.95+decay0.3": dict(
         learning_rate=decay(0.3), gamma=0.95, policy_kwargs=dict(scaling=ACTION_FACTOR, q_init=20.0, state_cores=CORES_5577)
     ),
-    "preset": preset("CartPole-v1"),  # cores 5577, gamma 0.95, alpha 0.5 -> 0
+    "preset": hand_placed_preset(),  # cores 5577, gamma 0.95, alpha 0.5 -> 0
     # Issue 12: candidate package defaults, each added to the previous one, written out as explicit arguments so that
     # they mean the same before and after the defaults change. Tuned on seeds 100-102 only.
     "old-defaults": dict(learning_rate=0.3, policy_kwargs=dict(scaling="ruspini", q_init=0.0)),
@@ -73,8 +81,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     ),
     "cand-action100+decay0.5": dict(learning_rate=decay(0.5), policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)),
     # Issue 12, a first look at Watkins's Q(lambda) with the documented settings (seeds 100-102 only).
-    "preset+trace0.5": dict(preset("CartPole-v1"), trace_decay=0.5),
-    "preset+trace0.8": dict(preset("CartPole-v1"), trace_decay=0.8),
+    "preset+trace0.5": dict(hand_placed_preset(), trace_decay=0.5),
+    "preset+trace0.8": dict(hand_placed_preset(), trace_decay=0.8),
     # Issue 12, second round: Watkins's Q(lambda) in the candidate defaults (tuning seeds 100-102 only).
     "cand-action100+decay0.5+trace0.8": dict(
         learning_rate=decay(0.5), trace_decay=0.8, policy_kwargs=dict(scaling={"action": 100.0}, q_init=0.0)
@@ -114,12 +122,16 @@ SETTINGS: dict[str, dict[str, Any]] = {
     ),
     # Issue 12: the preset's cores with the new defaults' gamma 0.99 and q_init = 1 / (1 - gamma).
     "preset+gamma0.99+qopt": dict(
-        preset("CartPole-v1"), gamma=0.99, policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], q_init=100.0)
+        hand_placed_preset(),
+        gamma=0.99,
+        policy_kwargs=dict(hand_placed_preset()["policy_kwargs"], q_init=100.0),
     ),
     # The documented preset written out (gamma 0.95, q_init 20; the same as "preset"), run beside the gamma 0.99 variant
     # on fresh seeds 200-204.
     "preset-gamma0.95": dict(
-        preset("CartPole-v1"), gamma=0.95, policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], q_init=20.0)
+        hand_placed_preset(),
+        gamma=0.95,
+        policy_kwargs=dict(hand_placed_preset()["policy_kwargs"], q_init=20.0),
     ),
     # Issue 12, third round: the defaults' seed-2 failures all end with the cart leaving +-2.4 after about 130 steps
     # (x_exits), with the cart position's 5 cores on its bounds (+-4.8, +-2.4, 0). More cores there only (per-dimension
@@ -134,8 +146,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # between the greedy action's value and the others'; tuning seeds 100-105.
     "defaults+gap0.5": dict(action_gap=0.5),
     "defaults+gap0.9": dict(action_gap=0.9),
-    "preset+gap0.5": dict(preset("CartPole-v1"), action_gap=0.5),
-    "preset+gap0.9": dict(preset("CartPole-v1"), action_gap=0.9),
+    "preset+gap0.5": dict(hand_placed_preset(), action_gap=0.5),
+    "preset+gap0.9": dict(hand_placed_preset(), action_gap=0.9),
     # Issue 12, fourth round: only the rules within one core of the observation (the acrobot's tuning seeds gained from it).
     "defaults+neighbourhood1": dict(policy_kwargs=dict(neighbourhood=1)),
     # Issue 12, seventh round: against late flips, a target rule base (the bootstrap value from a copy of the consequents
@@ -147,7 +159,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "defaults+double100": dict(target_update_interval=100, double_q=True),
     "defaults+double250": dict(target_update_interval=250, double_q=True),
     "defaults+double2000": dict(target_update_interval=2000, double_q=True),
-    "preset+double500": dict(preset("CartPole-v1"), target_update_interval=500, double_q=True),
+    "preset+double500": dict(hand_placed_preset(), target_update_interval=500, double_q=True),
     # Replay on the defaults (every rule weighs in) diverges within 1,000 steps on seed 112 (consequents of 2e5 where
     # the values lie within 0 ... 100); with the target rule base it stays within a few hundred.
     "defaults+replay+target500": dict(replay=True, target_update_interval=500),
@@ -173,17 +185,18 @@ SETTINGS: dict[str, dict[str, Any]] = {
     # The defaults before averaging_start="auto" (the mean over the last half of learn(), adopted in that round).
     "defaults+no-averaging": dict(averaging_start=None),
     "preset+neighbourhood1": dict(
-        preset("CartPole-v1"), policy_kwargs=dict(preset("CartPole-v1")["policy_kwargs"], neighbourhood=1)
+        hand_placed_preset(),
+        policy_kwargs=dict(hand_placed_preset()["policy_kwargs"], neighbourhood=1),
     ),
     # Issue 12, eleventh round, against the preset's drops below 475 after first reaching it: alpha reaching 0 at three
     # quarters of learn() (the rule base is frozen for the last 12,500 steps) instead of at its end.
-    "preset+alpha0-at0.75": dict(preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75)),
+    "preset+alpha0-at0.75": dict(hand_placed_preset(), learning_rate=LinearSchedule(0.5, 0.0, 0.75)),
     # ... and with the package's mean over the last half or three quarters (averaging_start: predict answers from it).
     "preset+alpha0-at0.75+avg0.5": dict(
-        preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.5
+        hand_placed_preset(), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.5
     ),
     "preset+alpha0-at0.75+avg0.25": dict(
-        preset("CartPole-v1"), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.25
+        hand_placed_preset(), learning_rate=LinearSchedule(0.5, 0.0, 0.75), averaging_start=0.25
     ),
     # Issue 12, twelfth round: a smooth window (neighbourhood=1 with Shepard power 2 instead of 5), which lifted the
     # acrobot by about 20 on its tuning seeds, and with a finer grid by about 55 (benchmarks/RESULTS.md).

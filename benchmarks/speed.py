@@ -12,8 +12,9 @@ Speed of FRIQ inside SB3, all in one run with ``torch.set_num_threads(1)`` (issu
 4. batched ``q_values`` on fresh (never memoised) observations against the learning loop's one-plan-per-observation
    path, per observation (issue 11).
 
-Part 1 also runs ``preset("CartPole-v1")`` (continuous observations, no exact hits) and ``replay=True``. Every rate is
-CPU time of this process (``clock``), so that the other work of a shared machine does not land on one contender.
+Part 1 also runs ``preset("CartPole-v1", hand_placed=True)`` (continuous observations, no exact hits; the documented
+settings until issue 12's twenty-third round) and ``replay=True``. Every rate is CPU time of this process
+(``clock``), so that the other work of a shared machine does not land on one contender.
 
 Every figure is a median over interleaved repeats (the machines are shared and noisy: read the ratios).
 
@@ -52,6 +53,12 @@ from sb3_friq.presets import preset
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cartpole import DQN_ZOO, machine  # RL Zoo's CartPole-v1 DQN settings and the machine line
+
+
+def hand_placed_preset() -> dict[str, Any]:
+    """The hand-placed CartPole-v1 preset (2450 rules), the documented settings until issue 12's twenty-third round."""
+    return preset("CartPole-v1", hand_placed=True)
+
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PRESET = "FRIQ, preset('CartPole-v1') (2450 rules, continuous: no hits)"
@@ -158,9 +165,9 @@ def part_learn(steps: int, repeats: int) -> list[dict[str, Any]]:
         ("CartPole-v1", "FRIQ, 2268-rule grid"): lambda: FRIQ(
             "FiveRuleBase", "CartPole-v1", seed=0, policy_kwargs=cartpole_2268
         ),
-        ("CartPole-v1", PRESET): lambda: FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **preset("CartPole-v1")),
+        ("CartPole-v1", PRESET): lambda: FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **hand_placed_preset()),
         ("CartPole-v1", PRESET_REPLAY): lambda: FRIQ(
-            "FiveRuleBase", "CartPole-v1", seed=0, replay=True, **preset("CartPole-v1")
+            "FiveRuleBase", "CartPole-v1", seed=0, replay=True, **hand_placed_preset()
         ),
         (PAPER_ID, PAPER_REPLAY): lambda: FRIQ("FiveRuleBase", paper_env(), seed=0, replay=True, **paper),
     }
@@ -347,7 +354,10 @@ def part_batched(repeats: int) -> list[dict[str, Any]]:
     rows = []
     rng = np.random.default_rng(0)
     grid_100k = dict(state_cores=grid_cores(CARTPOLE_GRIDS[100_000], CARTPOLE_LOW, CARTPOLE_HIGH))
-    for name, kwargs in (("preset('CartPole-v1')", preset("CartPole-v1")["policy_kwargs"]), ("10^5-rule grid", grid_100k)):
+    for name, kwargs in (
+        ("preset('CartPole-v1')", hand_placed_preset()["policy_kwargs"]),
+        ("10^5-rule grid", grid_100k),
+    ):
         model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0, policy_kwargs=kwargs)
         policy = model.policy
         count = 1000 if policy.n_rules < 10_000 else 100

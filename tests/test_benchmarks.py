@@ -58,7 +58,7 @@ def test_run_resume_keeps_earlier_runs_and_refuses_another_protocol(tmp_path, mo
     from sb3_friq.zoo import DEFAULT_CONF_FILE
 
     changed = tmp_path / "friq.yml"
-    changed.write_text(DEFAULT_CONF_FILE.read_text().replace("gamma: 0.95", "gamma: 0.9", 1))
+    changed.write_text(DEFAULT_CONF_FILE.read_text().replace("averaging_start: 0.1", "averaging_start: 0.2", 1))
     monkeypatch.setattr(sys, "argv", [*base, "--seeds", "3", "--resume", "--conf-file", str(changed)])
     with pytest.raises(SystemExit, match="use another --out"):
         run.main()
@@ -434,7 +434,7 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     assert packed[0] == -0.21 and packed[3] == 0.0 and packed[-1] == 0.21 and packed[4] == pytest.approx(0.21 / 9, abs=1e-6)
     # The enqueued point is the preset up to its cores' spacing (within 0.01 of each hand-placed core).
     point = study_script.friq_kwargs(study_script.PRESET_POINT)
-    documented = preset("CartPole-v1")
+    documented = preset("CartPole-v1", hand_placed=True)  # the documented settings when the study ran
     assert point["gamma"] == documented["gamma"] and point["averaging_start"] == documented["averaging_start"]
     assert point["policy_kwargs"]["q_init"] == pytest.approx(documented["policy_kwargs"]["q_init"])
     for ours, theirs in zip(point["policy_kwargs"]["state_cores"], documented["policy_kwargs"]["state_cores"]):
@@ -564,7 +564,7 @@ def test_validation_speed_times_both_modes_on_the_same_episodes(monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
     speed = load("validation_speed")
     row = speed.measure("CartPole-v1", seed=0, repeats=1, budget=300)
-    assert row["same_episodes"] and row["episodes"] == speed.EPISODES["CartPole-v1"] == 30 and row["rules"] == 2450
+    assert row["same_episodes"] and row["episodes"] == speed.EPISODES["CartPole-v1"] == 30 and row["rules"] == 1250
     assert row["steps"] >= 30 and row["sequential_s"] > 0 and row["lockstep_s"] > 0
     assert row["speed_up"] > 0
 
@@ -641,11 +641,11 @@ def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry
     assert policy["scaling"] == entry["policy_kwargs"]["scaling"]
 
     # sweep.build puts a replaced policy_kwargs over the entry's, key by key.
-    model, _ = sweep.build("CartPole-v1", "yml", 0, DEFAULT_CONF_FILE, policy_kwargs=dict(lam=3.5))
-    cartpole = read_hyperparams(DEFAULT_CONF_FILE, "CartPole-v1")["kwargs"]["policy_kwargs"]
-    assert model.policy.lam == 3.5
-    assert [list(c) for c in model.policy.state_cores] == [list(c) for c in cartpole["state_cores"]]
-    assert model.policy.scaling == cartpole["scaling"]
+    model, _ = sweep.build("MountainCar-v0", "yml", 0, DEFAULT_CONF_FILE, policy_kwargs=dict(lam=3.5))
+    mountain_car = read_hyperparams(DEFAULT_CONF_FILE, "MountainCar-v0")["kwargs"]["policy_kwargs"]
+    assert model.policy.lam == 3.5 and mountain_car["lam"] != 3.5
+    assert [list(c) for c in model.policy.state_cores] == [list(c) for c in mountain_car["state_cores"]]
+    assert model.policy.neighbourhood == mountain_car["neighbourhood"] == 1
 
     # A study over stand-in runs: the trial's value is the mean final return over the seeds.
     def stand_in(values, seed):

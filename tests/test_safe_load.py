@@ -248,7 +248,7 @@ def test_a_bad_rule_base_is_refused_by_load_and_set_parameters_all_or_nothing(sa
 def test_set_parameters_refuses_rules_of_a_rule_base_with_other_cores(tmp_path):
     from sb3_friq.presets import preset
 
-    model = FRIQ("FiveRuleBase", "CartPole-v1", **preset("CartPole-v1"), seed=0)
+    model = FRIQ("FiveRuleBase", "CartPole-v1", **preset("CartPole-v1", hand_placed=True), seed=0)
     other = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=[[-2.4, 0.0, 2.4]] * 4), seed=0)
     assert (model.policy.n_rules, other.policy.n_rules) == (2450, 162)
     q = model.policy.rule_q.clone()

@@ -57,7 +57,8 @@ def test_train_writes_evaluations_and_a_model_that_enjoy_loads(tmp_path: Path, c
     model = FRIQ.load(run_dir / "CartPole-v1.zip")
     # The settings came from sb3_friq/hyperparams/friq.yml (the wrapper's default --conf-file).
     assert model.num_timesteps == 300
-    assert model.gamma == 0.95 and model.policy.n_rules == 2450 and model.policy.q_init == 20.0
+    assert model.averaging_start == 0.1 and model.trace_decay == 0.9 and model.trace_kind == "replacing"
+    assert model.gamma == 0.99 and model.policy.n_rules == 1250 and model.policy.q_init == pytest.approx(100.0)
     assert (run_dir / "CartPole-v1" / "config.yml").exists()
     assert any((tmp_path / "tb" / "CartPole-v1").glob("FRIQ_1/events.out.tfevents.*"))
     capsys.readouterr()
@@ -187,19 +188,14 @@ def test_yml_cartpole_entry_mirrors_the_preset() -> None:
     expected = preset("CartPole-v1")
     kwargs = entry["kwargs"]
     assert entry["n_timesteps"] == 50_000 and entry["policy"] == "FiveRuleBase"
-    assert kwargs["policy_kwargs"] == expected["policy_kwargs"]
-    assert kwargs["gamma"] == expected["gamma"]
-    assert kwargs["averaging_start"] == expected["averaging_start"]
-    assert set(kwargs) - {"learning_rate_fraction"} == set(expected) - {"learning_rate_fraction"}
-    # The same alpha at every point of learn(): the yml's lin_<alpha> over its learning_rate_fraction, the preset's
-    # schedule as it is (each through the model, which applies the fraction).
+    assert kwargs == expected == dict(averaging_start=0.1)
+    # Both are the package defaults with the earlier mean: the default alpha, so the default traces come with it.
     env = gym.make("CartPole-v1")
-    from_yml, from_preset = FRIQ("FiveRuleBase", env, **kwargs), FRIQ("FiveRuleBase", env, **expected)
-    for remaining in (1.0, 0.7, 0.4, 0.26, 0.25, 0.1, 0.0):
-        from_yml._current_progress_remaining = from_preset._current_progress_remaining = remaining
-        alpha = from_preset.lr_schedule(from_preset._learning_progress_remaining())
-        assert from_yml.lr_schedule(from_yml._learning_progress_remaining()) == pytest.approx(alpha, abs=1e-12)
-    assert alpha == 0.0 and from_yml.lr_schedule(from_yml._learning_progress_remaining()) == 0.0
+    from_yml, from_preset = FRIQ("FiveRuleBase", env, seed=0, **kwargs), FRIQ("FiveRuleBase", env, seed=0, **expected)
+    for model in (from_yml, from_preset):
+        assert (model.averaging_start, model.trace_decay, model.trace_kind, model.gamma) == (0.1, 0.9, "replacing", 0.99)
+        assert model.lr_schedule(1.0) == pytest.approx(0.5) and model.lr_schedule(0.0) == 0.0
+    assert [list(c) for c in from_yml.policy.state_cores] == [list(c) for c in from_preset.policy.state_cores]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -12,22 +12,15 @@ default:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
 
-# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): 2450 rules. alpha decays from 0.5 to 0
-# over the first three quarters of learn() (learning_rate_fraction: rl_zoo3 knows only lin_<alpha>; the preset's
-# LinearSchedule(0.5, 0.0, 0.75) up to rounding), and the consequents are averaged from a quarter on (issue 12, eleventh
-# round: held-out seeds 0-4 and 320-339, 15 of 25 runs never dropped below 475 after first reaching it, 9 before).
+# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): since issue 12's twenty-third round,
+# the package defaults (1250 rules on a random rollout's quantiles, q_init 100, alpha 0.5 decaying to 0, replacing
+# Q(0.9) traces) with the consequents averaged from a tenth of learn() on (held-out seeds 0-4 and 320-339: 18 of 25
+# runs never dropped below 475 after first reaching it, against 14 for the hand-placed 2450-rule entry this replaced,
+# which is preset("CartPole-v1", hand_placed=True); benchmarks/RESULTS.md).
 CartPole-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
-  learning_rate: lin_0.5
-  learning_rate_fraction: 0.75
-  averaging_start: 0.25
-  gamma: 0.95
-  policy_kwargs: "dict(
-    state_cores=[[-2.4, -0.8, 0.0, 0.8, 2.4], [-2.0, -0.5, 0.0, 0.5, 2.0],
-                 [-0.21, -0.1, -0.04, 0.0, 0.04, 0.1, 0.21], [-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0]],
-    scaling=['ruspini', 'ruspini', 'ruspini', 'ruspini', 100.0],
-    q_init=20.0)"
+  averaging_start: 0.1
 
 # 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules until the twelfth round (25 x 25 now, the
 # last lines here; issue 12: tuning seeds 100-105 ended at
