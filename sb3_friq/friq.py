@@ -1513,6 +1513,10 @@ class FRIQ(OffPolicyAlgorithm):
         # Files saved before averaging_start existed learnt without it: so does the loaded model.
         data.setdefault("averaging_start", None)
         data.setdefault("learning_rate_fraction", 1.0)  # files from before it ran the schedule over the whole of learn()
+        # ... and files from before trace_decay (or trace_kind) learnt without traces (accumulating ones), not with the
+        # "auto" traces the constructor above gave the default alpha.
+        data.setdefault("trace_decay", 0.0)
+        data.setdefault("trace_kind", "accumulating")
         model.__dict__.update(data)
         model.__dict__.update(kwargs)
         try:

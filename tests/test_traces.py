@@ -12,6 +12,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from sb3_friq import FRIQ
 from sb3_friq.friq import DEFAULT_AVERAGING_START, DEFAULT_TRACE_DECAY, DEFAULT_TRACE_KIND
 from tests.envs import GridWorld
+from tests.test_safe_load import rewrite
 
 SIZE, MAX_STEPS = 4, 20
 
@@ -214,6 +215,21 @@ def test_default_traces_are_the_explicit_ones_step_for_step():
     defaults = rules()
     np.testing.assert_array_equal(defaults, rules(trace_decay=DEFAULT_TRACE_DECAY, trace_kind=DEFAULT_TRACE_KIND))
     assert not np.array_equal(defaults, rules(trace_decay=DEFAULT_TRACE_DECAY, trace_kind="accumulating"))
+
+
+def test_files_from_before_the_default_traces_load_as_they_learnt(tmp_path):
+    model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0)  # the defaults: replacing Q(0.9)
+    model.learn(100)
+    model.save(tmp_path / "traced.zip")
+    loaded = FRIQ.load(tmp_path / "traced.zip")
+    assert (loaded.trace_decay, loaded.trace_kind) == (DEFAULT_TRACE_DECAY, DEFAULT_TRACE_KIND)
+    # A file from before trace_decay and trace_kind existed learnt without traces: it loads without them, although
+    # the constructor that load() calls gives the default alpha the "auto" traces.
+    rewrite(tmp_path / "traced.zip", tmp_path / "old.zip", dropped=["trace_decay", "trace_kind", "_traces"])
+    old = FRIQ.load(tmp_path / "old.zip")
+    assert (old.trace_decay, old.trace_kind) == (0.0, "accumulating")
+    rewrite(tmp_path / "traced.zip", tmp_path / "no_kind.zip", dropped=["trace_kind"])
+    assert FRIQ.load(tmp_path / "no_kind.zip").trace_kind == "accumulating"
 
 
 def test_traces_with_several_envs_and_train_freq():
