@@ -131,7 +131,7 @@ def result_paths(out: Path, quick: bool, friq: str = "preset") -> dict[str, Path
         table=out / f"{name}.md",
         data=out / f"{name}.json",
         figure=out / f"{name}_curves.png",
-        evaluations=out / (f"eval{name[len('cartpole') :]}" if name != "cartpole" else "eval"),
+        evaluations=out / f"eval{name.removeprefix('cartpole')}",
     )
 
 

@@ -268,16 +268,15 @@ class FRIQ(OffPolicyAlgorithm):
         if isinstance(averaging_start, str) and averaging_start == "auto":
             # Part of the default alpha schedule (decaying to 0 over learn()); a chosen alpha averages only when asked.
             averaging_start = DEFAULT_AVERAGING_START if learning_rate is DEFAULT_LEARNING_RATE else None
-        if isinstance(trace_decay, str) and trace_decay == "auto":
-            # Also part of the default alpha schedule, where Q(lambda) can run (it follows each env's transitions in
-            # order, over a fixed set of rules).
-            constructs = isinstance(policy_kwargs, dict) and bool(policy_kwargs.get("construct", False))
-            default_traces = learning_rate is DEFAULT_LEARNING_RATE and not replay and not constructs
+        # The traces are part of the default alpha schedule too, where Q(lambda) can run (it follows each env's
+        # transitions in order, over a fixed set of rules); an explicit trace_decay keeps the accumulating update.
+        constructs = isinstance(policy_kwargs, dict) and bool(policy_kwargs.get("construct", False))
+        auto_traces = isinstance(trace_decay, str) and trace_decay == "auto"
+        default_traces = auto_traces and learning_rate is DEFAULT_LEARNING_RATE and not replay and not constructs
+        if auto_traces:
             trace_decay = DEFAULT_TRACE_DECAY if default_traces else 0.0
-            if isinstance(trace_kind, str) and trace_kind == "auto":
-                trace_kind = DEFAULT_TRACE_KIND if default_traces else "accumulating"
-        elif isinstance(trace_kind, str) and trace_kind == "auto":
-            trace_kind = "accumulating"
+        if isinstance(trace_kind, str) and trace_kind == "auto":
+            trace_kind = DEFAULT_TRACE_KIND if default_traces else "accumulating"
         checked = check_hyperparameters(
             dict(
                 learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,
