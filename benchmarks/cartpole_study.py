@@ -251,6 +251,9 @@ def variants() -> dict[str, dict[str, Any]]:
     # longer window smooths what they see).
     named["defaults+avg0.25"] = dict(averaging_start=0.25)
     named["defaults+avg0.1"] = dict(averaging_start=0.1)
+    # (Twenty-fourth round) the window from earlier still: the drops of avg0.1 came at 10,000-20,000 steps.
+    named["defaults+avg0.05"] = dict(averaging_start=0.05)
+    named["defaults+avg0.0"] = dict(averaging_start=0.0)
     return named
 
 
