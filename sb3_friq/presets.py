@@ -11,16 +11,15 @@ from typing import Any
 from stable_baselines3.common.utils import LinearSchedule
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # Since issue 12's twenty-fourth round: the package defaults (5 cores per state dimension placed on a random
-    # rollout, 1250 rules; q_init = 1 / (1 - gamma) = 100; alpha decaying from 0.5 to 0; Watkins's Q(0.9) with
-    # replacing traces), with the consequents' mean over the whole of learn() instead of its last half: evaluations
-    # answer from the mean, which smooths the flips of a nearly flat greedy policy. Scored by the goal of the
-    # documented settings (never below 475 after first reaching it) with benchmarks/cartpole_study.py: tuning seeds
-    # 300-319, 18 of 20 runs without a drop (the mean from a tenth of learn() on, this preset in the twenty-third round:
-    # 17; the hand-placed preset below: 14), every final at >= 475; held-out seeds 0-4 and 320-339, 20 of 25 without a
-    # drop against 18 and 14, 24 finals at >= 475 against 24 and 18 (benchmarks/RESULTS.md, "Issue 12, twenty-fourth
-    # round").
-    "CartPole-v1": dict(averaging_start=0.0),
+    # Since issue 12's twenty-third round: the package defaults (5 cores per state dimension placed on a random rollout,
+    # 1250 rules; q_init = 1 / (1 - gamma) = 100; alpha decaying from 0.5 to 0; Watkins's Q(0.9) with replacing
+    # traces), with the consequents' mean from a tenth of learn() on instead of its last half: evaluations within the
+    # window answer from the mean, which smooths the late flips of a nearly flat greedy policy. Scored by the goal of
+    # the documented settings (never below 475 after first reaching it) with benchmarks/cartpole_study.py: tuning seeds
+    # 300-319, 17 of 20 runs without a drop against 14 for the hand-placed preset below, every final at >= 475; held-out
+    # seeds 0-4 and 320-339, 18 of 25 without a drop against 14, 24 finals at >= 475 against 18 (benchmarks/RESULTS.md,
+    # "Issue 12, twenty-third round").
+    "CartPole-v1": dict(averaging_start=0.1),
 }
 
 #: The presets before, kept for the figures measured with them (``preset(env_id, hand_placed=True)``).

@@ -58,7 +58,7 @@ def test_run_resume_keeps_earlier_runs_and_refuses_another_protocol(tmp_path, mo
     from sb3_friq.zoo import DEFAULT_CONF_FILE
 
     changed = tmp_path / "friq.yml"
-    changed.write_text(DEFAULT_CONF_FILE.read_text().replace("averaging_start: 0.0", "averaging_start: 0.2", 1))
+    changed.write_text(DEFAULT_CONF_FILE.read_text().replace("averaging_start: 0.1", "averaging_start: 0.2", 1))
     monkeypatch.setattr(sys, "argv", [*base, "--seeds", "3", "--resume", "--conf-file", str(changed)])
     with pytest.raises(SystemExit, match="use another --out"):
         run.main()

@@ -97,10 +97,10 @@ def test_predict_exploration():
 def test_cartpole_preset_builds_the_documented_rule_base():
     from sb3_friq.presets import preset
 
-    # Since issue 12's twenty-fourth round: the package defaults with the mean over the whole of learn().
+    # Since issue 12's twenty-third round: the package defaults with the mean from a tenth of learn() on.
     kwargs = preset("CartPole-v1")
     model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0, **kwargs)
-    assert model.policy.n_rules == 5**4 * 2 and model.averaging_start == 0.0 and model.trace_decay == 0.9
+    assert model.policy.n_rules == 5**4 * 2 and model.averaging_start == 0.1 and model.trace_decay == 0.9
     assert model.gamma == 0.99 and np.all(model.policy.rule_q.numpy() == pytest.approx(100.0))
     # alpha decays linearly from 0.5 at the start to 0 at the end of training.
     assert model.lr_schedule(1.0) == pytest.approx(0.5) and model.lr_schedule(0.0) == pytest.approx(0.0)
@@ -110,7 +110,7 @@ def test_cartpole_preset_builds_the_documented_rule_base():
     assert model.policy.n_rules == 5 * 5 * 7 * 7 * 2 and model.trace_decay == 0.0
     assert model.gamma == 0.95 and np.all(model.policy.rule_q.numpy() == 20.0)
     kwargs["averaging_start"], hand_placed["policy_kwargs"]["q_init"] = 0.9, -1.0
-    assert preset("CartPole-v1")["averaging_start"] == 0.0  # a fresh copy each time
+    assert preset("CartPole-v1")["averaging_start"] == 0.1  # a fresh copy each time
     assert preset("CartPole-v1", hand_placed=True)["policy_kwargs"]["q_init"] == 20.0
     with pytest.raises(ValueError, match="no FRIQ preset"):
         preset("Pong-v5")

@@ -46,8 +46,8 @@ assert (Path(sb3_friq.__file__).parent / "py.typed").is_file()
 # What `python -m sb3_friq.zoo train` (run before this script) trained: the packaged friq.yml's CartPole-v1 entry.
 zoo_model = FRIQ.load("logs/friq/CartPole-v1_1/CartPole-v1.zip")
 assert zoo_model.num_timesteps == 300
-# (the package defaults with the mean over the whole of learn(): 5 cores per dimension on a rollout, gamma 0.99)
-assert zoo_model.averaging_start == 0.0 and zoo_model.trace_decay == 0.9, (zoo_model.averaging_start, zoo_model.trace_decay)
+# (the package defaults with the mean from a tenth of learn() on: 5 cores per dimension on a rollout, gamma 0.99)
+assert zoo_model.averaging_start == 0.1 and zoo_model.trace_decay == 0.9, (zoo_model.averaging_start, zoo_model.trace_decay)
 assert zoo_model.gamma == 0.99 and zoo_model.policy.n_rules == 1250, (zoo_model.gamma, zoo_model.policy.n_rules)
 
 # --conf-file still overrides the packaged file.

@@ -57,7 +57,7 @@ def test_train_writes_evaluations_and_a_model_that_enjoy_loads(tmp_path: Path, c
     model = FRIQ.load(run_dir / "CartPole-v1.zip")
     # The settings came from sb3_friq/hyperparams/friq.yml (the wrapper's default --conf-file).
     assert model.num_timesteps == 300
-    assert model.averaging_start == 0.0 and model.trace_decay == 0.9 and model.trace_kind == "replacing"
+    assert model.averaging_start == 0.1 and model.trace_decay == 0.9 and model.trace_kind == "replacing"
     assert model.gamma == 0.99 and model.policy.n_rules == 1250 and model.policy.q_init == pytest.approx(100.0)
     assert (run_dir / "CartPole-v1" / "config.yml").exists()
     assert any((tmp_path / "tb" / "CartPole-v1").glob("FRIQ_1/events.out.tfevents.*"))
@@ -188,12 +188,12 @@ def test_yml_cartpole_entry_mirrors_the_preset() -> None:
     expected = preset("CartPole-v1")
     kwargs = entry["kwargs"]
     assert entry["n_timesteps"] == 50_000 and entry["policy"] == "FiveRuleBase"
-    assert kwargs == expected == dict(averaging_start=0.0)
+    assert kwargs == expected == dict(averaging_start=0.1)
     # Both are the package defaults with the earlier mean: the default alpha, so the default traces come with it.
     env = gym.make("CartPole-v1")
     from_yml, from_preset = FRIQ("FiveRuleBase", env, seed=0, **kwargs), FRIQ("FiveRuleBase", env, seed=0, **expected)
     for model in (from_yml, from_preset):
-        assert (model.averaging_start, model.trace_decay, model.trace_kind, model.gamma) == (0.0, 0.9, "replacing", 0.99)
+        assert (model.averaging_start, model.trace_decay, model.trace_kind, model.gamma) == (0.1, 0.9, "replacing", 0.99)
         assert model.lr_schedule(1.0) == pytest.approx(0.5) and model.lr_schedule(0.0) == 0.0
     assert [list(c) for c in from_yml.policy.state_cores] == [list(c) for c in from_preset.policy.state_cores]
 

@@ -12,16 +12,15 @@ default:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
 
-# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): since issue 12's twenty-fourth round,
+# Mirrors sb3_friq.presets.preset("CartPole-v1") (tests/test_zoo.py checks it): since issue 12's twenty-third round,
 # the package defaults (1250 rules on a random rollout's quantiles, q_init 100, alpha 0.5 decaying to 0, replacing
-# Q(0.9) traces) with the consequents averaged over the whole of learn() (held-out seeds 0-4 and 320-339: 20 of 25
-# runs never dropped below 475 after first reaching it, against 18 with the mean from a tenth of learn() on, the
-# twenty-third round's entry, and 14 for the hand-placed 2450-rule entry before it, which is
-# preset("CartPole-v1", hand_placed=True); benchmarks/RESULTS.md).
+# Q(0.9) traces) with the consequents averaged from a tenth of learn() on (held-out seeds 0-4 and 320-339: 18 of 25
+# runs never dropped below 475 after first reaching it, against 14 for the hand-placed 2450-rule entry this replaced,
+# which is preset("CartPole-v1", hand_placed=True); benchmarks/RESULTS.md).
 CartPole-v1:
   n_timesteps: !!float 5e4
   policy: 'FiveRuleBase'
-  averaging_start: 0.0
+  averaging_start: 0.1
 
 # 13 x 13 cores over the position and velocity bounds, 3 actions: 507 rules until the twelfth round (25 x 25 now, the
 # last lines here; issue 12: tuning seeds 100-105 ended at
