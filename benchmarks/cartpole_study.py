@@ -54,6 +54,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from sb3_friq import FRIQ
 
 THRESHOLD = 475.0
+EVAL_FREQ = 5000
 #: The outer core of each state dimension: the cart position's failure limit, the preset's velocity bounds, the pole
 #: angle's failure limit (0.2095 rad), the preset's angular velocity bound. The velocity bounds are sampled too.
 CART_LIMIT, POLE_LIMIT = 2.4, 0.21
@@ -146,7 +147,7 @@ PRESET_POINT: dict[str, Any] = dict(
 class Evaluations(BaseCallback):
     """Evaluates ``FRIQ.predict`` every ``eval_freq`` steps on 10 episodes of a fresh 10-env VecEnv."""
 
-    def __init__(self, seed: int, eval_freq: int = 5000) -> None:
+    def __init__(self, seed: int, eval_freq: int = EVAL_FREQ) -> None:
         super().__init__()
         self.seed, self.eval_freq = seed, eval_freq
         self.curve: list[float] = []
@@ -171,6 +172,22 @@ def run_score(curve: list[float], final: float) -> float:
     values = [*curve, final]
     first = next((i for i, value in enumerate(values) if value >= THRESHOLD), None)
     return final if first is None else min(values[first:])
+
+
+def first_step_at(curve: list[float], final: float, eval_freq: int = EVAL_FREQ) -> int | None:
+    """The step of the first evaluation at >= 475 (the final one counting as the last), or ``None`` if none reached it."""
+    values = [*curve, final]
+    first = next((i for i, value in enumerate(values) if value >= THRESHOLD), None)
+    return None if first is None else eval_freq * (min(first, len(curve) - 1) + 1)
+
+
+def below_from(curve: list[float], final: float, step: int, eval_freq: int = EVAL_FREQ) -> int:
+    """
+    How many evaluations from ``step`` on (the final one included) are below 475. Unlike :func:`run_score`, which counts
+    a drop only after the first evaluation at >= 475, every setting is judged on the same evaluations, so one that
+    reaches 475 later is not spared its early dips (issue 12, twenty-fourth round).
+    """
+    return sum(value < THRESHOLD for value in [*curve[step // eval_freq - 1 :], final])
 
 
 def run(kwargs: dict[str, Any], seed: int, steps: int = 50_000) -> dict[str, Any]:
@@ -301,13 +318,19 @@ def read_runs(paths: list[str]) -> dict[str, dict[int, dict[str, Any]]]:
     return runs
 
 
-def summarize(paths: list[str], seeds: list[int]) -> list[str]:
-    """A Markdown table of :func:`rerun`'s runs on ``seeds``, each setting paired seed by seed with ``preset``."""
+def summarize(paths: list[str], seeds: list[int], stable_from: int = 15_000) -> list[str]:
+    """
+    A Markdown table of :func:`rerun`'s runs on ``seeds``, each setting paired seed by seed with ``preset``; with, for
+    every setting over the same evaluations, the median first step at 475 and the runs (and evaluations) below 475 from
+    ``stable_from`` on (:func:`below_from`).
+    """
     runs = read_runs(paths)
     base = runs.get("preset", {})
     lines = [
-        "| setting | seeds | no drop | final >= 475 | final mean | mean score | seeds higher / lower than the preset |",
-        "|---|---|---|---|---|---|---|",
+        "| setting | seeds | no drop | final >= 475 | final mean | mean score | seeds higher / lower than the preset"
+        f" | median first step at 475 | runs never below 475 from {stable_from:,}"
+        f" | evaluations below 475 from {stable_from:,} |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, by_seed in runs.items():
         chosen = [by_seed[seed] for seed in seeds if seed in by_seed]
@@ -315,10 +338,17 @@ def summarize(paths: list[str], seeds: list[int]) -> list[str]:
             continue
         pairs = [(row["final20"], base[row["seed"]]["final20"]) for row in chosen if row["seed"] in base]
         paired = "" if name == "preset" else f"{sum(a > b for a, b in pairs)} / {sum(a < b for a, b in pairs)}"
+        firsts = [first_step_at(row["evals"], row["final20"]) for row in chosen]
+        reached = [step for step in firsts if step is not None]
+        median_first = f"{np.median(reached):,.0f}" if reached else "never"
+        if len(reached) < len(firsts):
+            median_first += f" ({len(firsts) - len(reached)} never)"
+        below = [below_from(row["evals"], row["final20"], stable_from) for row in chosen]
         lines.append(
             f"| {name} | {len(chosen)} | {sum(row['score'] >= THRESHOLD for row in chosen)}"
             f" | {sum(row['final20'] >= THRESHOLD for row in chosen)} | {np.mean([row['final20'] for row in chosen]):.1f}"
-            f" | {np.mean([row['score'] for row in chosen]):.1f} | {paired} |"
+            f" | {np.mean([row['score'] for row in chosen]):.1f} | {paired} | {median_first}"
+            f" | {sum(count == 0 for count in below)} | {sum(below)} |"
         )
     return lines
 
@@ -336,10 +366,13 @@ def main() -> None:
     parser.add_argument("--export", type=int, nargs="+", metavar="N", help="write these trials' study runs to --out")
     parser.add_argument("--out", help="the JSON-lines file --rerun and --export append to")
     parser.add_argument("--summarize", nargs="+", metavar="FILE", help="table these --rerun files on --seeds")
+    parser.add_argument(
+        "--stable-from", type=int, default=15_000, help="--summarize: count evaluations below 475 from this step on"
+    )
     parser.add_argument("--variants", nargs="+", metavar="NAME", help="run these named settings on --seeds into --out")
     args = parser.parse_args()
     if args.summarize:
-        print("\n".join(summarize(args.summarize, args.seeds)))
+        print("\n".join(summarize(args.summarize, args.seeds, args.stable_from)))
         return
     if args.variants:
         if not args.out:

@@ -429,6 +429,15 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     assert study_script.run_score([100.0, 480.0, 470.0], 500.0) == 470.0  # a drop: below 475
     assert study_script.run_score([500.0, 500.0], 474.0) == 474.0  # the final return counts
     assert study_script.run_score([100.0, 300.0], 200.0) == 200.0  # never reached: the final return
+    # When a run first reaches 475, and how many evaluations from a step on (the final included) are below it, whether
+    # or not the run had reached 475 by then: a later first reach does not spare a setting its early dips.
+    assert study_script.first_step_at([100.0, 480.0, 470.0], 500.0) == 10_000
+    assert study_script.first_step_at([100.0, 300.0], 480.0) == 10_000  # only the final (at the last evaluation's step)
+    assert study_script.first_step_at([100.0, 300.0], 200.0) is None
+    curve = [100.0, 200.0, 480.0, 470.0, 500.0]
+    assert study_script.below_from(curve, 500.0, 5_000) == 3  # 100, 200 and 470
+    assert study_script.below_from(curve, 474.0, 20_000) == 2  # 470 at 20,000 and the final 474
+    assert study_script.below_from(curve, 500.0, 25_000) == 0
     assert study_script.cores_for(5, 2.0, 1.0) == [-2.0, -1.0, 0.0, 1.0, 2.0]
     packed = study_script.cores_for(7, 0.21, 2.0)
     assert packed[0] == -0.21 and packed[3] == 0.0 and packed[-1] == 0.21 and packed[4] == pytest.approx(0.21 / 9, abs=1e-6)
@@ -474,9 +483,10 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     assert [(row["setting"], row["seed"]) for row in rows] == [("preset", 7), ("trial0", 7), ("trial1", 7)]
     assert rows[0]["final20"] == 300.0  # the preset's gamma is 0.95: the stand-in's 300
     lines = study_script.summarize([str(out)], seeds=[7])
-    assert "| preset | 1 | 0 | 0 | 300.0 | 300.0 |  |" in lines
+    # (the stand-in's one evaluation, 480 at 5,000 steps; from 15,000 on only its final 300 counts, below 475)
+    assert "| preset | 1 | 0 | 0 | 300.0 | 300.0 |  | 5,000 | 0 | 1 |" in lines
     higher = "1 / 0" if study.trials[1].params["one_minus_gamma"] < 0.05 else "0 / 0"
-    assert any(line.startswith("| trial1 | 1 |") and line.endswith(f"| {higher} |") for line in lines)
+    assert any(line.startswith("| trial1 | 1 |") and f"| {higher} | 5,000 |" in line for line in lines)
 
     # --export writes the runs a trial scored in the study, in the rerun format.
     exported = tmp_path / "study_runs.jsonl"
