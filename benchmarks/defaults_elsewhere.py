@@ -6,6 +6,7 @@ alpha) and without them (``trace_decay=0``, the defaults before). One JSON line 
 over 10 deterministic episodes, then 20 at the end, on an env seeded 10,000 + seed.
 
     python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 Pendulum-v1 --seeds 100 101 102
+    python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 --settings defaults --cores 9 15 --seeds 100
 """
 
 from __future__ import annotations
@@ -25,18 +26,32 @@ PACKAGE_DEFAULTS = Path(__file__).with_name("package_defaults.yml")
 SETTINGS = {"defaults": {}, "defaults+no-traces": dict(trace_decay=0.0)}
 
 
+def with_cores(count: int) -> dict:
+    """The defaults with ``count`` cores per state dimension, placed as the defaults place their 5 (bounds or data)."""
+    return dict(policy_kwargs=dict(state_cores=count))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     others = ["MountainCar-v0", "Acrobot-v1", "Pendulum-v1", "MountainCarContinuous-v0"]
     parser.add_argument("--envs", nargs="+", default=others, choices=others)
     parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
     parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102])
+    parser.add_argument(
+        "--cores",
+        type=int,
+        nargs="+",
+        default=[],
+        help="also the defaults with this many cores per state dimension instead of 5 (settings defaults+coresK)",
+    )
     args = parser.parse_args()
+    settings = {name: SETTINGS[name] for name in args.settings}
+    settings.update({f"defaults+cores{count}": with_cores(count) for count in args.cores})
     th.set_num_threads(1)
     for env_id in args.envs:
         for seed in args.seeds:
-            for setting in args.settings:
-                row = run(env_id, "yml", seed, ENVS[env_id]["budget"], PACKAGE_DEFAULTS, **SETTINGS[setting])
+            for setting, kwargs in settings.items():
+                row = run(env_id, "yml", seed, ENVS[env_id]["budget"], PACKAGE_DEFAULTS, **kwargs)
                 print(json.dumps(dict(row, candidate=setting)), flush=True)
 
 
