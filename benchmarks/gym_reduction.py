@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 import time
@@ -120,6 +121,7 @@ def run(
     perturb: float = 0.0,
     perturb_seed: int = 0,
     sequential_validation: bool = False,
+    confirm_episodes: int = 0,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -146,6 +148,13 @@ def run(
                                 reward_tolerance=validation_tolerance,
                                 relative_tolerance=True, max_steps=1_000,
                                 lockstep=not sequential_validation)  # fmt: skip
+    # --confirm-episodes: the result must also pass greedy episodes of other reset seeds (40,000 + i) than the
+    # validation's, the refit's and the held-out ones, within the same tolerance, or the reduction steps back.
+    confirm = None
+    if confirm_episodes:
+        confirm = GreedyValidator(make_env, episodes=confirm_episodes, seed=40_000, success="reward",
+                                  reward_tolerance=validation_tolerance, relative_tolerance=True, max_steps=1_000,
+                                  lockstep=not sequential_validation)  # fmt: skip
     start = time.perf_counter()
     try:
         strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
@@ -159,7 +168,7 @@ def run(
         with contextlib.redirect_stdout(sys.stderr):  # --verbose: the reduction's progress on stderr, stdout stays JSON
             report = reduce_rule_base(
                 model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit,
-                verbose=verbose,
+                verbose=verbose, confirm=confirm,
             )  # fmt: skip
         reduced_ok = True
     except ValueError as error:  # the unreduced rule base fails its own validation
@@ -176,6 +185,7 @@ def run(
         held_out_episodes=held_out_episodes, held_out_before=float(np.mean(before)), held_out_after=float(np.mean(after)),
         within_max_rules=model.policy.n_rules <= max_rules, train_s=round(train_s, 1), reduce_s=round(reduce_s, 1),
         report=str(report).splitlines()[:12],
+        confirmation=None if confirm is None or not reduced_ok else dataclasses.asdict(report.confirmation),
     )  # fmt: skip
 
 
@@ -213,6 +223,12 @@ def main() -> None:
     parser.add_argument(
         "--sequential-validation", action="store_true", help="validation episodes one after the other (no lockstep)"
     )
+    parser.add_argument(
+        "--confirm-episodes",
+        type=int,
+        default=0,
+        help="the result must also pass this many other greedy episodes (reset seeds 40,000 + i), else step back (0: no)",
+    )
     parser.add_argument("--export-rules", default=None, help="a folder: write each reduced rule base there as CSV")
     parser.add_argument(
         "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
@@ -224,7 +240,8 @@ def main() -> None:
                        held_out_episodes=args.held_out_episodes, nearest_rules=args.nearest_rules,
                        validation_tolerance=args.validation_tolerance, path_prototypes=args.path_prototypes,
                        prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None, perturb=args.perturb,
-                       perturb_seed=args.perturb_seed, sequential_validation=args.sequential_validation)  # fmt: skip
+                       perturb_seed=args.perturb_seed, sequential_validation=args.sequential_validation,
+                       confirm_episodes=args.confirm_episodes)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose, export_dir=args.export_rules,

@@ -44,6 +44,8 @@ def protocol(run: dict[str, Any]) -> str:
     parts = [f"{run.get('validation_episodes', 10)} ep. within {100 * run.get('validation_tolerance', 0.05):g} %"]
     parts += [name for name, used in (("prototypes", run.get("path_prototypes")), ("least used", run.get("least_used")),
                                       ("refit", run.get("refit"))) if used]  # fmt: skip
+    if run.get("confirm_episodes"):
+        parts.append(f"confirmed on {run['confirm_episodes']} ep.")
     return ", ".join(parts)
 
 

@@ -388,6 +388,23 @@ class StrategyResult:
 
 
 @dataclass
+class Confirmation:
+    """
+    What the confirmation of :func:`reduce_rule_base` (``confirm``) did after the strategies.
+
+    :param rules_reduced: rules the strategies ended with
+    :param rules_kept: rules kept: ``rules_reduced`` if they passed, else those of the accepted rule base stepped back to
+    :param checks: calls of the confirming validator after the strategies (the check of the unreduced rules not counted)
+    :param stepped_back: whether the strategies' result failed and an earlier accepted rule base was kept
+    """
+
+    rules_reduced: int
+    rules_kept: int
+    checks: int
+    stepped_back: bool
+
+
+@dataclass
 class ReductionReport:
     """
     Outcome of :func:`reduce_rule_base`; ``str(report)`` is :meth:`table`.
@@ -398,6 +415,7 @@ class ReductionReport:
     :param candidates: every candidate tried, in order
     :param validations: calls of the validator (the initial check included)
     :param seconds: wall time
+    :param confirmation: what the confirming validator did (``confirm``), or ``None`` without one
     """
 
     rules_before: int
@@ -406,6 +424,7 @@ class ReductionReport:
     candidates: list[Candidate] = field(default_factory=list)
     validations: int = 0
     seconds: float = 0.0
+    confirmation: Confirmation | None = None
 
     @property
     def tried(self) -> int:
@@ -432,6 +451,14 @@ class ReductionReport:
                 f"| {result.name}{stopped} | {result.rules_before} | {result.tried} | {result.accepted} | "
                 f"{result.rules_after} | {result.seconds:.2f} |"
             )
+        confirmation = self.confirmation
+        if confirmation is not None:
+            outcome = (
+                f"failed; stepped back to the accepted {confirmation.rules_kept} rules"
+                if confirmation.stepped_back
+                else "passed"
+            )
+            lines += ["", f"Confirmation: the {confirmation.rules_reduced} rules {outcome} ({confirmation.checks} checks)"]
         return "\n".join(lines)
 
     def __str__(self) -> str:
@@ -585,6 +612,10 @@ def _format_point(point: np.ndarray) -> str:
     return "(" + ", ".join("*" if math.isnan(v) else f"{v:.4g}" for v in point.tolist()) + ")"
 
 
+#: The most accepted rule bases a reduction with ``confirm`` keeps for stepping back (memory: each is a copy).
+MAX_HISTORY = 64
+
+
 class _Session:
     """
     The current accepted rules and the bookkeeping of one :func:`reduce_rule_base` call. The policy holds the
@@ -603,6 +634,9 @@ class _Session:
         self.strategy = ""
         self.budget: int | None = None
         self.tried = 0
+        # With a confirming validator: the accepted rule bases in order, the unreduced first (thinned, _remember).
+        self.history: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self._accepted, self._stride = 0, 1
 
     @property
     def n_rules(self) -> int:
@@ -618,6 +652,21 @@ class _Session:
     def restore(self) -> None:
         """Put the accepted rules back into the policy (exactly: float64 copies)."""
         self._apply(self.points, self.q)
+
+    def _remember(self) -> None:
+        """
+        Add the accepted rules to the history (with a confirming validator), every ``stride``-th acceptance. Beyond
+        ``MAX_HISTORY`` rule bases every second one is dropped and the stride doubles, so the history stays evenly
+        spread from the unreduced rules (always the first) to the latest; :func:`_confirm` adds the current rules.
+        """
+        if self.history is None:
+            return
+        self._accepted += 1
+        if self._accepted % self._stride == 0:
+            self.history.append((self.points, self.q))
+            if len(self.history) > MAX_HISTORY:
+                self.history = self.history[::2]
+                self._stride *= 2
 
     def try_candidate(self, points: np.ndarray, q: np.ndarray, description: str) -> bool:
         """
@@ -652,6 +701,7 @@ class _Session:
                 accepted = self.validate()
             if accepted:
                 self.points, self.q = points, q
+                self._remember()
             else:
                 self.restore()
                 note = "validation failed"
@@ -1535,12 +1585,20 @@ def reduce_rule_base(
     max_candidates: int | None = None,
     verbose: int = 0,
     refit: ConsequentRefit | bool | None = None,
+    confirm: Validator | None = None,
 ) -> ReductionReport:
     """
     Reduce a rule base: run the strategies in order, each proposing candidate rule bases that are kept only when
     ``validator`` accepts them. The policy always ends with rules that passed validation: the unreduced ones or
     an accepted candidate; on an exception (in a strategy or the validator, or an interrupt) the last accepted
     rules are put back before it propagates.
+
+    Hundreds of candidates judged on the same validation episodes can pass them by chance: the last accepted ones
+    fit those episodes, and other episodes may show a larger loss. ``confirm``, a second validator on other episodes
+    (e.g. a :class:`GreedyValidator` with another ``seed``), checks the result once the strategies are done. If the
+    result fails, the reduction steps back through the rule bases it accepted, bisecting the sequence from the
+    unreduced rules (which must pass ``confirm``) to the result, and keeps the latest one it finds that passes.
+    That takes about log2(accepted) checks.
 
     :param policy: a :class:`~sb3_friq.policies.FiveRuleBase` or a FRIQ model (its ``policy`` is reduced in place)
     :param validator: ``validate(rule_base) -> bool``, e.g. a :class:`GreedyValidator`; if it has a
@@ -1552,7 +1610,11 @@ def reduce_rule_base(
     :param refit: refit every candidate's consequents to the unreduced conclusions before validating it
         (:class:`ConsequentRefit`; ``True``: ``ConsequentRefit()`` with its defaults; ``None``/``False``: validate the
         candidates as the strategies propose them)
-    :raises ValueError: when the unreduced rule base fails validation (there is nothing to keep it within)
+    :param confirm: a validator on other episodes than ``validator``'s that the result must pass as well (see
+        above; its ``calibrate`` is called on the unreduced rule base too); ``None``: none. The report's
+        ``confirmation`` says what it did
+    :raises ValueError: when the unreduced rule base fails validation or confirmation (there is nothing to keep it
+        within)
     :return: the report
     """
     rule_base = rule_base_of(policy)
@@ -1563,12 +1625,14 @@ def reduce_rule_base(
         refit = ConsequentRefit()
     if not (refit is None or refit is False or isinstance(refit, ConsequentRefit)):
         raise ValueError(f"refit must be a ConsequentRefit, True, False or None, got {refit!r}")
+    if confirm is not None and not callable(confirm):
+        raise ValueError(f"confirm must be a validator (callable on the rule base) or None, got {confirm!r}")
     start = time.perf_counter()
     window = rule_base.neighbourhood is not None and rule_base.engine.grid is not None
     with warnings.catch_warnings():
         # Each candidate that is not the full grid would warn that the neighbourhood window stops acting: once, below.
         warnings.filterwarnings("ignore", message=WINDOW_LOST_WARNING, category=UserWarning)
-        report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None)
+        report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None, confirm)
     if window and rule_base.engine.grid is None and rule_base.nearest_rules is None:
         # With nearest_rules the reduced rules answer from their k nearest, as the rule base was built to.
         warnings.warn(
@@ -1588,6 +1652,7 @@ def _reduce(
     max_candidates: int | None,
     verbose: int,
     refit: ConsequentRefit | None,
+    confirm: Validator | None = None,
 ) -> ReductionReport:
     """:func:`reduce_rule_base`'s loop over the strategies (arguments checked); restores the accepted rules on errors."""
     targets = refit.targets(rule_base, validator) if refit is not None else None  # read from the unreduced rules
@@ -1602,6 +1667,16 @@ def _reduce(
                 "the unreduced rule base fails validation, so no reduction can keep it within it "
                 "(check the validator: episodes, seeds, success criterion)"
             )
+        if confirm is not None:
+            calibrate = getattr(confirm, "calibrate", None)
+            if callable(calibrate):
+                calibrate(rule_base)
+            if not confirm(rule_base):
+                raise ValueError(
+                    "the unreduced rule base fails confirmation (confirm), so no reduction can keep it within it "
+                    "(check the confirming validator: episodes, seeds, success criterion)"
+                )
+            session.history = [(session.points, session.q)]
         for strategy in resolved:
             result = StrategyResult(strategy.label, rules_before=session.n_rules)
             session.strategy, session.budget, session.tried = strategy.label, max_candidates, 0
@@ -1621,6 +1696,10 @@ def _reduce(
                     f"[reduction] {result.name}: {result.rules_before} -> {result.rules_after} rules, "
                     f"{result.accepted}/{result.tried} candidates accepted ({result.seconds:.2f} s)"
                 )
+        if confirm is not None:
+            report.confirmation = _confirm(session, confirm)
+            if verbose >= 1:
+                print(f"[reduction] {report.table().splitlines()[-1]}")
     except BaseException:
         session.restore()
         raise
@@ -1628,6 +1707,38 @@ def _reduce(
     report.candidates = session.candidates
     report.validations = session.validations
     return report
+
+
+def _confirm(session: _Session, confirm: Validator) -> Confirmation:
+    """
+    Check the strategies' result with ``confirm``; if it fails, bisect the accepted rule bases (``session.history``,
+    the unreduced first, which passed) for a passing one as late as possible, and make it the accepted rules.
+    """
+    history = list(session.history or [])
+    if not history or history[-1][1] is not session.q:
+        history.append((session.points, session.q))  # the strategies' result, last
+    reduced, checks = session.n_rules, 0
+
+    def passes(index: int) -> bool:
+        nonlocal checks
+        checks += 1
+        session._apply(*history[index])
+        return bool(confirm(session.policy))
+
+    last = len(history) - 1
+    if last == 0 or passes(last):
+        session.restore()
+        return Confirmation(rules_reduced=reduced, rules_kept=reduced, checks=checks, stepped_back=False)
+    passing, failing = 0, last  # the unreduced rules passed before the strategies ran
+    while failing - passing > 1:
+        middle = (passing + failing) // 2
+        if passes(middle):
+            passing = middle
+        else:
+            failing = middle
+    session.points, session.q = history[passing]
+    session.restore()
+    return Confirmation(rules_reduced=reduced, rules_kept=session.n_rules, checks=checks, stepped_back=True)
 
 
 __all__ = [
@@ -1646,6 +1757,7 @@ __all__ = [
     "AntecedentRedundancy",
     "BuildUp",
     "Candidate",
+    "Confirmation",
     "ConsequentRefit",
     "Evaluation",
     "GreedyValidator",

@@ -529,9 +529,12 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
 
     lockstep = []
 
+    seeds = []
+
     class RecordingValidator(reduction_script.GreedyValidator):
         def __init__(self, *args, **kwargs):
             tolerances.append(kwargs["reward_tolerance"])
+            seeds.append(kwargs["seed"])
             super().__init__(*args, **kwargs)
             lockstep.append(self.lockstep)
 
@@ -568,6 +571,18 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     } == {
         key: value for key, value in result.items() if key not in ("train_s", "reduce_s", "report", "sequential_validation")
     }  # the same run, reduced the same way
+    assert result["confirm_episodes"] == 0 and result["confirmation"] is None
+    # --confirm-episodes: a second validator, on reset seeds 40,000 + i and with the same tolerance, checks the result.
+    monkeypatch.setattr(sys, "argv", [*argv, "--validation-tolerance", "0.025", "--confirm-episodes", "2"])
+    reduction_script.main()
+    confirmed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert tolerances[-2:] == [0.025, 0.025] and seeds[-2:] == [20_000, 40_000] and confirmed["confirm_episodes"] == 2
+    confirmation = confirmed["confirmation"]
+    # (stepping back keeps an earlier, so no smaller, rule base)
+    assert confirmation["rules_kept"] == confirmed["rules_after"] >= confirmation["rules_reduced"]
+    assert confirmation["checks"] >= 1
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    assert "confirmed on 2 ep." in load("summarize_reduction").protocol(confirmed)
 
 
 def test_validation_speed_times_both_modes_on_the_same_episodes(monkeypatch):

@@ -633,3 +633,60 @@ def test_path_prototypes_keep_the_grid_worlds_greedy_return():
     report = reduce_rule_base(policy, validator, strategies=(PathPrototypes(),))
     assert report.accepted >= 1 and policy.n_rules <= 24
     assert validator(policy) and validator.last_evaluation.rewards == [-5.0]
+
+
+def test_confirmation_steps_back_to_the_latest_accepted_rule_base_that_passes():
+    # MIN_Q with a validator that takes everything removes down to one rule; a confirming validator that wants at
+    # least 40 rules sends the reduction back to the 40-rule rule base it had accepted on the way.
+    policy = grid_policy()
+    validator = Recorder(lambda points, q: True)
+    confirm = Recorder(lambda points, q: len(q) >= 40)
+    report = reduce_rule_base(policy, validator, strategies=(MIN_Q,), confirm=confirm)
+    assert policy.n_rules == report.rules_after == 40
+    accepted = {len(q): (points, q) for points, q, verdict in validator.calls if verdict}
+    assert same_rules(rules_of(policy), accepted[40])  # an accepted candidate, bit for bit
+    confirmation = report.confirmation
+    assert confirmation.rules_reduced == 1 and confirmation.rules_kept == 40 and confirmation.stepped_back
+    # One check of the unreduced rules, then the result and a bisection over the 64 accepted rule bases.
+    assert len(confirm.calls) == 1 + confirmation.checks and confirmation.checks <= 1 + 6
+    assert len(confirm.calls[0][1]) == 64 and confirm.calls[0][2]
+    assert "Confirmation: the 1 rules failed; stepped back to the accepted 40 rules" in str(report)
+
+
+def test_confirmation_with_a_thinned_history_keeps_an_accepted_passing_rule_base(monkeypatch):
+    import sb3_friq.reduction as reduction
+
+    monkeypatch.setattr(reduction, "MAX_HISTORY", 8)
+    policy = grid_policy()
+    validator = Recorder(lambda points, q: True)
+    confirm = Recorder(lambda points, q: len(q) >= 40)
+    report = reduce_rule_base(policy, validator, strategies=(MIN_Q,), confirm=confirm)
+    accepted = {len(q): (points, q) for points, q, verdict in validator.calls if verdict}
+    # (63 acceptances thinned to at most 8 evenly spread rule bases: one every 8 or 16 acceptances, so 40 or 48 rules)
+    assert policy.n_rules in (40, 48) and same_rules(rules_of(policy), accepted[policy.n_rules])
+    assert report.confirmation.stepped_back and confirm.predicate(*rules_of(policy))
+    # Every rule base the bisection checked was one the reduction had accepted, larger ones before smaller ones.
+    checked = [len(q) for _, q, _ in confirm.calls[1:]]
+    assert checked[0] == 1 and all(size in accepted for size in checked)
+
+
+def test_a_passing_confirmation_changes_nothing():
+    plain = grid_policy()
+    plain_report = reduce_rule_base(plain, GreedyValidator(grid_env), strategies=(HALF_GROUP_REMOVAL, MIN_Q))
+    confirmed = grid_policy()
+    confirm = GreedyValidator(grid_env, seed=7)
+    report = reduce_rule_base(confirmed, GreedyValidator(grid_env), strategies=(HALF_GROUP_REMOVAL, MIN_Q), confirm=confirm)
+    assert same_rules(rules_of(confirmed), rules_of(plain)) and report.rules_after == plain_report.rules_after
+    assert report.confirmation.checks == 1 and not report.confirmation.stepped_back
+    assert confirm.reference is not None and confirm.calls == 2  # calibrated on the unreduced rules, then one check
+    assert plain_report.confirmation is None and "Confirmation" not in str(plain_report)
+
+
+def test_confirmation_errors_leave_the_rules_unchanged():
+    policy = grid_policy()
+    original = rules_of(policy)
+    with pytest.raises(ValueError, match="unreduced rule base fails confirmation"):
+        reduce_rule_base(policy, lambda p: True, strategies=(MIN_Q,), confirm=lambda p: False)
+    with pytest.raises(ValueError, match="confirm must be a validator"):
+        reduce_rule_base(policy, lambda p: True, strategies=(MIN_Q,), confirm=3)
+    assert same_rules(rules_of(policy), original)
