@@ -187,7 +187,8 @@ def below_from(curve: list[float], final: float, step: int, eval_freq: int = EVA
     a drop only after the first evaluation at >= 475, every setting is judged on the same evaluations, so one that
     reaches 475 later is not spared its early dips (issue 12, twenty-fourth round).
     """
-    return sum(value < THRESHOLD for value in [*curve[step // eval_freq - 1 :], final])
+    first = max(step // eval_freq - 1, 0)  # the evaluation at `step` (the k-th is at k * eval_freq steps)
+    return sum(value < THRESHOLD for value in [*curve[first:], final])
 
 
 def run(kwargs: dict[str, Any], seed: int, steps: int = 50_000) -> dict[str, Any]:

@@ -144,17 +144,17 @@ def run(
     rules_before = model.policy.n_rules
     held_out = range(30_000, 30_000 + held_out_episodes)
     before = greedy_returns(model, make_env, held_out)
-    validator = GreedyValidator(make_env, episodes=validation_episodes, seed=20_000, success="reward",
-                                reward_tolerance=validation_tolerance,
-                                relative_tolerance=True, max_steps=1_000,
-                                lockstep=not sequential_validation)  # fmt: skip
+
+    def greedy_validator(episodes: int, seed: int) -> GreedyValidator:
+        """Greedy episodes of reset seeds ``seed + i`` whose mean return stays within the tolerance."""
+        return GreedyValidator(make_env, episodes=episodes, seed=seed, success="reward",
+                               reward_tolerance=validation_tolerance, relative_tolerance=True, max_steps=1_000,
+                               lockstep=not sequential_validation)  # fmt: skip
+
+    validator = greedy_validator(validation_episodes, 20_000)
     # --confirm-episodes: the result must also pass greedy episodes of other reset seeds (40,000 + i) than the
     # validation's, the refit's and the held-out ones, within the same tolerance, or the reduction steps back.
-    confirm = None
-    if confirm_episodes:
-        confirm = GreedyValidator(make_env, episodes=confirm_episodes, seed=40_000, success="reward",
-                                  reward_tolerance=validation_tolerance, relative_tolerance=True, max_steps=1_000,
-                                  lockstep=not sequential_validation)  # fmt: skip
+    confirm = greedy_validator(confirm_episodes, 40_000) if confirm_episodes else None
     start = time.perf_counter()
     try:
         strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)

@@ -438,6 +438,7 @@ def test_cartpole_study_scores_runs_by_the_goal_and_its_preset_point_is_the_pres
     assert study_script.below_from(curve, 500.0, 5_000) == 3  # 100, 200 and 470
     assert study_script.below_from(curve, 474.0, 20_000) == 2  # 470 at 20,000 and the final 474
     assert study_script.below_from(curve, 500.0, 25_000) == 0
+    assert study_script.below_from(curve, 474.0, 0) == 4  # from the start: every evaluation and the final
     assert study_script.cores_for(5, 2.0, 1.0) == [-2.0, -1.0, 0.0, 1.0, 2.0]
     packed = study_script.cores_for(7, 0.21, 2.0)
     assert packed[0] == -0.21 and packed[3] == 0.0 and packed[-1] == 0.21 and packed[4] == pytest.approx(0.21 / 9, abs=1e-6)
