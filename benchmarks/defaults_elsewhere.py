@@ -7,6 +7,12 @@ over 10 deterministic episodes, then 20 at the end, on an env seeded 10,000 + se
 
     python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 Pendulum-v1 --seeds 100 101 102
     python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 --settings defaults --cores 9 15 --seeds 100
+    python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 --settings defaults --variants cores20+gamma1 eps0
+
+A variant is the defaults with the changes its ``+``-joined parts name (:func:`variant_kwargs`): ``coresK`` (K cores
+per state dimension), ``gammaG``, ``eps0`` (no epsilon exploration: the optimistic ``q_init`` explores), ``replay``
+(experience replay, minibatches of 32, which turns the default traces off), ``no-traces`` and ``targetN`` (a target rule
+base copied every N steps).
 """
 
 from __future__ import annotations
@@ -31,6 +37,27 @@ def with_cores(count: int) -> dict:
     return dict(policy_kwargs=dict(state_cores=count))
 
 
+def variant_kwargs(name: str) -> dict:
+    """The keys a ``+``-joined variant name (see the module's docstring) replaces in the defaults."""
+    kwargs: dict = {}
+    for part in name.split("+"):
+        if part.startswith("cores") and part[5:].isdigit():
+            kwargs.setdefault("policy_kwargs", {})["state_cores"] = int(part[5:])
+        elif part.startswith("gamma"):
+            kwargs["gamma"] = float(part[5:])
+        elif part == "eps0":
+            kwargs.update(exploration_initial_eps=0.0, exploration_final_eps=0.0)
+        elif part == "replay":
+            kwargs["replay"] = True
+        elif part == "no-traces":
+            kwargs["trace_decay"] = 0.0
+        elif part.startswith("target") and part[6:].isdigit():
+            kwargs["target_update_interval"] = int(part[6:])
+        else:
+            raise ValueError(f"unknown part {part!r} of the variant {name!r}")
+    return kwargs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     others = ["MountainCar-v0", "Acrobot-v1", "Pendulum-v1", "MountainCarContinuous-v0"]
@@ -44,8 +71,10 @@ def main() -> None:
         default=[],
         help="also the defaults with this many cores per state dimension instead of 5 (settings defaults+coresK)",
     )
+    parser.add_argument("--variants", nargs="+", default=[], help="also these variants (settings defaults+<variant>)")
     args = parser.parse_args()
     settings = {name: SETTINGS[name] for name in args.settings}
+    settings.update({f"defaults+{name}": variant_kwargs(name) for name in args.variants})
     settings.update({f"defaults+cores{count}": with_cores(count) for count in args.cores})
     th.set_num_threads(1)
     for env_id in args.envs:

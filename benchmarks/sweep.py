@@ -8,11 +8,16 @@ Tuning seeds are 100 and up; benchmarks/run.py reports on seeds 0-4.
 
     python benchmarks/sweep.py --env MountainCar-v0 --candidates yml trace0.9 --seeds 100 101 102
     python benchmarks/sweep.py --env MountainCar-v0 --list
+    python benchmarks/sweep.py --env Acrobot-v1 --candidates yml --set buffer_size=20000 --seeds 100 101 102
+
+``--set KEY=VALUE`` (repeatable) replaces a key of every candidate, the value read as a Python literal; the runs'
+candidate names then end in ``+KEY=VALUE``.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import sys
 import tempfile
@@ -434,6 +439,17 @@ def run(env_id: str, candidate: str, seed: int, budget: int, conf_file: Path, **
                 rules=int(model.policy.n_rules), wall=round(wall, 1))  # fmt: skip
 
 
+def parse_set(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--set``: the value as a Python literal (a number, a string in quotes, a list, ...)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"--set wants KEY=VALUE, got {text!r}")
+    try:
+        return key, ast.literal_eval(value)
+    except (ValueError, SyntaxError) as error:
+        raise argparse.ArgumentTypeError(f"--set {key}: {value!r} is not a Python literal") from error
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", required=True, choices=list(CANDIDATES))
@@ -442,6 +458,7 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
     parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE)
     parser.add_argument("--list", action="store_true")
+    parser.add_argument("--set", type=parse_set, action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     if args.list:
         print("\n".join(CANDIDATES[args.env]))
@@ -450,7 +467,9 @@ def main() -> None:
     budget = args.budget or ENVS[args.env]["budget"]
     for candidate in args.candidates or list(CANDIDATES[args.env]):
         for seed in args.seeds:
-            print(json.dumps(run(args.env, candidate, seed, budget, args.conf_file)), flush=True)
+            row = run(args.env, candidate, seed, budget, args.conf_file, **dict(args.set))
+            name = "+".join([candidate] + [f"{key}={value!r}" for key, value in args.set])
+            print(json.dumps(dict(row, candidate=name)), flush=True)
 
 
 if __name__ == "__main__":
