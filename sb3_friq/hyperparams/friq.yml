@@ -95,6 +95,12 @@ MountainCar-v0:
 # scored on tuning seeds 100-102. Its best (trial 19: 11 velocity cores over +-6.46 and +-8.92, lam 1.93, gamma 0.9921,
 # a constant epsilon of 0.0074) ended at -89.12 against -90.03 on seeds 100-105 and at -88.91 against -91.62 on
 # evaluation seeds 0-4, but at -94.30 against -91.61 over the plain run and perturbation draws 1-3: not adopted.
+# buffer_size 10,000, the last 10,000 transitions (issue 12, twenty-fifth round): an 8-step return from an old
+# transition follows the greedy policy of its time, so a buffer holding the whole run pulls the targets towards early,
+# worse policies. Tuning seeds 100-105 ended at -88.71 in the mean against -90.02 with every transition kept (20,000:
+# -89.08, 50,000: -92.83); evaluation seeds 0-4 at -89.09 against -91.62 plainly, and at -89.73 against -91.61 over the
+# plain run and perturbation draws 1-3 (20 seed-runs, 12 higher, 8 lower; a paired difference of +1.88 with a standard
+# error of 2.25: adopted by the rule fixed before the runs, on weak evidence).
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -104,6 +110,7 @@ Acrobot-v1:
   learning_rate: lin_0.5
   gamma: 0.99
   replay: True
+  buffer_size: 10000
   batch_size: 8
   n_steps: 8
   exploration_initial_eps: 0.0
