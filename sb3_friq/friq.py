@@ -39,7 +39,7 @@ from sb3_friq.policies import (
     check_observation_space,
     core_counts,
 )
-from sb3_friq.rule_base_settings import check_no_zero_width_bounds
+from sb3_friq.rule_base_settings import check_no_zero_width_bounds, default_core_count, make_action_cores
 
 SelfFRIQ = TypeVar("SelfFRIQ", bound="FRIQ")
 
@@ -107,13 +107,14 @@ class FRIQ(OffPolicyAlgorithm):
     consequent by ``alpha * (r + gamma * max_u Q~(s', A_u) - Q~(s, a))`` times its normalised weight (11).
 
     Defaults derived from the env (issue 12; measured in ``benchmarks/RESULTS.md``, "CartPole-v1 with no arguments"):
-    counted cores (5 per dimension) on a 2,000-step random rollout where the bounds are unbounded or loose
-    (:mod:`sb3_friq.core_placement`); an optimistic ``q_init = max(r_max, 0) / (1 - gamma)`` from that rollout's
-    rewards (:meth:`_optimistic_q_init`); a Discrete action antecedent scaled by 100 so that each action's conclusion
-    comes from its own rules; alpha decaying linearly from 0.5 to 0 over ``learn()`` so that the greedy policy settles,
-    with the consequents' mean over its last half (``averaging_start``) and replacing Q(0.9) traces (``trace_decay``).
-    Explicit ``state_cores``, ``q_init``, ``scaling`` or ``learning_rate`` replace them; with explicit cores the env is
-    never stepped before learning and ``q_init`` stays 0.
+    counted cores on a 2,000-step random rollout where the bounds are unbounded or loose
+    (:mod:`sb3_friq.core_placement`), 5 per dimension or, on fewer than 4 dimensions, as many as CartPole-v1's 1,250
+    rules allow (:meth:`_derived_state_cores`); an optimistic ``q_init = max(r_max, 0) / (1 - gamma)`` from that
+    rollout's rewards (:meth:`_optimistic_q_init`); a Discrete action antecedent scaled by 100 so that each action's
+    conclusion comes from its own rules; alpha decaying linearly from 0.5 to 0 over ``learn()`` so that the greedy policy
+    settles, with the consequents' mean over its last half (``averaging_start``) and replacing Q(0.9) traces
+    (``trace_decay``). Explicit ``state_cores``, ``q_init``, ``scaling`` or ``learning_rate`` replace them; with
+    explicit cores the env is never stepped before learning and ``q_init`` stays 0.
 
     :param policy: ``"FiveRuleBase"`` or a policy class
     :param env: the environment (Box observations; Discrete or 1-D Box actions)
@@ -549,6 +550,22 @@ class FRIQ(OffPolicyAlgorithm):
             print(f"FRIQ: q_init = {value:.4g} (max(r_max, 0) / (1 - gamma), r_max = {r_max:.4g} in the random rollout)")
         return value
 
+    def _derived_state_cores(self) -> Any:
+        """
+        ``state_cores`` as given, or where none is given the count of :func:`~sb3_friq.rule_base_settings.default_core_count`
+        for a full FIVE grid: the rule budget of CartPole-v1's default spread over the env's state dimensions (issue 12,
+        twenty-fifth round: MountainCar-v0 gets 20 cores per dimension instead of 5). Construction (its cores are the
+        places rules may go) and Takagi-Sugeno rule bases keep
+        :data:`~sb3_friq.rule_base_settings.DEFAULT_CORES_PER_DIMENSION`.
+        """
+        state_cores = self.policy_kwargs.get("state_cores")
+        full_grid = not self.policy_kwargs.get("construct", False) and not issubclass(self.policy_class, TakagiSugenoRuleBase)
+        if state_cores is not None or not full_grid:
+            return state_cores
+        assert isinstance(self.observation_space, spaces.Box)
+        n_action_cores = len(make_action_cores(self.action_space, self.policy_kwargs.get("action_cores")))  # type: ignore[arg-type]
+        return default_core_count(int(self.observation_space.shape[0]), n_action_cores)
+
     def _cores_from_data(self, data: np.ndarray, terminal: np.ndarray) -> list[list[float]]:
         """
         Counted cores from a random rollout (:meth:`_random_rollout`): on quantiles of the data for unbounded dimensions
@@ -557,7 +574,7 @@ class FRIQ(OffPolicyAlgorithm):
         (normalised) rollout.
         """
         assert isinstance(self.observation_space, spaces.Box)
-        counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
+        counts = core_counts(self._derived_state_cores(), self.observation_space.shape[0])
         assert counts is not None
         low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
         bounded = bounded_dimensions(self.observation_space) & (not self._normalized_observations())

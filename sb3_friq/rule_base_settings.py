@@ -18,6 +18,11 @@ from sb3_friq.five import ConstantScaling, PiecewiseLinearScaling, RuspiniScalin
 
 #: Cores per state dimension when only bounds are known.
 DEFAULT_CORES_PER_DIMENSION = 5
+#: The rules FRIQ's derived cores may use in all (:func:`default_core_count`): CartPole-v1's measured default, 5 cores on
+#: each of its 4 dimensions times 2 actions.
+DEFAULT_RULE_BUDGET = 1250
+#: ... and at most this many cores per dimension (the most any ``friq.yml`` entry uses; not measured beyond).
+MAX_DEFAULT_CORES = 25
 #: Action cores of a 1-D Box action space when none are given (``docs/method.md`` section 2 leaves the count open).
 DEFAULT_BOX_ACTION_CORES = 11
 #: Bounds at or beyond this magnitude count as unbounded: Gymnasium spaces often use float32 max, 1e30 or the like
@@ -139,6 +144,25 @@ def check_no_zero_width_bounds(space: spaces.Box) -> None:
             f"observation dimension(s) {flat} have zero-width bounds (low == high = {low[flat].tolist()}): cores cannot be "
             "spread over them; pass state_cores explicitly, or drop the constant dimension(s) with a wrapper"
         )
+
+
+def default_core_count(n_state_dims: int, n_action_cores: int) -> int:
+    """
+    Cores per state dimension for the cores FRIQ derives itself: the most that keep the full grid within
+    :data:`DEFAULT_RULE_BUDGET` rules, at least :data:`DEFAULT_CORES_PER_DIMENSION` and at most
+    :data:`MAX_DEFAULT_CORES`. Tasks with few state dimensions get finer partitions (MountainCar-v0: 20 x 20 x 3
+    rules instead of 5 x 5 x 3); from 4 dimensions on (CartPole-v1) the count stays 5.
+
+    :param n_state_dims: observation dimensions
+    :param n_action_cores: candidate actions (rules per grid cell)
+    """
+    if n_state_dims < 1 or n_action_cores < 1:
+        raise ValueError(f"need at least one state dimension and one action core, got {n_state_dims} and {n_action_cores}")
+    count = DEFAULT_CORES_PER_DIMENSION
+    # Integer arithmetic: a float root (625 ** 0.25) could round the boundary case to the wrong side.
+    while count < MAX_DEFAULT_CORES and (count + 1) ** n_state_dims * n_action_cores <= DEFAULT_RULE_BUDGET:
+        count += 1
+    return count
 
 
 def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:

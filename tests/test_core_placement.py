@@ -8,6 +8,7 @@ from gymnasium import spaces
 
 from sb3_friq import FRIQ
 from sb3_friq.core_placement import MIN_TERMINATIONS, loose_bounds
+from sb3_friq.rule_base_settings import default_core_count
 
 
 def _episodes(rng: np.random.Generator, n: int, limit: float) -> tuple[np.ndarray, np.ndarray]:
@@ -59,13 +60,48 @@ def test_cartpole_angle_cores_move_inside_the_failure_limits(capsys):
     assert np.allclose(cores[0], np.linspace(-4.8, 4.8, 5))
 
 
-@pytest.mark.parametrize("env_id", ["MountainCar-v0", "Acrobot-v1", "Pendulum-v1"])
-def test_envs_whose_random_episodes_rarely_terminate_keep_their_bounds(env_id):
+@pytest.mark.parametrize("env_id, count", [("MountainCar-v0", 20), ("Acrobot-v1", 5), ("Pendulum-v1", 5)])
+def test_envs_whose_random_episodes_rarely_terminate_keep_their_bounds(env_id, count):
     model = FRIQ("FiveRuleBase", env_id, seed=0)
     space = gym.make(env_id).observation_space
     assert isinstance(space, spaces.Box)
     for n, cores in enumerate(model.policy.state_cores):
-        assert np.allclose(cores, np.linspace(space.low[n], space.high[n], 5))
+        assert np.allclose(cores, np.linspace(space.low[n], space.high[n], count))
+
+
+@pytest.mark.parametrize(
+    "n_state_dims, n_action_cores, count",
+    [(4, 2, 5), (2, 3, 20), (2, 11, 10), (3, 11, 5), (6, 3, 5), (3, 2, 8), (1, 2, 25), (1, 1000, 5)],
+)
+def test_the_default_count_spends_cartpoles_rule_budget(n_state_dims, n_action_cores, count):
+    # The most cores per dimension whose full grid stays within 1250 rules (CartPole-v1: 5^4 x 2), from 5 to 25.
+    assert default_core_count(n_state_dims, n_action_cores) == count
+    assert (
+        count == 5
+        or count == 25
+        or count**n_state_dims * n_action_cores <= 1250 < (count + 1) ** n_state_dims * n_action_cores
+    )
+
+
+def test_few_state_dimensions_get_finer_default_grids_and_given_settings_keep_theirs():
+    assert FRIQ("FiveRuleBase", "CartPole-v1", seed=0).policy.n_rules == 5**4 * 2  # CartPole-v1's default is unchanged
+    assert FRIQ("FiveRuleBase", "MountainCar-v0", seed=0).policy.n_rules == 20 * 20 * 3
+    # Box actions count their action cores: 11 by default, 3 given.
+    assert [len(c) for c in FRIQ("FiveRuleBase", "MountainCarContinuous-v0", seed=0).policy.state_cores] == [10, 10]
+    three = FRIQ("FiveRuleBase", "MountainCarContinuous-v0", seed=0, policy_kwargs=dict(action_cores=[-1.0, 0.0, 1.0]))
+    assert [len(c) for c in three.policy.state_cores] == [20, 20]
+    # A given count, construction (its cores are places for rules) and Takagi-Sugeno keep their counts.
+    assert [
+        len(c) for c in FRIQ("FiveRuleBase", "MountainCar-v0", seed=0, policy_kwargs=dict(state_cores=7)).policy.state_cores
+    ] == [7, 7]
+    constructing = FRIQ("FiveRuleBase", "MountainCar-v0", seed=0, policy_kwargs=dict(construct=True))
+    assert [len(c) for c in constructing.policy.state_cores] == [5, 5]
+    assert [len(c) for c in FRIQ("TakagiSugenoRuleBase", "MountainCar-v0", seed=0).policy.state_cores] == [5, 5]
+
+
+def test_the_default_count_rejects_empty_spaces():
+    with pytest.raises(ValueError, match="at least one state dimension"):
+        default_core_count(0, 2)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
