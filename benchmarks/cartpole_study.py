@@ -272,6 +272,10 @@ def variants() -> dict[str, dict[str, Any]]:
     # (Twenty-fourth round) the window from earlier still: the drops of avg0.1 came at 10,000-20,000 steps.
     named["defaults+avg0.05"] = dict(averaging_start=0.05)
     named["defaults+avg0.0"] = dict(averaging_start=0.0)
+    # (Twenty-fifth round) the preset with per-rule steps that shrink with use, alpha / (1 + N_k / h), N_k the rule's
+    # summed weight (alpha_half_visits): the often-visited rules of a good policy settle while rare ones keep learning.
+    for half in (200, 1000):
+        named[f"defaults+avg0.1+half{half}"] = dict(averaging_start=0.1, alpha_half_visits=float(half))
     return named
 
 
