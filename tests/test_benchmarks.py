@@ -693,3 +693,46 @@ def test_acrobot_study_starts_from_the_entry_and_writes_a_trial_back_as_an_entry
         assert trial.value == (-81.5 if trial.params["n_steps"] == 8 else -120.0)
         assert [run["seed"] for run in trial.user_attrs["runs"]] == [1, 2]
     assert "| 0 | -81.50 | -81.00, -82.00 | 7 | 1 |" in out
+
+
+def test_sweep_set_replaces_a_key_of_every_candidate_and_names_the_runs(monkeypatch, capsys):
+    import argparse
+    import json
+
+    import pytest
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    sweep = load("sweep")
+    assert sweep.parse_set("buffer_size=10000") == ("buffer_size", 10000)
+    assert sweep.parse_set("policy_kwargs={'lam': 2.0}") == ("policy_kwargs", {"lam": 2.0})
+    for bad in ("buffer_size", "1x=2", "gamma=0.9.9"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            sweep.parse_set(bad)
+    calls = []
+
+    def fake_run(env_id, candidate, seed, budget, conf_file, **replaced):
+        calls.append((candidate, seed, replaced))
+        return dict(env=env_id, candidate=candidate, seed=seed, evals=[], final20=-1.0, rules=1, wall=0.0)
+
+    monkeypatch.setattr(sweep, "run", fake_run)
+    argv = ["sweep.py", "--env", "Acrobot-v1", "--candidates", "yml", "--set", "buffer_size=10000", "--set", "gamma=0.98"]
+    monkeypatch.setattr("sys.argv", [*argv, "--seeds", "100", "101"])
+    sweep.main()
+    assert calls == [("yml", s, {"buffer_size": 10000, "gamma": 0.98}) for s in (100, 101)]
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [row["candidate"] for row in rows] == ["yml+buffer_size=10000+gamma=0.98"] * 2
+
+
+def test_defaults_elsewhere_variants_join_their_changes(monkeypatch):
+    import pytest
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    script = load("defaults_elsewhere")
+    assert script.variant_kwargs("cores20") == dict(policy_kwargs=dict(state_cores=20))
+    kwargs = script.variant_kwargs("cores20+gamma1+eps0+replay+no-traces+target500")
+    assert kwargs == dict(
+        policy_kwargs=dict(state_cores=20), gamma=1.0, exploration_initial_eps=0.0, exploration_final_eps=0.0,
+        replay=True, trace_decay=0.0, target_update_interval=500,
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="unknown part 'fast'"):
+        script.variant_kwargs("cores20+fast")
