@@ -320,7 +320,8 @@ def test_huge_finite_bounds_get_cores_from_data():
     env.step = lambda action: (np.random.default_rng().uniform(-1, 1, 2).astype(np.float32), 0.0, False, False, {})
     model = FRIQ("FiveRuleBase", env, core_samples=200, seed=0)
     cores = np.asarray(model.policy.state_cores)
-    assert np.abs(cores).max() <= 1.0 + 1e-6 and cores.shape == (2, 5)
+    # 25 cores per dimension: the 1,250-rule default budget over 2 state dimensions and 2 actions (default_core_count).
+    assert np.abs(cores).max() <= 1.0 + 1e-6 and cores.shape == (2, 25)
 
 
 def test_zero_width_bounds_are_named_when_cores_come_from_data():
