@@ -37,13 +37,21 @@ def with_cores(count: int) -> dict:
     return dict(policy_kwargs=dict(state_cores=count))
 
 
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def variant_kwargs(name: str) -> dict:
     """The keys a ``+``-joined variant name (see the module's docstring) replaces in the defaults."""
     kwargs: dict = {}
     for part in name.split("+"):
         if part.startswith("cores") and part[5:].isdigit():
             kwargs.setdefault("policy_kwargs", {})["state_cores"] = int(part[5:])
-        elif part.startswith("gamma"):
+        elif part.startswith("gamma") and _is_float(part[5:]):
             kwargs["gamma"] = float(part[5:])
         elif part == "eps0":
             kwargs.update(exploration_initial_eps=0.0, exploration_final_eps=0.0)
@@ -69,7 +77,7 @@ def main() -> None:
         type=int,
         nargs="+",
         default=[],
-        help="also the defaults with this many cores per state dimension instead of 5 (settings defaults+coresK)",
+        help="also the defaults with this many cores per state dimension instead of the derived ones (defaults+coresK)",
     )
     parser.add_argument("--variants", nargs="+", default=[], help="also these variants (settings defaults+<variant>)")
     args = parser.parse_args()

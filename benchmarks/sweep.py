@@ -460,6 +460,12 @@ def main() -> None:
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--set", type=parse_set, action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
+    keys = [key for key, _ in args.set]
+    if len(set(keys)) != len(keys):
+        parser.error(f"--set gives a key more than once: {keys}")
+    replaced = dict(args.set)
+    if isinstance(replaced.get("learning_rate"), str):  # "lin_<x>", as in the yml and CANDIDATES
+        replaced["learning_rate"] = LinearSchedule(float(replaced["learning_rate"].split("_")[1]), 0.0, 1.0)
     if args.list:
         print("\n".join(CANDIDATES[args.env]))
         return
@@ -467,7 +473,7 @@ def main() -> None:
     budget = args.budget or ENVS[args.env]["budget"]
     for candidate in args.candidates or list(CANDIDATES[args.env]):
         for seed in args.seeds:
-            row = run(args.env, candidate, seed, budget, args.conf_file, **dict(args.set))
+            row = run(args.env, candidate, seed, budget, args.conf_file, **replaced)
             name = "+".join([candidate] + [f"{key}={value!r}" for key, value in args.set])
             print(json.dumps(dict(row, candidate=name)), flush=True)
 

@@ -721,6 +721,15 @@ def test_sweep_set_replaces_a_key_of_every_candidate_and_names_the_runs(monkeypa
     assert calls == [("yml", s, {"buffer_size": 10000, "gamma": 0.98}) for s in (100, 101)]
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [row["candidate"] for row in rows] == ["yml+buffer_size=10000+gamma=0.98"] * 2
+    # A "lin_<x>" learning rate becomes the schedule the yml's would; a key given twice is refused.
+    calls.clear()
+    monkeypatch.setattr("sys.argv", [*argv[:5], "--set", "learning_rate='lin_0.3'", "--seeds", "100"])
+    sweep.main()
+    schedule = calls[0][2]["learning_rate"]
+    assert schedule(1.0) == pytest.approx(0.3) and schedule(0.0) == pytest.approx(0.0)
+    monkeypatch.setattr("sys.argv", [*argv, "--set", "gamma=0.9", "--seeds", "100"])
+    with pytest.raises(SystemExit):
+        sweep.main()
 
 
 def test_defaults_elsewhere_variants_join_their_changes(monkeypatch):
@@ -734,5 +743,6 @@ def test_defaults_elsewhere_variants_join_their_changes(monkeypatch):
         policy_kwargs=dict(state_cores=20), gamma=1.0, exploration_initial_eps=0.0, exploration_final_eps=0.0,
         replay=True, trace_decay=0.0, target_update_interval=500,
     )  # fmt: skip
-    with pytest.raises(ValueError, match="unknown part 'fast'"):
-        script.variant_kwargs("cores20+fast")
+    for bad in ("fast", "gammax"):
+        with pytest.raises(ValueError, match=f"unknown part '{bad}'"):
+            script.variant_kwargs(f"cores20+{bad}")
