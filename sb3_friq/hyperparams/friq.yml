@@ -7,7 +7,8 @@
 # consequent: 1 / (1 - gamma) for +1-per-step rewards and 0 for -1-per-step rewards are both optimistic, which
 # drives systematic exploration (so epsilon is 0 where that is enough).
 
-# Any environment not listed: package defaults (5 cores per state dimension, placed on data for unbounded ones).
+# Any environment not listed: package defaults (5 cores per state dimension, or more where a full grid stays within
+# 1,250 rules, as on 2-D tasks; placed on data for unbounded ones).
 default:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
@@ -100,7 +101,8 @@ MountainCar-v0:
 # worse policies. Tuning seeds 100-105 ended at -88.71 in the mean against -90.02 with every transition kept (20,000:
 # -89.08, 50,000: -92.83); evaluation seeds 0-4 at -89.09 against -91.62 plainly, and at -89.73 against -91.61 over the
 # plain run and perturbation draws 1-3 (20 seed-runs, 12 higher, 8 lower; a paired difference of +1.88 with a standard
-# error of 2.25: adopted by the rule fixed before the runs, on weak evidence).
+# error of 2.25: adopted by the rule fixed before the runs, on weak evidence). Its rule bases reduce less well: 6 of
+# 20 runs met the reduction goal against 12 of 18 for the entry before (benchmarks/RESULTS.md).
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
