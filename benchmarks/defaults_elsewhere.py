@@ -32,11 +32,6 @@ PACKAGE_DEFAULTS = Path(__file__).with_name("package_defaults.yml")
 SETTINGS = {"defaults": {}, "defaults+no-traces": dict(trace_decay=0.0)}
 
 
-def with_cores(count: int) -> dict:
-    """The defaults with ``count`` cores per state dimension, placed as the defaults place their 5 (bounds or data)."""
-    return dict(policy_kwargs=dict(state_cores=count))
-
-
 def _is_float(text: str) -> bool:
     try:
         float(text)
@@ -83,7 +78,7 @@ def main() -> None:
     args = parser.parse_args()
     settings = {name: SETTINGS[name] for name in args.settings}
     settings.update({f"defaults+{name}": variant_kwargs(name) for name in args.variants})
-    settings.update({f"defaults+cores{count}": with_cores(count) for count in args.cores})
+    settings.update({f"defaults+cores{count}": variant_kwargs(f"cores{count}") for count in args.cores})
     th.set_num_threads(1)
     for env_id in args.envs:
         for seed in args.seeds:

@@ -394,13 +394,19 @@ CANDIDATES: dict[str, dict[str, dict[str, Any]]] = {
 }
 
 
+def with_schedule(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with a ``"lin_<x>"`` learning rate (as the yml writes it) turned into its linear schedule."""
+    if isinstance(kwargs.get("learning_rate"), str):
+        return dict(kwargs, learning_rate=LinearSchedule(float(kwargs["learning_rate"].split("_")[1]), 0.0, 1.0))
+    return kwargs
+
+
 def settings(env_id: str, candidate: str, conf_file: Path) -> dict[str, Any]:
     entry = read_hyperparams(conf_file, env_id)
     kwargs = dict(entry["kwargs"])
     overrides = dict(CANDIDATES[env_id][candidate])
     policy_kwargs = {**kwargs.get("policy_kwargs", {}), **overrides.pop("policy_kwargs", {})}
-    if isinstance(overrides.get("learning_rate"), str):  # "lin_<x>", as in the yml
-        overrides["learning_rate"] = LinearSchedule(float(overrides["learning_rate"].split("_")[1]), 0.0, 1.0)
+    overrides = with_schedule(overrides)
     wrapper = overrides.pop("wrapper", entry["wrapper_class"])
     kwargs.update(overrides)
     if policy_kwargs:
@@ -463,9 +469,7 @@ def main() -> None:
     keys = [key for key, _ in args.set]
     if len(set(keys)) != len(keys):
         parser.error(f"--set gives a key more than once: {keys}")
-    replaced = dict(args.set)
-    if isinstance(replaced.get("learning_rate"), str):  # "lin_<x>", as in the yml and CANDIDATES
-        replaced["learning_rate"] = LinearSchedule(float(replaced["learning_rate"].split("_")[1]), 0.0, 1.0)
+    replaced = with_schedule(dict(args.set))
     if args.list:
         print("\n".join(CANDIDATES[args.env]))
         return

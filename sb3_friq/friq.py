@@ -108,8 +108,8 @@ class FRIQ(OffPolicyAlgorithm):
 
     Defaults derived from the env (issue 12; measured in ``benchmarks/RESULTS.md``, "CartPole-v1 with no arguments"):
     counted cores on a 2,000-step random rollout where the bounds are unbounded or loose
-    (:mod:`sb3_friq.core_placement`), 5 per dimension or, on fewer than 4 dimensions, as many as CartPole-v1's 1,250
-    rules allow (:meth:`_derived_state_cores`); an optimistic ``q_init = max(r_max, 0) / (1 - gamma)`` from that
+    (:mod:`sb3_friq.core_placement`), 5 per dimension or, where few dimensions leave room, as many as CartPole-v1's
+    1,250 rules allow (:meth:`_derived_state_cores`); an optimistic ``q_init = max(r_max, 0) / (1 - gamma)`` from that
     rollout's rewards (:meth:`_optimistic_q_init`); a Discrete action antecedent scaled by 100 so that each action's
     conclusion comes from its own rules; alpha decaying linearly from 0.5 to 0 over ``learn()`` so that the greedy policy
     settles, with the consequents' mean over its last half (``averaging_start``) and replacing Q(0.9) traces
