@@ -8,6 +8,10 @@ over 10 deterministic episodes, then 20 at the end, on an env seeded 10,000 + se
     python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 Pendulum-v1 --seeds 100 101 102
     python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 --settings defaults --cores 9 15 --seeds 100
     python benchmarks/defaults_elsewhere.py --envs MountainCar-v0 --settings defaults --variants cores20+gamma1 eps0
+    python benchmarks/defaults_elsewhere.py --envs Acrobot-v1 Pendulum-v1 --settings defaults --conf angles
+
+``--conf angles`` reads ``benchmarks/package_defaults_angles.yml``: the same defaults on the env wrapped by
+:class:`sb3_friq.wrappers.CosSinToAngle` (the angle instead of its cosine and sine); the rows then say ``"conf": "angles"``.
 
 A variant is the defaults with the changes its ``+``-joined parts name (:func:`variant_kwargs`): ``coresK`` (K cores
 per state dimension), ``gammaG``, ``eps0`` (no epsilon exploration: the optimistic ``q_init`` explores), ``replay``
@@ -27,6 +31,8 @@ from sweep import run
 
 #: A conf file whose only entry is ``default:``: every env gets the package defaults.
 PACKAGE_DEFAULTS = Path(__file__).with_name("package_defaults.yml")
+#: The conf files of ``--conf``: the package defaults, and the same on the angles of (cos, sin) pairs.
+CONF_FILES = {"package": PACKAGE_DEFAULTS, "angles": Path(__file__).with_name("package_defaults_angles.yml")}
 
 #: The keys each setting replaces in the conf file's (empty) entry.
 SETTINGS = {"defaults": {}, "defaults+no-traces": dict(trace_decay=0.0)}
@@ -75,6 +81,7 @@ def main() -> None:
         help="also the defaults with this many cores per state dimension instead of the derived ones (defaults+coresK)",
     )
     parser.add_argument("--variants", nargs="+", default=[], help="also these variants (settings defaults+<variant>)")
+    parser.add_argument("--conf", default="package", choices=list(CONF_FILES), help="the conf file (see the docstring)")
     args = parser.parse_args()
     settings = {name: SETTINGS[name] for name in args.settings}
     settings.update({f"defaults+{name}": variant_kwargs(name) for name in args.variants})
@@ -83,8 +90,10 @@ def main() -> None:
     for env_id in args.envs:
         for seed in args.seeds:
             for setting, kwargs in settings.items():
-                row = run(env_id, "yml", seed, ENVS[env_id]["budget"], PACKAGE_DEFAULTS, **kwargs)
-                print(json.dumps(dict(row, candidate=setting)), flush=True)
+                row = dict(run(env_id, "yml", seed, ENVS[env_id]["budget"], CONF_FILES[args.conf], **kwargs), candidate=setting)
+                if args.conf != "package":
+                    row["conf"] = args.conf
+                print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
