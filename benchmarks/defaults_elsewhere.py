@@ -90,7 +90,8 @@ def main() -> None:
     for env_id in args.envs:
         for seed in args.seeds:
             for setting, kwargs in settings.items():
-                row = dict(run(env_id, "yml", seed, ENVS[env_id]["budget"], CONF_FILES[args.conf], **kwargs), candidate=setting)
+                row = run(env_id, "yml", seed, ENVS[env_id]["budget"], CONF_FILES[args.conf], **kwargs)
+                row = dict(row, candidate=setting)
                 if args.conf != "package":
                     row["conf"] = args.conf
                 print(json.dumps(row), flush=True)

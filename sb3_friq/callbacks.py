@@ -13,6 +13,8 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
+from sb3_friq.angles import angle_observations
+
 #: Colours of the greedy-action panel, one per action core (cycled when there are more cores), RGB in [0, 1].
 ACTION_COLOURS = np.array(
     [
@@ -58,9 +60,9 @@ class RuleBaseSliceCallback(BaseCallback):
     (TensorBoard only), followed by a logger dump as SB3's ``EvalCallback`` does. The last picture is also kept in
     ``image``; the bare panels (one pixel block per grid point) in ``panels``, their data in ``greedy`` and ``max_q``.
 
-    :param dims: the two observation dimensions of the slice, e.g. ``(2, 3)`` for CartPole's pole angle and
-        angular velocity
-    :param fixed: values of all observation dimensions (those in ``dims`` are ignored); default: the middle
+    :param dims: the two state dimensions of the slice (the observation's; with ``angle_pairs``, the rules' states),
+        e.g. ``(2, 3)`` for CartPole's pole angle and angular velocity
+    :param fixed: values of all state dimensions (those in ``dims`` are ignored); default: the middle
         core of each dimension
     :param ranges: ``((low, high), (low, high))`` of the two dimensions; default: their outermost cores
     :param resolution: grid points per dimension (the panels are ``resolution`` x ``2 * resolution + 1`` pixels
@@ -127,9 +129,9 @@ class RuleBaseSliceCallback(BaseCallback):
     def _init_callback(self) -> None:
         n_dims = self.model.policy.n_state_dims
         if max(self.dims) >= n_dims:
-            raise ValueError(f"dims {self.dims} out of range for a {n_dims}-dimensional observation")
+            raise ValueError(f"dims {self.dims} out of range for a {n_dims}-dimensional state")
         if self.fixed is not None and len(self.fixed) != n_dims:
-            raise ValueError(f"fixed needs {n_dims} values (one per observation dimension), got {len(self.fixed)}")
+            raise ValueError(f"fixed needs {n_dims} values (one per state dimension), got {len(self.fixed)}")
         self._last_logged = self.num_timesteps
 
     def slice_observations(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -149,6 +151,8 @@ class RuleBaseSliceCallback(BaseCallback):
         grid_y, grid_x = np.meshgrid(ys, xs, indexing="ij")
         obs[:, self.dims[0]] = grid_x.ravel()
         obs[:, self.dims[1]] = grid_y.ravel()
+        if policy.angle_pairs:  # the slice is over the rules' states: the observations with cos and sin of each angle
+            obs = angle_observations(obs, policy.angle_pairs)
         return obs, xs, ys
 
     def render(self) -> np.ndarray:

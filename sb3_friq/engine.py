@@ -37,6 +37,7 @@ import numpy as np
 import torch as th
 
 from sb3_friq import five, kernels
+from sb3_friq.angles import observation_angles
 from sb3_friq.five import ConstantScaling, RuspiniScaling, Scaling, UniverseScaling
 from sb3_friq.grid import GridIndex
 
@@ -264,6 +265,10 @@ class FiveEngine:
         (Shepard interpolation over those); ``None``: every rule
     :param backend: ``"numba"``, ``"numpy"`` or ``"torch"``
     :param device: where the rules live (torch backend)
+    :param plan_cache_bytes: the memo's size
+    :param angle_pairs: ``(cos index, sin index)`` pairs of the observation that the rules see as one angle each
+        (:func:`sb3_friq.angles.observation_angles`): every method here takes observations, and turns them into the
+        rules' states before FIVE sees them; empty: the observations are the states
     """
 
     rule_points: th.Tensor
@@ -277,6 +282,7 @@ class FiveEngine:
     backend: str = "numpy"
     device: th.device = field(default_factory=lambda: th.device("cpu"))
     plan_cache_bytes: int = PLAN_CACHE_BYTES
+    angle_pairs: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -286,6 +292,8 @@ class FiveEngine:
         self.n_rules = int(self.rule_points.shape[0])
         self.n_actions = int(self.action_values.shape[0])
         self.n_state_dims = len(self.scalings) - 1
+        #: The observation's size: the states' plus one sine per angle.
+        self.n_observation_dims = self.n_state_dims + len(self.angle_pairs)
         self.rule_coordinates = five.vague_coordinates(self.rule_points, self.scalings)
         self.action_coordinates = self.scalings[-1].coordinates(self.action_values)
         self.dont_care = bool(self.rule_coordinates.isnan().any())
@@ -407,11 +415,12 @@ class FiveEngine:
     # ------------------------------------------------------------------ observations
     def check_states(self, states: Any) -> np.ndarray:
         """
-        Observations as a float64 ``[B, N]`` NumPy array, each value equal to a core at its own precision replaced by
-        that core (a float32 ``0.2`` hits the core ``0.2``, section 4).
+        Observations as a float64 ``[B, N]`` NumPy array of states (angles for ``angle_pairs``, computed in the
+        observations' precision), each value equal to a core at its own precision replaced by that core (a float32
+        ``0.2`` hits the core ``0.2``, section 4).
 
-        :param states: NumPy array, list or tensor, ``[B, N]`` or one ``[N]``
-        :raises ValueError: for a wrong size or NaN/inf values, naming the dimensions
+        :param states: observations: NumPy array, list or tensor, ``[B, D]`` or one ``[D]``
+        :raises ValueError: for a wrong size or NaN/inf values, naming the (observation) dimensions
         """
         if isinstance(states, th.Tensor):
             states = states.detach().cpu().numpy()
@@ -420,16 +429,22 @@ class FiveEngine:
         # The learning loop's float32/float64 arrays skip the kind check.
         if dtype not in _FAST_DTYPES and dtype.kind not in "biuf":
             raise ValueError(f"observations must be numbers, got an array of {dtype}")
-        if array.ndim == 0 or array.ndim > 2 or array.shape[-1] != self.n_state_dims:
+        if array.ndim == 0 or array.ndim > 2 or array.shape[-1] != self.n_observation_dims:
             raise ValueError(
-                f"observations must have shape [{self.n_state_dims}] or [batch, {self.n_state_dims}] "
+                f"observations must have shape [{self.n_observation_dims}] or [batch, {self.n_observation_dims}] "
                 f"(the observation space's size), got shape {array.shape}"
             )
-        values = array.astype(np.float64).reshape(-1, self.n_state_dims)  # always a copy: snapping writes
+        values = array.astype(np.float64).reshape(-1, self.n_observation_dims)  # always a copy: snapping writes
         if not np.isfinite(values.sum()) and not np.isfinite(values).all():  # one reduction when all is well
             finite = np.isfinite(values)
             bad = sorted({int(n) for n in np.nonzero(~finite)[1]})
             raise ValueError(f"observation has NaN or inf in dimension(s) {bad}: {values[~finite].tolist()}")
+        if self.angle_pairs:
+            # The angles in the observations' own precision (float32 observations: float32 angles, as CosSinToAngle
+            # gives them), so that both routes reach the same states and the same snapped cores.
+            own = array.reshape(-1, self.n_observation_dims)
+            angles = observation_angles(own if dtype.kind == "f" else values, self.angle_pairs)
+            values = np.ascontiguousarray(angles, dtype=np.float64)
         if dtype != np.float64 and dtype.kind == "f" and len(values):
             values = self._snap_to_cores(values, dtype)
         return values
@@ -464,7 +479,7 @@ class FiveEngine:
         :param states: ``[B, N]`` or ``[N]`` observations (NumPy array, list or tensor; checked by :meth:`check_states`)
         """
         array = states if type(states) is np.ndarray and states.dtype in _FAST_DTYPES else None
-        if array is None or array.ndim not in (1, 2) or array.shape[-1] != self.n_state_dims:
+        if array is None or array.ndim not in (1, 2) or array.shape[-1] != self.n_observation_dims:
             array = self._as_array(states)
         if array.ndim == 1:
             array = array.reshape(1, -1)
@@ -491,12 +506,17 @@ class FiveEngine:
         :meth:`plans` of one observation, a ``[N]`` or ``[1, N]`` float32/float64 NumPy array (the learning loop's):
         the same memo and the same plan, with less bookkeeping.
         """
-        if observation.size != self.n_state_dims or observation.dtype not in _FAST_DTYPES:
+        if observation.size != self.n_observation_dims or observation.dtype not in _FAST_DTYPES:
             return self.plans(observation)[0]
         key = observation.dtype.char.encode() + observation.tobytes()
         plan = self.cache.get(key)
         if plan is None:
-            plan = self._fused_plan_of(observation) if self._fused_grid_plans else None
+            plan = None
+            if self._fused_grid_plans:
+                # The kernel takes states: for angle_pairs the angles first, in the observation's precision (as
+                # check_states computes them). NaN or inf passes through to it and comes back as None.
+                state = observation_angles(observation.reshape(-1), self.angle_pairs) if self.angle_pairs else observation
+                plan = self._fused_plan_of(state)
             if plan is None:
                 plan = self._make_plans(self.check_states(observation.reshape(1, -1)))[0]
             self.cache[key] = plan
@@ -541,9 +561,9 @@ class FiveEngine:
             raise ValueError(f"observations must be real numbers, got an array of {array.dtype}")
         if array.dtype not in _FAST_DTYPES:
             array = array.astype(array.dtype if array.dtype.kind == "f" else np.float64)
-        if array.ndim == 0 or array.ndim > 2 or array.shape[-1] != self.n_state_dims:
+        if array.ndim == 0 or array.ndim > 2 or array.shape[-1] != self.n_observation_dims:
             raise ValueError(
-                f"observations must have shape [{self.n_state_dims}] or [batch, {self.n_state_dims}] "
+                f"observations must have shape [{self.n_observation_dims}] or [batch, {self.n_observation_dims}] "
                 f"(the observation space's size), got shape {array.shape}"
             )
         return np.ascontiguousarray(array)

@@ -25,6 +25,7 @@ from stable_baselines3.common.utils import (
 )
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_friq.angles import angle_space, check_angle_pairs, detect_angle_pairs, observation_angles
 from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
 from sb3_friq.core_placement import loose_bounds
 from sb3_friq.hyperparameters import HYPERPARAMETERS, check_hyperparameters
@@ -115,6 +116,13 @@ class FRIQ(OffPolicyAlgorithm):
     settles, with the consequents' mean over its last half (``averaging_start``) and replacing Q(0.9) traces
     (``trace_decay``). Explicit ``state_cores``, ``q_init``, ``scaling`` or ``learning_rate`` replace them; with
     explicit cores the env is never stepped before learning and ``q_init`` stays 0.
+
+    Angles instead of cosines and sines (Pendulum-v1, Acrobot-v1): ``policy_kwargs=dict(angle_pairs=[[0, 1]])`` lets
+    the rules see one angle per ``[cos, sin]`` pair of the observation, as the ``friq.yml`` entries' ``CosSinToAngle``
+    wrapper does, while the model keeps taking the env's observations; ``angle_pairs="auto"`` finds the pairs on the
+    random rollout (:func:`~sb3_friq.angles.detect_angle_pairs`: neighbouring dimensions bounded by ``[-1, 1]`` whose
+    values all lie on the unit circle) and writes them into ``policy_kwargs``. Not a default: with the other defaults
+    it helped Pendulum-v1 and hurt Acrobot-v1 (issue 12, twenty-sixth round, ``benchmarks/RESULTS.md``).
 
     :param policy: ``"FiveRuleBase"`` or a policy class
     :param env: the environment (Box observations; Discrete or 1-D Box actions)
@@ -403,12 +411,32 @@ class FRIQ(OffPolicyAlgorithm):
             if not self._normalized_observations():
                 check_no_zero_width_bounds(self.observation_space)  # type: ignore[arg-type]
             data, terminal, rewards = self._random_rollout()
-            derived: dict[str, Any] = {"state_cores": self._cores_from_data(data, terminal)}
+            derived: dict[str, Any] = {}
+            if self.policy_kwargs.get("angle_pairs") == "auto":
+                pairs = detect_angle_pairs(self.observation_space, data)  # type: ignore[arg-type]
+                # Written into policy_kwargs (an empty list where none was found), so that a saved model rebuilds them.
+                derived["angle_pairs"] = pairs
+                self.policy_kwargs = {**self.policy_kwargs, "angle_pairs": pairs}
+                if self.verbose >= 1:
+                    print(f"FRIQ: (cos, sin) pairs of the observation seen as angles: {pairs}")
+            angle_pairs = check_angle_pairs(self.policy_kwargs.get("angle_pairs"), data.shape[1])
+            if angle_pairs:
+                # The cores are placed on the rules' states: the angles, computed in the observations' precision as the
+                # engine computes them (the rollout's float64 values are the float32 observations, exactly).
+                dtype = self.observation_space.dtype
+                data = observation_angles(data.astype(dtype), angle_pairs).astype(np.float64)
+                terminal = observation_angles(terminal.astype(dtype), angle_pairs).astype(np.float64)
+            derived["state_cores"] = self._cores_from_data(data, terminal)
             if needs_q_init:
                 derived["q_init"] = self._optimistic_q_init(rewards)
             # A new dict: the caller's policy_kwargs (often shared between models) must not change. What was derived is
             # written into it, so that a saved model rebuilds the same rule base without the env.
             self.policy_kwargs = {**self.policy_kwargs, **derived}
+        if self.policy_kwargs.get("angle_pairs") == "auto":
+            raise ValueError(
+                "angle_pairs='auto' finds the pairs on the random rollout FRIQ runs to place the cores, and no rollout ran "
+                "here (state_cores given as lists, rules given, or no env): name the pairs, e.g. angle_pairs=[[0, 1]]"
+            )
         self._derive_q_init = self._check_loose_bounds = False
         if self.n_steps > 1 and self.replay_buffer_class is NStepReplayBuffer:
             # load(): SB3 set this class up itself from n_steps, and warns that n_steps is ignored when it is given one.
@@ -485,9 +513,19 @@ class FRIQ(OffPolicyAlgorithm):
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
 
+    def _state_space(self) -> spaces.Box:
+        """
+        The Box the rule base's states lie in: the observation space, with an angle for each of ``angle_pairs`` (none
+        yet while ``"auto"`` waits for the rollout).
+        """
+        assert isinstance(self.observation_space, spaces.Box)
+        given = self.policy_kwargs.get("angle_pairs")
+        pairs = () if given == "auto" else check_angle_pairs(given, self.observation_space.shape[0])
+        return angle_space(self.observation_space, pairs)
+
     def _needs_data_cores(self) -> bool:
         assert isinstance(self.observation_space, spaces.Box)
-        counts = core_counts(self.policy_kwargs.get("state_cores"), self.observation_space.shape[0])
+        counts = core_counts(self.policy_kwargs.get("state_cores"), self._state_space().shape[0])
         if self.policy_kwargs.get("rules") is not None or counts is None:
             return False
         if self._normalized_observations() or not bool(bounded_dimensions(self.observation_space).all()):
@@ -562,22 +600,22 @@ class FRIQ(OffPolicyAlgorithm):
         full_grid = not self.policy_kwargs.get("construct", False) and not issubclass(self.policy_class, TakagiSugenoRuleBase)
         if state_cores is not None or not full_grid:
             return state_cores
-        assert isinstance(self.observation_space, spaces.Box)
         n_action_cores = len(make_action_cores(self.action_space, self.policy_kwargs.get("action_cores")))  # type: ignore[arg-type]
-        return default_core_count(int(self.observation_space.shape[0]), n_action_cores)
+        return default_core_count(int(self._state_space().shape[0]), n_action_cores)
 
     def _cores_from_data(self, data: np.ndarray, terminal: np.ndarray) -> list[list[float]]:
         """
-        Counted cores from a random rollout (:meth:`_random_rollout`): on quantiles of the data for unbounded dimensions
+        Counted cores from a random rollout (:meth:`_random_rollout`, as states: the angles of ``angle_pairs``), on
+        quantiles of the data for unbounded dimensions
         and for bounded ones whose episodes end well inside the bounds (:func:`~sb3_friq.core_placement.loose_bounds`),
         evenly spread over the bounds for the others. Under VecNormalize every dimension takes quantiles of the
         (normalised) rollout.
         """
-        assert isinstance(self.observation_space, spaces.Box)
-        counts = core_counts(self._derived_state_cores(), self.observation_space.shape[0])
+        space = self._state_space()
+        counts = core_counts(self._derived_state_cores(), space.shape[0])
         assert counts is not None
-        low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
-        bounded = bounded_dimensions(self.observation_space) & (not self._normalized_observations())
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        bounded = bounded_dimensions(space) & (not self._normalized_observations())
         loose = loose_bounds(data, terminal, low, high) & bounded
         bounded &= ~loose
         cores = []
@@ -683,7 +721,9 @@ class FRIQ(OffPolicyAlgorithm):
         obs = np.asarray(observation)
         # SB3's own shape check (the deterministic path's, through policy.predict): one observation or a batch.
         vectorized = is_vectorized_observation(obs, self.observation_space)
-        indices = self._epsilon_greedy_indices(obs.reshape(-1, self.policy.n_state_dims), self.exploration_rate, answers=True)
+        indices = self._epsilon_greedy_indices(
+            obs.reshape(-1, self.policy.n_observation_dims), self.exploration_rate, answers=True
+        )
         actions = self.policy.action_from_index(indices)
         if not vectorized:
             actions = actions[0]

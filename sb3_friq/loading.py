@@ -198,8 +198,8 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
     # The last observations are used only when learning continues without a reset (force_reset=False).
     for key in ("_last_obs", "_last_original_obs") if getattr(model, "_last_obs", None) is not None else ():
         value = getattr(model, key, None)
-        if value is not None and key not in overridden and value.shape != (model.n_envs, policy.n_state_dims):
-            _fail(name, f"{key} has shape {value.shape}, not ({model.n_envs}, {policy.n_state_dims})")
+        if value is not None and key not in overridden and value.shape != (model.n_envs, policy.n_observation_dims):
+            _fail(name, f"{key} has shape {value.shape}, not ({model.n_envs}, {policy.n_observation_dims})")
 
 
 def check_same_rule_base(

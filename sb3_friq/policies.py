@@ -24,6 +24,7 @@ from stable_baselines3.common.utils import get_device
 
 from sb3_friq import engine as five_engine
 from sb3_friq import five
+from sb3_friq.angles import angle_space, check_angle_pairs
 from sb3_friq.engine import FiveEngine, Plan, TakagiSugenoEngine
 from sb3_friq.five import Scaling
 from sb3_friq.persistence import UnsafeModelError, atomic_save, decode_space, encode_space, plain
@@ -214,6 +215,12 @@ class FiveRuleBase(BasePolicy):
         ``dict(neighbourhood=None)`` without ``nearest_rules``: learn within the window, answer by exact FIVE over every
         rule (issue 12, fifteenth round: friq.yml's Acrobot-v1). The window answers on full grids only; on other rules
         an answer ``neighbourhood`` warns once and the answers come from ``nearest_rules`` or every rule
+    :param angle_pairs: ``[cos index, sin index]`` pairs of the observation that the rules see as one angle each,
+        ``atan2(sin, cos)`` in ``[-pi, pi]`` in the place of the cosine (:mod:`sb3_friq.angles`, what
+        :class:`~sb3_friq.wrappers.CosSinToAngle` does to an env): the state dimensions (``state_cores``, ``rules``,
+        ``labels``, the rules table) are then the observation's with each pair's sine dropped, while every method still
+        takes the env's observations. ``None`` (default): the observations are the states. FRIQ finds the pairs itself
+        where it derives the rule base (see its docstring). Not with ``construct=True``
     """
 
     rule_points: th.Tensor
@@ -239,12 +246,18 @@ class FiveRuleBase(BasePolicy):
         construct: bool = False,
         nearest_rules: int | None = None,
         answer_interpolation: Mapping[str, Any] | None = None,
+        angle_pairs: Sequence[Sequence[int]] | None = None,
         **kwargs: Any,
     ) -> None:
         check_observation_space(observation_space)
         check_action_space(action_space)
         super().__init__(observation_space, action_space, **kwargs)
-        self.n_state_dims = int(observation_space.shape[0])
+        #: The observation's size, and the (cos, sin) pairs the rules see as angles.
+        self.n_observation_dims = int(observation_space.shape[0])
+        self.angle_pairs = check_angle_pairs(angle_pairs, self.n_observation_dims)
+        #: The Box of the states the rules live in: the observation space, with an angle in [-pi, pi] for each pair.
+        self.state_space = angle_space(observation_space, self.angle_pairs)  # type: ignore[arg-type]
+        self.n_state_dims = int(self.state_space.shape[0])
         self.n_antecedents = self.n_state_dims + 1
 
         if not _is_number(q_init) or not abs(float(q_init)) <= MAX_MAGNITUDE:
@@ -269,6 +282,11 @@ class FiveRuleBase(BasePolicy):
 
         if construct and rules is not None:
             raise ValueError("construct=True starts from the corner rules: do not pass rules as well")
+        if construct and self.angle_pairs:
+            raise ValueError(
+                "construct=True inserts rules at observations, not at their angles: use angle_pairs=None with construction "
+                "(or wrap the env with sb3_friq.wrappers.CosSinToAngle)"
+            )
         self.construct = bool(construct)
         self.rules_inserted = 0  # counters for TensorBoard (not saved)
         self.rules_removed = 0
@@ -283,7 +301,7 @@ class FiveRuleBase(BasePolicy):
             self.stored_action_cores = np.asarray(stored, dtype=action_space.dtype).reshape(-1)
             self.stored_action_index = {float(v): i for i, v in reversed(list(enumerate(self.stored_action_cores)))}
         rule_points, rule_q = check_rules(rules, self.n_antecedents, self.q_init) if rules is not None else (None, None)
-        self.state_cores = make_state_cores(observation_space, state_cores, rule_points)  # type: ignore[arg-type]
+        self.state_cores = make_state_cores(self.state_space, state_cores, rule_points)
         self.cores = (*self.state_cores, self.action_cores)
         self.scaling = scaling
         self.scalings: tuple[Scaling, ...] = make_scalings(scaling, self.cores)
@@ -325,6 +343,7 @@ class FiveRuleBase(BasePolicy):
             backend=five_engine.default_backend(device, getattr(self, "_torch_plans", False)),
             device=device,
             plan_cache_bytes=PLAN_CACHE_BYTES,
+            angle_pairs=self.angle_pairs,
         )
         self._rule_key_set: set[tuple[float, ...]] | None = None
         self._answer_engine: FiveEngine | None = None  # built on first use (answer_engine), after each refresh
@@ -415,7 +434,7 @@ class FiveRuleBase(BasePolicy):
             state_cores=engine.state_cores, lam=engine.lam, hit_tolerance=engine.hit_tolerance,
             neighbourhood=engine.neighbourhood, nearest_rules=engine.nearest_rules, backend=engine.backend,
             device=engine.device,
-            plan_cache_bytes=engine.plan_cache_bytes,
+            plan_cache_bytes=engine.plan_cache_bytes, angle_pairs=engine.angle_pairs,
         )  # fmt: skip
 
     @property
@@ -645,6 +664,17 @@ class FiveRuleBase(BasePolicy):
         return self._q_array
 
     # ------------------------------------------------------------------ inference (all through the engine)
+    def observation_states(self, obs: PyTorchObs | np.ndarray | Sequence[float]) -> np.ndarray:
+        """
+        The states the rules see: the observations themselves, or with ``angle_pairs`` each pair's angle in the place of
+        its cosine, checked (shape, NaN) and snapped to the cores at the observations' precision as every conclusion
+        snaps them.
+
+        :param obs: ``[B, D]`` observations or one ``[D]``
+        :return: ``[B, N]`` float64 NumPy
+        """
+        return self.engine.check_states(obs)
+
     def action_weight_plans(self, states: Any) -> list[Plan]:
         """
         The plans (weights of every action core) of observations, memoised per observation value by the engine.
@@ -846,12 +876,12 @@ class FiveRuleBase(BasePolicy):
         """
         state = self.engine.check_states(obs)
         if state.shape[0] != 1 or np.ndim(obs) not in (1, 2) or (np.ndim(obs) == 2 and np.shape(obs)[0] != 1):
-            raise ValueError(f"explain takes one observation of shape [{self.n_state_dims}], got shape {np.shape(obs)}")
+            raise ValueError(f"explain takes one observation of shape [{self.n_observation_dims}], got shape {np.shape(obs)}")
         if not (isinstance(threshold, int | float | np.integer | np.floating) and math.isfinite(threshold)):
             raise ValueError(f"threshold must be a finite number, got {threshold!r}")
         core = self._explained_action_core(action)
         if core is not None:
-            plan = self.engine.plans(state)[0]
+            plan = self.engine.plans(obs)[0]  # observations, as every plan (state holds the angles of angle_pairs)
             weights_np = plan.dense_weights(core, self.n_rules)
         else:  # a Box action between the cores: FIVE from scratch at that action value
             value = th.as_tensor(np.asarray(action, dtype=np.float64).reshape(1), device=self.rule_q.device)
@@ -890,14 +920,14 @@ class FiveRuleBase(BasePolicy):
         scaling, lambda, the labels, the hit tolerance, the neighbourhood, construction and the nearest rules. FRIQ saves
         it with every model, and ``set_parameters`` / ``load`` compare it with the rule base they fill.
         """
-        return plain(
-            dict(
-                policy=type(self).__name__, state_cores=self.state_cores, action_cores=self.action_cores,
-                scaling=self.scaling, lam=self.lam, labels=self.labels, hit_tolerance=self.hit_tolerance,
-                neighbourhood=self.neighbourhood, construct=self.construct, nearest_rules=self.nearest_rules,
-            ),
-            "the rule base's settings",
+        settings = dict(
+            policy=type(self).__name__, state_cores=self.state_cores, action_cores=self.action_cores,
+            scaling=self.scaling, lam=self.lam, labels=self.labels, hit_tolerance=self.hit_tolerance,
+            neighbourhood=self.neighbourhood, construct=self.construct, nearest_rules=self.nearest_rules,
         )  # fmt: skip
+        if self.angle_pairs:  # only then: files saved before angle_pairs existed compare equal without it
+            settings["angle_pairs"] = [list(pair) for pair in self.angle_pairs]
+        return plain(settings, "the rule base's settings")
 
     def save(self, path: str | pathlib.Path) -> None:  # type: ignore[override]
         """
@@ -977,6 +1007,7 @@ class FiveRuleBase(BasePolicy):
             construct=self.construct,
             nearest_rules=self.nearest_rules,
             answer_interpolation=self.answer_interpolation,
+            angle_pairs=[list(pair) for pair in self.angle_pairs] or None,
         )
         # The rules themselves travel in the state dict, which resizes on load (see _load_from_state_dict).
         return data

@@ -34,6 +34,7 @@ import numpy as np
 import torch as th
 
 from sb3_friq import five
+from sb3_friq.angles import angle_observations, observation_angles
 from sb3_friq.policies import NEAREST_RULES_HINT, WINDOW_LOST_WARNING, FiveRuleBase, TakagiSugenoRuleBase, rule_keys
 
 #: A validator: ``True`` when the policy, with the candidate rules in place, still does its job.
@@ -548,9 +549,9 @@ class ConsequentRefit:
             observations = np.asarray(self.observations, dtype=np.float64)
             if observations.ndim == 1:
                 observations = observations.reshape(1, -1)
-            if observations.ndim != 2 or observations.shape[1] != policy.n_state_dims or len(observations) == 0:
+            if observations.ndim != 2 or observations.shape[1] != policy.n_observation_dims or len(observations) == 0:
                 raise ValueError(
-                    f"ConsequentRefit's observations must be a non-empty [N, {policy.n_state_dims}] array, "
+                    f"ConsequentRefit's observations must be a non-empty [N, {policy.n_observation_dims}] array, "
                     f"got shape {observations.shape}"
                 )
             if not np.all(np.isfinite(observations)):
@@ -950,7 +951,7 @@ def greedy_observations(
         record: list[list[np.ndarray]] = []
         lockstep_episodes(env, seed, max_steps, act, record)
         observations = [np.asarray(obs, dtype=np.float64).reshape(-1) for episode in record for obs in episode]
-        return np.array(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
+        return np.array(observations, dtype=np.float64).reshape(-1, policy.n_observation_dims)
     observations = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
@@ -960,7 +961,7 @@ def greedy_observations(
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
-    return np.array(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
+    return np.array(observations, dtype=np.float64).reshape(-1, policy.n_observation_dims)
 
 
 def rule_usage(policy: FiveRuleBase, env: gym.Env | Sequence[gym.Env], episodes: int, seed: int, max_steps: int) -> np.ndarray:
@@ -1367,14 +1368,22 @@ def path_prototypes(
     lie. Centres that land on the same point count once.
 
     :param policy: the rule base whose answers the prototypes carry (left unchanged)
-    :param observations: ``[N, D]`` states, e.g. :func:`greedy_observations`
+    :param observations: ``[N, D]`` observations, e.g. :func:`greedy_observations` (with ``angle_pairs``: the env's,
+        turned into the rules' angles here)
     :param k: prototypes, ``1 <= k <= N``
     :param seed: seed of the k-means++ seeding
     :param max_iter: Lloyd iterations at most
     :return: ``[P * U, m]`` rule points and ``[P * U]`` consequents (``P <= k`` distinct centres; for each centre the
         action cores in order)
     """
-    observations = np.asarray(observations, dtype=np.float64).reshape(-1, policy.n_state_dims)
+    observations = np.asarray(observations, dtype=np.float64)
+    if policy.angle_pairs:
+        # The env's observations, with cosines and sines: the rules' states, the angles in the observation space's
+        # precision as the engine computes them from the env's observations (so that an observed state stays a hit).
+        dtype = policy.observation_space.dtype
+        own = observations.reshape(-1, policy.n_observation_dims).astype(dtype)
+        observations = observation_angles(own, policy.angle_pairs).astype(np.float64)
+    observations = observations.reshape(-1, policy.n_state_dims)
     if not (isinstance(k, int | np.integer) and 1 <= int(k) <= len(observations)):
         raise ValueError(f"path_prototypes needs 1 <= k <= {len(observations)} (the observations), got {k!r}")
     low = np.array([cores[0] for cores in policy.state_cores], dtype=np.float64)
@@ -1401,7 +1410,9 @@ def path_prototypes(
     prototypes = np.clip(prototypes, low, high)
     _, first = np.unique(prototypes, axis=0, return_index=True)
     prototypes = prototypes[np.sort(first)]
-    values = policy.answer_q_values(prototypes).detach().cpu().numpy().astype(np.float64)  # [P, U] (9)
+    # The answers take observations: for angle_pairs each prototype's angles as a cosine and a sine.
+    asked = angle_observations(prototypes, policy.angle_pairs) if policy.angle_pairs else prototypes
+    values = policy.answer_q_values(asked).detach().cpu().numpy().astype(np.float64)  # [P, U] (9)
     n_actions = policy.n_actions
     points = np.concatenate(
         [

@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_friq.angles import angle_space, check_angle_pairs, observation_angles
+
 
 class CosSinToAngle(gym.ObservationWrapper):
     """
@@ -26,28 +28,15 @@ class CosSinToAngle(gym.ObservationWrapper):
         space = env.observation_space
         if not isinstance(space, spaces.Box) or len(space.shape) != 1:
             raise ValueError(f"CosSinToAngle needs a flat Box observation space, got {space}")
-        n = space.shape[0]
-        used = [int(i) for pair in pairs for i in pair]
-        if any(len(pair) != 2 for pair in pairs) or len(set(used)) != len(used) or not all(0 <= i < n for i in used):
-            raise ValueError(f"pairs must be distinct [cos, sin] indices below {n}, got {pairs!r}")
-        self.pairs = [(int(c), int(s)) for c, s in pairs]
-        sines = {s for _, s in self.pairs}
-        self._cos_to_sin = dict(self.pairs)
-        self._order = [i for i in range(n) if i not in sines]
-        low = np.array([-np.pi if i in self._cos_to_sin else space.low[i] for i in self._order], dtype=np.float32)
-        high = np.array([np.pi if i in self._cos_to_sin else space.high[i] for i in self._order], dtype=np.float32)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.pairs = list(check_angle_pairs(pairs, space.shape[0]))
+        self.observation_space = angle_space(space, self.pairs)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         """
         :param observation: the wrapped env's observation
         :return: the observation with angles
         """
-        values = [
-            np.arctan2(observation[self._cos_to_sin[i]], observation[i]) if i in self._cos_to_sin else observation[i]
-            for i in self._order
-        ]
-        return np.asarray(values, dtype=np.float32)
+        return observation_angles(np.asarray(observation), self.pairs).astype(np.float32)
 
 
 class ExactRewardInfo(gym.Wrapper):

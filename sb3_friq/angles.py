@@ -1,0 +1,138 @@
+"""
+Angles from (cosine, sine) pairs of an observation: the arithmetic behind
+:class:`sb3_friq.wrappers.CosSinToAngle` and the rule bases that learn on angles (``FiveRuleBase(angle_pairs=...)``).
+
+A grid of cores over ``theta`` covers the circle with one dimension, where a grid over ``(cos theta, sin theta)``
+spends most of its rules off the unit circle, where no observation ever lies. Each pair ``[c, s]`` becomes
+``atan2(x_s, x_c)`` in ``[-pi, pi]``, in the place of ``x_c``; the sines are dropped and every other dimension keeps
+its order. NumPy only (no SB3, no torch): the engine applies it to every observation before FIVE sees it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+#: How far from 1 ``x_c^2 + x_s^2`` may lie in every sampled observation for :func:`detect_angle_pairs` to read the
+#: pair as a cosine and a sine (float32 observations of a unit vector are within about 1e-7 of it).
+UNIT_CIRCLE_TOLERANCE = 1e-3
+
+
+def check_angle_pairs(pairs: Sequence[Sequence[int]] | None, n_dims: int) -> tuple[tuple[int, int], ...]:
+    """
+    ``pairs`` as a tuple of ``(cos index, sin index)`` tuples, checked.
+
+    :param pairs: ``[cos index, sin index]`` per angle (``None`` or empty: none)
+    :param n_dims: the observation's size
+    :raises ValueError: for indices that are not distinct integers in ``[0, n_dims)``, or pairs of another length
+    """
+    if pairs is None:
+        return ()
+    if isinstance(pairs, str):
+        raise ValueError(
+            f"angle pairs must be a list of [cos index, sin index] pairs, got {pairs!r} (FRIQ takes angle_pairs='auto' "
+            "and finds the pairs on its random rollout; a rule base needs them named)"
+        )
+    try:
+        listed = [list(pair) for pair in pairs]
+    except TypeError:
+        raise ValueError(f"angle pairs must be a list of [cos index, sin index] pairs, got {pairs!r}") from None
+    used = [i for pair in listed for i in pair]
+    integral = all(isinstance(i, int | np.integer) and not isinstance(i, bool) for i in used)
+    if (
+        any(len(pair) != 2 for pair in listed)
+        or not integral
+        or len(set(used)) != len(used)
+        or not all(0 <= i < n_dims for i in used)
+    ):
+        raise ValueError(f"angle pairs must be distinct [cos, sin] indices below {n_dims}, got {pairs!r}")
+    return tuple((int(c), int(s)) for c, s in listed)
+
+
+def angle_order(pairs: Sequence[tuple[int, int]], n_dims: int) -> list[int]:
+    """The observation dimensions that remain, in order: each pair's cosine stands for its angle, its sine is dropped."""
+    sines = {s for _, s in pairs}
+    return [i for i in range(n_dims) if i not in sines]
+
+
+def observation_angles(observations: np.ndarray, pairs: Sequence[tuple[int, int]]) -> np.ndarray:
+    """
+    Observations with each (cos, sin) pair replaced by its angle, in the observations' own float dtype (float32
+    observations give float32 angles, as :class:`~sb3_friq.wrappers.CosSinToAngle` returns them).
+
+    :param observations: ``[..., D]`` NumPy array
+    :param pairs: checked pairs (:func:`check_angle_pairs`)
+    :return: ``[..., D - len(pairs)]``
+    """
+    if observations.dtype.kind != "f":
+        observations = observations.astype(np.float64)
+    order = angle_order(pairs, observations.shape[-1])
+    states = np.ascontiguousarray(observations[..., order])  # a copy, in C order (the compiled kernels' layout)
+    for c, s in pairs:
+        states[..., order.index(c)] = np.arctan2(observations[..., s], observations[..., c])
+    return states
+
+
+def angle_observations(states: np.ndarray, pairs: Sequence[tuple[int, int]]) -> np.ndarray:
+    """
+    The inverse of :func:`observation_angles`: observations ``[..., N + len(pairs)]`` (float64) with ``cos theta`` and
+    ``sin theta`` for each angle ``theta`` of ``states`` ``[..., N]``, e.g. to ask a rule base on angles about states.
+
+    :param states: ``[..., N]`` states
+    :param pairs: checked pairs (:func:`check_angle_pairs`)
+    """
+    states = np.asarray(states, dtype=np.float64)
+    n_dims = states.shape[-1] + len(pairs)
+    order = angle_order(pairs, n_dims)
+    observations = np.zeros((*states.shape[:-1], n_dims))
+    observations[..., order] = states
+    for c, s in pairs:
+        angle = states[..., order.index(c)]
+        observations[..., c], observations[..., s] = np.cos(angle), np.sin(angle)
+    return observations
+
+
+def angle_space(space: spaces.Box, pairs: Sequence[tuple[int, int]]) -> spaces.Box:
+    """
+    The Box the angles of ``space``'s observations lie in: ``[-pi, pi]`` for each angle, the other bounds as they were.
+
+    :param space: a flat Box observation space
+    :param pairs: checked pairs (:func:`check_angle_pairs`)
+    """
+    if not pairs:
+        return space
+    angles = {c for c, _ in pairs}
+    order = angle_order(pairs, space.shape[0])
+    low = np.array([-np.pi if i in angles else space.low[i] for i in order], dtype=np.float32)
+    high = np.array([np.pi if i in angles else space.high[i] for i in order], dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+def detect_angle_pairs(
+    space: spaces.Box, observations: np.ndarray, tolerance: float = UNIT_CIRCLE_TOLERANCE
+) -> list[list[int]]:
+    """
+    Neighbouring dimensions ``(i, i + 1)`` that hold a cosine and a sine: both bounded by exactly ``[-1, 1]`` in the
+    space, and ``x_i^2 + x_{i+1}^2`` within ``tolerance`` of 1 in every sampled observation (Pendulum-v1's
+    ``(cos theta, sin theta)``, Acrobot-v1's two pairs). Read from left to right, a dimension in one pair joins no other.
+
+    :param space: the flat Box observation space
+    :param observations: ``[N, D]`` sampled observations (e.g. FRIQ's random rollout), ``N >= 1``
+    :param tolerance: the largest distance from the unit circle accepted
+    :return: ``[[i, i + 1], ...]`` (empty when there is none)
+    """
+    data = np.asarray(observations, dtype=np.float64).reshape(-1, space.shape[0])
+    unit = (np.asarray(space.low) == -1.0) & (np.asarray(space.high) == 1.0)
+    pairs: list[list[int]] = []
+    i = 0
+    while i + 1 < space.shape[0]:
+        if unit[i] and unit[i + 1] and len(data):
+            radius = data[:, i] ** 2 + data[:, i + 1] ** 2
+            if bool(np.all(np.abs(radius - 1.0) <= tolerance)):
+                pairs.append([i, i + 1])
+                i += 2
+                continue
+        i += 1
+    return pairs
