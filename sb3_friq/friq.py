@@ -141,7 +141,11 @@ class FRIQ(OffPolicyAlgorithm):
     :param n_steps: with ``replay=True``: the target of (11) from ``n`` steps of the buffer, ``r_t + gamma r_{t+1} + ...
         + gamma^{n-1} r_{t+n-1} + gamma^n max_u Q~(s_{t+n}, A_u)`` (fewer steps where the episode ends first), SB3's
         :class:`~stable_baselines3.common.buffers.NStepReplayBuffer` as DQN's ``n_steps`` uses it; uncorrected for
-        the actions taken after ``t`` (as in DQN). 1 (default): the one-step target (11)
+        the actions taken after ``t`` (as in DQN) unless ``watkins_n_step``. 1 (default): the one-step target (11)
+    :param watkins_n_step: with ``n_steps > 1``: each n-step return stops before the first later stored action that is
+        not greedy under the rules as they are now (``Q~(s_{t+k}, a_{t+k}) < max_u Q~(s_{t+k}, A_u)``), and bootstraps
+        from ``max_u Q~(s_{t+k}, A_u)`` there: Watkins's cut of Q(lambda) on replayed returns, so that a return from an
+        old transition follows the greedy policy of now, not that of its time. ``False`` (default): uncorrected
     :param trace_decay: lambda of Watkins's Q(lambda) over the rules, in [0, 1]; 0 is the paper's update (11),
         bit for bit. With lambda > 0 every env keeps a trace ``e`` over the rules: per transition
         ``e_k <- gamma * lambda * e_k + w_k(s, a)`` (accumulating; ``e`` is first zeroed if ``a`` was exploratory, i.e.
@@ -246,6 +250,7 @@ class FRIQ(OffPolicyAlgorithm):
         gradient_steps: int = 1,
         replay: bool = False,
         n_steps: int = 1,
+        watkins_n_step: bool = False,
         trace_decay: float | str = "auto",
         trace_kind: str = "auto",
         alpha_half_visits: float | None = None,
@@ -290,7 +295,7 @@ class FRIQ(OffPolicyAlgorithm):
             dict(
                 learning_rate=learning_rate, buffer_size=buffer_size, learning_starts=learning_starts,
                 batch_size=batch_size, gamma=gamma, train_freq=train_freq, gradient_steps=gradient_steps, replay=replay,
-                n_steps=n_steps,
+                n_steps=n_steps, watkins_n_step=watkins_n_step,
                 exploration_fraction=exploration_fraction, exploration_initial_eps=exploration_initial_eps,
                 exploration_final_eps=exploration_final_eps, core_samples=core_samples, core_quantiles=core_quantiles,
                 qdiff_pos_boundary=qdiff_pos_boundary, qdiff_neg_boundary=qdiff_neg_boundary, min_division=min_division,
@@ -325,6 +330,9 @@ class FRIQ(OffPolicyAlgorithm):
             supported_action_spaces=None,
         )
         self.replay = checked["replay"]
+        self.watkins_n_step: bool = checked["watkins_n_step"]
+        if self.watkins_n_step and self.n_steps == 1:
+            warnings.warn("watkins_n_step=True acts only on n-step returns (n_steps > 1); it is ignored here", stacklevel=2)
         self.trace_decay = float(checked["trace_decay"])
         # Q(lambda): one trace over the rules per env, and per replay-buffer slot and env whether its action explored.
         self._traces: list[Any] | None = None
@@ -1308,6 +1316,46 @@ class FRIQ(OffPolicyAlgorithm):
             self._stat_count += size
             self._n_updates += 1
 
+    def _watkins_n_step_sample(self, buffer: NStepReplayBuffer, batch_size: int, env: Any) -> Any:
+        """
+        ``buffer.sample(batch_size, env)`` (the same draws from the same random stream) with every n-step return cut
+        before the first later stored action the rules would not choose now (``watkins_n_step``). Where the action
+        stored at slot ``p + 1`` is not greedy, slot ``p`` is marked as a timeout while the sample is read: SB3's
+        n-step sum then stops after ``p`` and bootstraps from ``s_{p+1}`` without a terminal flag, exactly Watkins's cut.
+        Only the slots the drawn returns may cover are looked at, and every mark is undone before this returns.
+        """
+        upper_bound = buffer.buffer_size if buffer.full else buffer.pos
+        batch_inds = np.random.randint(0, upper_bound, size=batch_size)  # BaseBuffer.sample's draw
+        # The slots t .. t + n - 2 of each return, whose successors hold the actions taken at steps 1 .. n - 1.
+        slots = np.unique((batch_inds[:, None] + np.arange(buffer.n_steps - 1)) % buffer.buffer_size)
+        successors = (slots + 1) % buffer.buffer_size
+        # The slot after the newest transition holds an older one (or none): SB3 ends every return there itself.
+        keep = successors != buffer.pos
+        slots, successors = slots[keep], successors[keep]
+        saved = buffer.timeouts[slots].copy()
+        try:
+            for env_index in range(buffer.n_envs):
+                # A done slot ends the return anyway, and a mark would turn its termination into a bootstrap.
+                live = ~buffer.dones[slots, env_index].astype(bool)
+                observations = buffer._normalize_obs(buffer.observations[successors[live], env_index], env)
+                greedy = self._stored_actions_are_greedy(observations, buffer.actions[successors[live], env_index])
+                buffer.timeouts[slots[live][~greedy], env_index] = True
+            return buffer._get_samples(batch_inds, env=env)
+        finally:
+            buffer.timeouts[slots] = saved
+
+    def _stored_actions_are_greedy(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """
+        Whether each stored action is greedy under the rules as they are now (the learning interpolation): its value
+        within a relative ``1e-12`` of the best, so that ties (untouched rules) count as greedy.
+        """
+        if len(observations) == 0:
+            return np.zeros(0, dtype=bool)
+        indices = self._buffer_actions_to_indices(actions)
+        values = self.policy.engine.q_values(observations, self.policy.q_array)
+        best = values.max(axis=1)
+        return values[np.arange(len(indices)), indices] >= best - 1e-12 * np.maximum(1.0, np.abs(best))
+
     def _sample_replay(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
         A minibatch as NumPy arrays: observations, action-core indices, next observations, rewards (float64), dones
@@ -1320,7 +1368,10 @@ class FRIQ(OffPolicyAlgorithm):
         assert buffer is not None
         env = self._vec_normalize_env
         if type(buffer) is not ReplayBuffer or buffer.optimize_memory_usage:
-            data = buffer.sample(batch_size, env=env)
+            if self.watkins_n_step and isinstance(buffer, NStepReplayBuffer) and buffer.n_steps > 1:
+                data = self._watkins_n_step_sample(buffer, batch_size, env)
+            else:
+                data = buffer.sample(batch_size, env=env)
             discounts = getattr(data, "discounts", None)
             return (
                 data.observations.cpu().numpy(),

@@ -205,6 +205,7 @@ _CHECKS: dict[str, Callable[[Any], Any]] = {
     "train_freq": _train_freq,
     "gradient_steps": _gradient_steps,
     "n_steps": lambda v: _count("n_steps", v, 1),
+    "watkins_n_step": lambda v: _flag("watkins_n_step", v),
     "replay": lambda v: _flag("replay", v),
     "core_samples": lambda v: _count("core_samples", v, 1),
     "core_quantiles": _core_quantiles,

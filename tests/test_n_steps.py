@@ -105,3 +105,67 @@ def test_bad_n_steps_are_refused(value):
 def test_n_steps_need_replay():
     with pytest.raises(ValueError, match=r"n_steps > 1 \(n-step returns from the replay buffer\) needs replay=True"):
         FRIQ("FiveRuleBase", GridWorld(SIZE), n_steps=3, policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2))
+
+
+def _walk_cut_returns(model: FRIQ, batch_inds: np.ndarray) -> list[tuple[float, float, float, float]]:
+    """Watkins's cut n-step returns by hand, one env: (return, discount, next observation, done) per drawn slot."""
+    buffer = model.replay_buffer
+    q = model.policy.q_array
+    samples = []
+    for t in batch_inds.tolist():
+        total, k = 0.0, 0
+        while True:
+            slot = (t + k) % buffer.buffer_size
+            total += model.gamma**k * float(buffer.rewards[slot, 0])
+            k += 1
+            if buffer.dones[slot, 0] or k == buffer.n_steps or (slot + 1) % buffer.buffer_size == buffer.pos:
+                break
+            successor = (slot + 1) % buffer.buffer_size
+            values = model.policy.engine.q_values(buffer.observations[successor], q)[0]
+            chosen = model._buffer_actions_to_indices(buffer.actions[successor, 0])[0]
+            if values[chosen] < values.max() - 1e-12 * max(1.0, abs(values.max())):
+                break  # the next action is not greedy now: bootstrap from s_{slot+1}
+        terminal = bool(buffer.dones[slot, 0]) and not bool(buffer.timeouts[slot, 0])
+        samples.append((total, model.gamma**k, float(buffer.next_observations[slot, 0, 0]), float(terminal)))
+    return samples
+
+
+def test_watkins_n_step_returns_stop_before_the_first_action_that_is_not_greedy_now():
+    # The grid world learnt for a while with epsilon 0.3, so that many stored actions are not greedy now.
+    model = grid_model(n_steps=4, watkins_n_step=True)
+    model.learn(400)
+    buffer = model.replay_buffer
+    timeouts = buffer.timeouts.copy()
+    state = np.random.get_state()
+    batch_inds = np.random.randint(0, buffer.pos, size=256)  # the draws sample() makes first
+    np.random.set_state(state)
+    obs, _, next_obs, returns, dones, discounts = model._sample_replay(256)
+    assert np.array_equal(buffer.timeouts, timeouts)  # every mark undone
+    assert np.array_equal(obs, buffer.observations[batch_inds, 0])  # the slots sample() would have drawn
+    expected = _walk_cut_returns(model, batch_inds)
+    grid_next = next_obs[:, 0]  # GridWorld's first coordinate
+    for j, (total, discount, next_first, done) in enumerate(expected):
+        assert returns[j] == pytest.approx(total, rel=1e-6) and discounts[j] == pytest.approx(discount, rel=1e-6)
+        assert grid_next[j] == next_first and dones[j] == done
+    # The same draws uncorrected: no return is longer, some are shorter, some keep all 4 steps.
+    np.random.set_state(state)
+    plain = model.replay_buffer.sample(256).discounts.numpy().reshape(-1)
+    assert (discounts >= plain - 1e-9).all()
+    assert (discounts > plain + 1e-9).sum() >= 10 and np.isclose(discounts, model.gamma**4).sum() >= 10
+
+
+def test_watkins_n_step_is_the_uncorrected_return_where_every_action_is_greedy():
+    # Before any update every consequent is q_init: every stored action ties for the maximum, so nothing is cut.
+    model = grid_model(n_steps=3, watkins_n_step=True, learning_starts=200)
+    model.learn(150)
+    state = np.random.get_state()
+    cut = model._sample_replay(64)
+    np.random.set_state(state)
+    plain = model.replay_buffer.sample(64)
+    assert np.array_equal(cut[3], plain.rewards.numpy().reshape(-1).astype(np.float64))
+    assert np.array_equal(cut[5], plain.discounts.numpy().reshape(-1).astype(np.float64))
+
+
+def test_watkins_n_step_on_one_step_warns():
+    with pytest.warns(UserWarning, match="watkins_n_step"):
+        grid_model(watkins_n_step=True)
