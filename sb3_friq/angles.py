@@ -79,6 +79,7 @@ def angle_observations(states: np.ndarray, pairs: Sequence[tuple[int, int]]) -> 
     """
     The inverse of :func:`observation_angles`: observations ``[..., N + len(pairs)]`` (float64) with ``cos theta`` and
     ``sin theta`` for each angle ``theta`` of ``states`` ``[..., N]``, e.g. to ask a rule base on angles about states.
+    Angles are clipped to ``[-pi, pi]``, so that each end of the axis comes back on its own side.
 
     :param states: ``[..., N]`` states
     :param pairs: checked pairs (:func:`check_angle_pairs`)
@@ -89,7 +90,9 @@ def angle_observations(states: np.ndarray, pairs: Sequence[tuple[int, int]]) -> 
     observations = np.zeros((*states.shape[:-1], n_dims))
     observations[..., order] = states
     for c, s in pairs:
-        angle = states[..., order.index(c)]
+        # Clipped to [-pi, pi] first: float32's pi (an angle core at the bound) is a little above pi, and its sine
+        # would turn it into an angle near -pi, the other end of the axis.
+        angle = np.clip(states[..., order.index(c)], -np.pi, np.pi)
         observations[..., c], observations[..., s] = np.cos(angle), np.sin(angle)
     return observations
 

@@ -71,7 +71,7 @@ class RuleBaseSliceCallback(BaseCallback):
         training
     :param pixels: magnification of the bare panels, each grid point drawn as ``pixels`` x ``pixels`` pixels
     :param tag: the TensorBoard tag
-    :param names: the two dimensions' names on the axes (default: ``"observation dimension <d>"``)
+    :param names: the two dimensions' names on the axes (default: ``"state dimension <d>"``)
     :param annotate: log the annotated figure (needs matplotlib; without it the bare panels are logged, with a
         warning); ``False``: the bare panels
     :param verbose: 0 or 1
@@ -92,7 +92,7 @@ class RuleBaseSliceCallback(BaseCallback):
     ) -> None:
         super().__init__(verbose)
         if len(dims) != 2 or dims[0] == dims[1] or min(dims) < 0:
-            raise ValueError(f"dims must be two different observation dimensions, got {dims!r}")
+            raise ValueError(f"dims must be two different state dimensions, got {dims!r}")
         if not isinstance(resolution, int) or resolution < 2:
             raise ValueError(f"resolution must be an integer >= 2, got {resolution!r}")
         if not isinstance(log_freq, int) or log_freq < 1:
@@ -138,8 +138,19 @@ class RuleBaseSliceCallback(BaseCallback):
         """
         The grid of observations of the slice.
 
-        :return: the observations ``[resolution ** 2, n_dims]`` (second dimension slowest), and the values along
-            the first and the second chosen dimension
+        :return: the observations ``[resolution ** 2, D]`` (second dimension slowest; with ``angle_pairs`` the cosine
+            and sine of each angle), and the values along the first and the second chosen dimension
+        """
+        states, xs, ys = self.slice_states()
+        pairs = self.model.policy.angle_pairs
+        return (angle_observations(states, pairs) if pairs else states), xs, ys
+
+    def slice_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        The grid of the slice in the rules' state dimensions (the observation's, without ``angle_pairs``).
+
+        :return: the states ``[resolution ** 2, N]`` (second dimension slowest), and the values along the first and
+            the second chosen dimension
         """
         policy = self.model.policy
         cores = [np.asarray(c, dtype=np.float64) for c in policy.state_cores]
@@ -151,8 +162,6 @@ class RuleBaseSliceCallback(BaseCallback):
         grid_y, grid_x = np.meshgrid(ys, xs, indexing="ij")
         obs[:, self.dims[0]] = grid_x.ravel()
         obs[:, self.dims[1]] = grid_y.ravel()
-        if policy.angle_pairs:  # the slice is over the rules' states: the observations with cos and sin of each angle
-            obs = angle_observations(obs, policy.angle_pairs)
         return obs, xs, ys
 
     def render(self) -> np.ndarray:
@@ -162,8 +171,10 @@ class RuleBaseSliceCallback(BaseCallback):
 
         :return: the image, ``[H, W, 3]`` float32 in [0, 1]
         """
-        obs, xs, ys = self.slice_observations()
-        self._slice = (obs, xs, ys)
+        states, xs, ys = self.slice_states()
+        self._slice = (states, xs, ys)  # the figure names the fixed values in the rules' dimensions
+        pairs = self.model.policy.angle_pairs
+        obs = angle_observations(states, pairs) if pairs else states
         with th.no_grad():
             q = self.model.policy.q_values(th.as_tensor(obs)).cpu().numpy()
         shape = (self.resolution, self.resolution)
@@ -250,7 +261,7 @@ class RuleBaseSliceCallback(BaseCallback):
         right.set_title("max_u Q~(s, A_u)")
         figure.colorbar(picture, ax=right, label="max Q")
         labels = [
-            f"observation dimension {d}" if self.names is None else f"{self.names[i]} (dimension {d})"
+            f"state dimension {d}" if self.names is None else f"{self.names[i]} (dimension {d})"
             for i, d in enumerate(self.dims)
         ]
         for axes in (left, right):

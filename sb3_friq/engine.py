@@ -512,11 +512,12 @@ class FiveEngine:
         plan = self.cache.get(key)
         if plan is None:
             plan = None
-            if self._fused_grid_plans:
-                # The kernel takes states: for angle_pairs the angles first, in the observation's precision (as
-                # check_states computes them). NaN or inf passes through to it and comes back as None.
-                state = observation_angles(observation.reshape(-1), self.angle_pairs) if self.angle_pairs else observation
-                plan = self._fused_plan_of(state)
+            if self._fused_grid_plans and not self.angle_pairs:
+                plan = self._fused_plan_of(observation)  # NaN or inf comes back as None, for check_states to name
+            elif self._fused_grid_plans and np.isfinite(observation).all():
+                # The kernel takes states: the angles first, in the observation's precision (as check_states computes
+                # them). Only finite observations: atan2 of an inf is finite, and check_states must refuse it.
+                plan = self._fused_plan_of(observation_angles(observation.reshape(-1), self.angle_pairs))
             if plan is None:
                 plan = self._make_plans(self.check_states(observation.reshape(1, -1)))[0]
             self.cache[key] = plan

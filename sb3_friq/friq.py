@@ -121,7 +121,8 @@ class FRIQ(OffPolicyAlgorithm):
     the rules see one angle per ``[cos, sin]`` pair of the observation, as the ``friq.yml`` entries' ``CosSinToAngle``
     wrapper does, while the model keeps taking the env's observations; ``angle_pairs="auto"`` finds the pairs on the
     random rollout (:func:`~sb3_friq.angles.detect_angle_pairs`: neighbouring dimensions bounded by ``[-1, 1]`` whose
-    values all lie on the unit circle) and writes them into ``policy_kwargs``. Not a default: with the other defaults
+    values all lie on the unit circle) and writes them into ``policy_kwargs`` (``state_cores`` then as ``None`` or one
+    count for every dimension; not with VecNormalize-d observations). Not a default: with the other defaults
     it helped Pendulum-v1 and hurt Acrobot-v1 (issue 12, twenty-sixth round, ``benchmarks/RESULTS.md``).
 
     :param policy: ``"FiveRuleBase"`` or a policy class
@@ -411,6 +412,11 @@ class FRIQ(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         # A copy: the cores placed on data and the derived defaults must not leak into a dict the caller reuses.
         self.policy_kwargs = dict(self.policy_kwargs)
+        if self.policy_kwargs.get("angle_pairs") and self._normalized_observations():
+            raise ValueError(
+                "angle_pairs needs the env's own cosines and sines, and VecNormalize(norm_obs=True) moves them off the unit "
+                "circle (their angles would drift with its statistics): use norm_obs=False, or no angle_pairs"
+            )
         needs_cores = self.env is not None and self._needs_data_cores()
         # q_init is derived from the same rollout, only when FRIQ runs one for the cores: an env given with its cores is
         # never stepped before learning.
@@ -1322,7 +1328,8 @@ class FRIQ(OffPolicyAlgorithm):
         before the first later stored action the rules would not choose now (``watkins_n_step``). Where the action
         stored at slot ``p + 1`` is not greedy, slot ``p`` is marked as a timeout while the sample is read: SB3's
         n-step sum then stops after ``p`` and bootstraps from ``s_{p+1}`` without a terminal flag, exactly Watkins's cut.
-        Only the slots the drawn returns may cover are looked at, and every mark is undone before this returns.
+        Only the slots the drawn returns may cover are looked at (in every env: the env of each draw is drawn later, by
+        SB3), and every mark is undone before this returns, whatever happens.
         """
         upper_bound = buffer.buffer_size if buffer.full else buffer.pos
         batch_inds = np.random.randint(0, upper_bound, size=batch_size)  # BaseBuffer.sample's draw

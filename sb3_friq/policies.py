@@ -220,7 +220,8 @@ class FiveRuleBase(BasePolicy):
         :class:`~sb3_friq.wrappers.CosSinToAngle` does to an env): the state dimensions (``state_cores``, ``rules``,
         ``labels``, the rules table) are then the observation's with each pair's sine dropped, while every method still
         takes the env's observations. ``None`` (default): the observations are the states. FRIQ finds the pairs itself
-        where it derives the rule base (see its docstring). Not with ``construct=True``
+        with ``angle_pairs="auto"`` (see its docstring). Not with ``construct=True``; the RL Zoo's ``-optimize`` sampler
+        does not know it (its ``friq.yml`` entries use the ``CosSinToAngle`` wrapper)
     """
 
     rule_points: th.Tensor

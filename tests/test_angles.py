@@ -115,6 +115,24 @@ def test_a_rule_base_on_pairs_answers_as_on_the_wrapped_angles() -> None:
         on_pairs.q_values(np.array([1.0, np.nan, 0.0]))  # NaN named in the observation's dimensions
 
 
+def test_infinite_cosines_are_refused_on_every_path() -> None:
+    on_pairs, _ = _pendulum_pair(np.random.default_rng(3))
+    for observation in (np.array([np.inf, 0.0, 0.0], np.float32), np.array([[0.0, -np.inf, 1.0]])):
+        with pytest.raises(ValueError, match="NaN or inf"):
+            on_pairs.engine.plan_of(observation)  # the fused path too: atan2 of an inf is finite
+        with pytest.raises(ValueError, match="NaN or inf"):
+            on_pairs.q_values(observation)
+
+
+def test_pairs_under_vecnormalize_are_refused() -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env = VecNormalize(make_vec_env("Pendulum-v1", seed=0))
+    for pairs in ([[0, 1]], "auto"):
+        with pytest.raises(ValueError, match="VecNormalize"):
+            FRIQ("FiveRuleBase", env, policy_kwargs=dict(angle_pairs=pairs))
+
+
 def test_construction_on_pairs_is_refused() -> None:
     env = gym.make("Pendulum-v1")
     with pytest.raises(ValueError, match="construct=True"):
@@ -174,14 +192,26 @@ def test_slices_and_prototypes_are_over_the_angles() -> None:
     observations, angles, velocities = callback.slice_observations()
     assert observations.shape == (25, 3) and angles[0] == pytest.approx(-np.pi) and angles[-1] == pytest.approx(np.pi)
     states = model.policy.observation_states(observations)
-    assert np.allclose(np.abs(states[:, 0]), np.abs(np.tile(angles, 5)), atol=1e-9)  # -pi and pi are one angle
+    # Each end of the angle axis on its own side (float32's pi, the top core, lies a little above pi).
+    assert np.allclose(states[:, 0], np.tile(angles, 5), atol=1e-6)
     assert np.allclose(states[:, 1], np.repeat(velocities, 5))
+    # Rules at +pi worth 10 and at -pi worth -10: the slice's right end shows 10, its left end -10.
+    points = model.policy.rule_points.clone()
+    top, bottom = model.policy.state_cores[0][-1], model.policy.state_cores[0][0]
+    model.policy.set_rules(points, th.where(points[:, 0] == top, 10.0, th.where(points[:, 0] == bottom, -10.0, 0.0)))
+    callback.render()
+    # Rows 0 and -1 lie on the velocity's outermost cores, where the slice's ends are exact hits.
+    for row in (0, -1):
+        assert callback.max_q[row, -1] == pytest.approx(10.0) and callback.max_q[row, 0] == pytest.approx(-10.0)
     path = _unit_observations(np.random.default_rng(6), 40, [[0, 1]], 3)
     path[:, 2] = np.clip(path[:, 2], -8, 8)
     points, q = path_prototypes(model.policy, path, k=4)
     n_actions = model.policy.n_actions
     assert points.shape == (4 * n_actions, 3)  # an angle, a velocity, the action
     assert np.abs(points[:, 0]).max() <= np.pi
-    # Each prototype carries the rule base's answers at its state, asked with the env's cosine and sine of its angle.
-    asked = angle_observations(points[::n_actions, :2], ((0, 1),))
-    assert np.allclose(q.reshape(-1, n_actions), model.policy.answer_q_values(asked).numpy(), atol=1e-9)
+    # A path at both ends of the angle axis: the prototypes there carry those ends' answers (10 and -10).
+    ends = np.array([[-1.0, 0.0, -8.0]] * 20, dtype=np.float32)  # theta = +pi (atan2(+0, -1)), the lowest velocity core
+    ends[10:, 1] = -1e-7  # theta just above -pi
+    points, q = path_prototypes(model.policy, ends, k=2)
+    by_end = {np.sign(point[0]): value for point, value in zip(points[::n_actions], q.reshape(-1, n_actions).max(axis=1))}
+    assert by_end[1.0] == pytest.approx(10.0, abs=1e-3) and by_end[-1.0] == pytest.approx(-10.0, abs=1e-3)

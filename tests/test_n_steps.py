@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
+from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_friq import FRIQ
 from tests.envs import GridWorld, ScriptedEnv, record_replay_batches
@@ -107,26 +108,29 @@ def test_n_steps_need_replay():
         FRIQ("FiveRuleBase", GridWorld(SIZE), n_steps=3, policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2))
 
 
-def _walk_cut_returns(model: FRIQ, batch_inds: np.ndarray) -> list[tuple[float, float, float, float]]:
-    """Watkins's cut n-step returns by hand, one env: (return, discount, next observation, done) per drawn slot."""
+def _walk_cut_returns(
+    model: FRIQ, batch_inds: np.ndarray, env_indices: np.ndarray | None = None
+) -> list[tuple[float, float, float, float]]:
+    """Watkins's cut n-step returns by hand: (return, discount, next observation's first value, done) per draw."""
     buffer = model.replay_buffer
     q = model.policy.q_array
     samples = []
-    for t in batch_inds.tolist():
+    envs = np.zeros(len(batch_inds), dtype=int) if env_indices is None else env_indices
+    for t, e in zip(batch_inds.tolist(), envs.tolist()):
         total, k = 0.0, 0
         while True:
             slot = (t + k) % buffer.buffer_size
-            total += model.gamma**k * float(buffer.rewards[slot, 0])
+            total += model.gamma**k * float(buffer.rewards[slot, e])
             k += 1
-            if buffer.dones[slot, 0] or k == buffer.n_steps or (slot + 1) % buffer.buffer_size == buffer.pos:
+            if buffer.dones[slot, e] or k == buffer.n_steps or (slot + 1) % buffer.buffer_size == buffer.pos:
                 break
             successor = (slot + 1) % buffer.buffer_size
-            values = model.policy.engine.q_values(buffer.observations[successor], q)[0]
-            chosen = model._buffer_actions_to_indices(buffer.actions[successor, 0])[0]
+            values = model.policy.engine.q_values(buffer.observations[successor, e], q)[0]
+            chosen = model._buffer_actions_to_indices(buffer.actions[successor, e])[0]
             if values[chosen] < values.max() - 1e-12 * max(1.0, abs(values.max())):
                 break  # the next action is not greedy now: bootstrap from s_{slot+1}
-        terminal = bool(buffer.dones[slot, 0]) and not bool(buffer.timeouts[slot, 0])
-        samples.append((total, model.gamma**k, float(buffer.next_observations[slot, 0, 0]), float(terminal)))
+        terminal = bool(buffer.dones[slot, e]) and not bool(buffer.timeouts[slot, e])
+        samples.append((total, model.gamma**k, float(buffer.next_observations[slot, e, 0]), float(terminal)))
     return samples
 
 
@@ -154,12 +158,40 @@ def test_watkins_n_step_returns_stop_before_the_first_action_that_is_not_greedy_
     assert (discounts > plain + 1e-9).sum() >= 10 and np.isclose(discounts, model.gamma**4).sum() >= 10
 
 
+def test_watkins_n_step_over_a_full_buffer_of_two_envs():
+    # 2 envs, a buffer of 37 slots that has wrapped around (pos != 0): the draws over the whole buffer, each env's own
+    # actions, and no return across pos (the slot after the newest transition holds an older one).
+    env = make_vec_env(lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=MAX_STEPS), n_envs=2, seed=1)
+    model = FRIQ(
+        "FiveRuleBase", env, replay=True, n_steps=4, watkins_n_step=True, buffer_size=37, batch_size=8, learning_rate=0.5,
+        gamma=0.9, exploration_initial_eps=0.3, exploration_final_eps=0.3,
+        policy_kwargs=dict(state_cores=[list(range(SIZE))] * 2, q_init=0.0), seed=1,
+    )  # fmt: skip
+    model.learn(301)
+    buffer = model.replay_buffer
+    assert buffer.full and buffer.pos != 0
+    state = np.random.get_state()
+    batch_inds = np.random.randint(0, buffer.buffer_size, size=256)
+    env_indices = np.random.randint(0, 2, size=256)  # _get_samples's draw, after sample()'s
+    np.random.set_state(state)
+    _, _, next_obs, returns, dones, discounts = model._sample_replay(256)
+    expected = _walk_cut_returns(model, batch_inds, env_indices)
+    assert len(set(env_indices.tolist())) == 2
+    for j, (total, discount, next_first, done) in enumerate(expected):
+        assert returns[j] == pytest.approx(total, rel=1e-6) and discounts[j] == pytest.approx(discount, rel=1e-6)
+        assert next_obs[j, 0] == next_first and dones[j] == done
+
+
 def test_watkins_n_step_is_the_uncorrected_return_where_every_action_is_greedy():
     # Before any update every consequent is q_init: every stored action ties for the maximum, so nothing is cut.
     model = grid_model(n_steps=3, watkins_n_step=True, learning_starts=200)
     model.learn(150)
+    checked = []
+    greedy = model._stored_actions_are_greedy
+    model._stored_actions_are_greedy = lambda *args: checked.append(greedy(*args)) or checked[-1]
     state = np.random.get_state()
     cut = model._sample_replay(64)
+    assert checked and all(flags.all() for flags in checked) and sum(len(flags) for flags in checked) > 64
     np.random.set_state(state)
     plain = model.replay_buffer.sample(64)
     assert np.array_equal(cut[3], plain.rewards.numpy().reshape(-1).astype(np.float64))
