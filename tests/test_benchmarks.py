@@ -3,6 +3,8 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
+
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
@@ -746,3 +748,38 @@ def test_defaults_elsewhere_variants_join_their_changes(monkeypatch):
     for bad in ("fast", "gammax"):
         with pytest.raises(ValueError, match=f"unknown part '{bad}'"):
             script.variant_kwargs(f"cores20+{bad}")
+
+
+def test_defaults_elsewhere_conf_angles_wraps_only_the_pendulum_and_the_acrobot(monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    script = load("defaults_elsewhere")
+    import gymnasium as gym
+
+    from sb3_friq.wrappers import CosSinToAngle
+    from sb3_friq.zoo import read_hyperparams
+
+    angles = script.CONF_FILES["angles"]
+    for env_id, pairs in (("Pendulum-v1", [[0, 1]]), ("Acrobot-v1", [[0, 1], [2, 3]])):
+        entry = read_hyperparams(angles, env_id)
+        wrapped = entry["wrapper_class"](gym.make(env_id))
+        assert isinstance(wrapped, CosSinToAngle) and wrapped.pairs == [tuple(p) for p in pairs]
+        assert entry["kwargs"] == {}  # every FRIQ argument stays the package default
+    assert read_hyperparams(angles, "MountainCar-v0")["wrapper_class"] is None
+
+
+def test_n_step_cut_lengths_are_never_longer_with_the_cut(monkeypatch):
+    import torch as th
+
+    from sb3_friq import FRIQ
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    script = load("n_step_cut")
+    th.set_num_threads(1)
+    model = FRIQ(
+        "FiveRuleBase", "CartPole-v1", replay=True, n_steps=5, exploration_initial_eps=0.5, exploration_final_eps=0.5,
+        policy_kwargs=dict(state_cores=3), seed=0,
+    )  # fmt: skip
+    model.learn(600)
+    uncut, cut = script.return_lengths(model, 512, rng_seed=0)
+    assert set(np.unique(uncut).tolist()) <= {1.0, 2.0, 3.0, 4.0, 5.0} and (uncut == 5).mean() > 0.5
+    assert (cut <= uncut).all() and (cut < uncut).mean() > 0.2  # epsilon 0.5: many later actions are not greedy
