@@ -103,6 +103,8 @@ MountainCar-v0:
 # plain run and perturbation draws 1-3 (20 seed-runs, 12 higher, 8 lower; a paired difference of +1.88 with a standard
 # error of 2.25: adopted by the rule fixed before the runs, on weak evidence). Its rule bases reduce less well: 6 of
 # 20 runs met the reduction goal against 12 of 18 for the entry before (benchmarks/RESULTS.md).
+# Watkins's cut of the replayed returns (watkins_n_step=True, issue 12, twenty-sixth round): tuning seeds 100-105 ended at
+# -188.54 (8 steps) and -327.74 (16 steps) against this entry's -88.71, lower on every seed: not adopted.
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
