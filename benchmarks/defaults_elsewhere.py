@@ -15,8 +15,9 @@ over 10 deterministic episodes, then 20 at the end, on an env seeded 10,000 + se
 
 A variant is the defaults with the changes its ``+``-joined parts name (:func:`variant_kwargs`): ``coresK`` (K cores
 per state dimension), ``gammaG``, ``eps0`` (no epsilon exploration: the optimistic ``q_init`` explores), ``replay``
-(experience replay, minibatches of 32, which turns the default traces off), ``no-traces`` and ``targetN`` (a target rule
-base copied every N steps).
+(experience replay, minibatches of 32, which turns the default traces off), ``no-traces``, ``targetN`` (a target rule
+base copied every N steps) and ``angles`` (``angle_pairs="auto"``: the rules on the angles of (cos, sin) pairs, which
+repeats ``--conf angles``).
 """
 
 from __future__ import annotations
@@ -62,6 +63,8 @@ def variant_kwargs(name: str) -> dict:
             kwargs["trace_decay"] = 0.0
         elif part.startswith("target") and part[6:].isdigit():
             kwargs["target_update_interval"] = int(part[6:])
+        elif part == "angles":
+            kwargs.setdefault("policy_kwargs", {})["angle_pairs"] = "auto"
         else:
             raise ValueError(f"unknown part {part!r} of the variant {name!r}")
     return kwargs

@@ -740,10 +740,10 @@ def test_defaults_elsewhere_variants_join_their_changes(monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
     script = load("defaults_elsewhere")
     assert script.variant_kwargs("cores20") == dict(policy_kwargs=dict(state_cores=20))
-    kwargs = script.variant_kwargs("cores20+gamma1+eps0+replay+no-traces+target500")
+    kwargs = script.variant_kwargs("cores20+gamma1+eps0+replay+no-traces+target500+angles")
     assert kwargs == dict(
-        policy_kwargs=dict(state_cores=20), gamma=1.0, exploration_initial_eps=0.0, exploration_final_eps=0.0,
-        replay=True, trace_decay=0.0, target_update_interval=500,
+        policy_kwargs=dict(state_cores=20, angle_pairs="auto"), gamma=1.0, exploration_initial_eps=0.0,
+        exploration_final_eps=0.0, replay=True, trace_decay=0.0, target_update_interval=500,
     )  # fmt: skip
     for bad in ("fast", "gammax"):
         with pytest.raises(ValueError, match=f"unknown part '{bad}'"):
