@@ -104,7 +104,9 @@ MountainCar-v0:
 # error of 2.25: adopted by the rule fixed before the runs, on weak evidence). Its rule bases reduce less well: 6 of
 # 20 runs met the reduction goal against 12 of 18 for the entry before (benchmarks/RESULTS.md).
 # Watkins's cut of the replayed returns (watkins_n_step=True, issue 12, twenty-sixth round): tuning seeds 100-105 ended at
-# -188.54 (8 steps) and -327.74 (16 steps) against this entry's -88.71, lower on every seed: not adopted.
+# -188.54 (8 steps) and -327.74 (16 steps) against this entry's -88.71, lower on every seed: not adopted. Uncorrected
+# 16-step returns (same round): -87.68 on tuning seeds 100-105 (5 steps -90.39, 12 steps -100.48), but -123.83 against
+# -89.73 over evaluation seeds 0-4 and three perturbation draws, with three of 20 runs collapsing: not adopted.
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: 'FiveRuleBase'
