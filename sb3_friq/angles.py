@@ -82,9 +82,11 @@ def angle_observations(states: np.ndarray, pairs: Sequence[tuple[int, int]]) -> 
     Angles are clipped to ``[-pi, pi]``, so that each end of the axis comes back on its own side.
 
     :param states: ``[..., N]`` states
-    :param pairs: checked pairs (:func:`check_angle_pairs`)
+    :param pairs: checked pairs (:func:`check_angle_pairs`); none: the states are the observations
     """
     states = np.asarray(states, dtype=np.float64)
+    if not pairs:
+        return states
     n_dims = states.shape[-1] + len(pairs)
     order = angle_order(pairs, n_dims)
     observations = np.zeros((*states.shape[:-1], n_dims))
@@ -95,6 +97,23 @@ def angle_observations(states: np.ndarray, pairs: Sequence[tuple[int, int]]) -> 
         angle = np.clip(states[..., order.index(c)], -np.pi, np.pi)
         observations[..., c], observations[..., s] = np.cos(angle), np.sin(angle)
     return observations
+
+
+def recorded_states(observations: np.ndarray, pairs: Sequence[tuple[int, int]], dtype: np.dtype) -> np.ndarray:
+    """
+    Recorded observations (float64 copies of an env's observations: a rollout, a greedy path) as the rules' float64
+    states, the angles computed in ``dtype``, the observations' own precision, as the engine computes them from the
+    env's observations, so that a recorded state that was a core stays one.
+
+    :param observations: ``[M, D]`` float64 values of ``dtype`` observations
+    :param pairs: checked pairs (:func:`check_angle_pairs`); none: the observations themselves
+    :param dtype: the observation space's dtype
+    :return: ``[M, D - len(pairs)]`` float64
+    """
+    observations = np.asarray(observations, dtype=np.float64)
+    if not pairs:
+        return observations
+    return observation_angles(observations.astype(dtype), pairs).astype(np.float64)
 
 
 def angle_space(space: spaces.Box, pairs: Sequence[tuple[int, int]]) -> spaces.Box:

@@ -142,8 +142,7 @@ class RuleBaseSliceCallback(BaseCallback):
             and sine of each angle), and the values along the first and the second chosen dimension
         """
         states, xs, ys = self.slice_states()
-        pairs = self.model.policy.angle_pairs
-        return (angle_observations(states, pairs) if pairs else states), xs, ys
+        return angle_observations(states, self.model.policy.angle_pairs), xs, ys
 
     def slice_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
@@ -173,8 +172,7 @@ class RuleBaseSliceCallback(BaseCallback):
         """
         states, xs, ys = self.slice_states()
         self._slice = (states, xs, ys)  # the figure names the fixed values in the rules' dimensions
-        pairs = self.model.policy.angle_pairs
-        obs = angle_observations(states, pairs) if pairs else states
+        obs = angle_observations(states, self.model.policy.angle_pairs)
         with th.no_grad():
             q = self.model.policy.q_values(th.as_tensor(obs)).cpu().numpy()
         shape = (self.resolution, self.resolution)

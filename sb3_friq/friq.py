@@ -25,7 +25,7 @@ from stable_baselines3.common.utils import (
 )
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_friq.angles import angle_space, check_angle_pairs, detect_angle_pairs, observation_angles
+from sb3_friq.angles import angle_space, check_angle_pairs, detect_angle_pairs, recorded_states
 from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
 from sb3_friq.core_placement import loose_bounds
 from sb3_friq.hyperparameters import HYPERPARAMETERS, check_hyperparameters
@@ -433,13 +433,10 @@ class FRIQ(OffPolicyAlgorithm):
                 self.policy_kwargs = {**self.policy_kwargs, "angle_pairs": pairs}
                 if self.verbose >= 1:
                     print(f"FRIQ: (cos, sin) pairs of the observation seen as angles: {pairs}")
+            # The cores are placed on the rules' states (with angle_pairs, the angles).
             angle_pairs = check_angle_pairs(self.policy_kwargs.get("angle_pairs"), data.shape[1])
-            if angle_pairs:
-                # The cores are placed on the rules' states: the angles, computed in the observations' precision as the
-                # engine computes them (the rollout's float64 values are the float32 observations, exactly).
-                dtype = self.observation_space.dtype
-                data = observation_angles(data.astype(dtype), angle_pairs).astype(np.float64)
-                terminal = observation_angles(terminal.astype(dtype), angle_pairs).astype(np.float64)
+            dtype = self.observation_space.dtype
+            data, terminal = recorded_states(data, angle_pairs, dtype), recorded_states(terminal, angle_pairs, dtype)
             derived["state_cores"] = self._cores_from_data(data, terminal)
             if needs_q_init:
                 derived["q_init"] = self._optimistic_q_init(rewards)

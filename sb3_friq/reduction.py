@@ -34,7 +34,7 @@ import numpy as np
 import torch as th
 
 from sb3_friq import five
-from sb3_friq.angles import angle_observations, observation_angles
+from sb3_friq.angles import angle_observations, recorded_states
 from sb3_friq.policies import NEAREST_RULES_HINT, WINDOW_LOST_WARNING, FiveRuleBase, TakagiSugenoRuleBase, rule_keys
 
 #: A validator: ``True`` when the policy, with the candidate rules in place, still does its job.
@@ -1376,14 +1376,9 @@ def path_prototypes(
     :return: ``[P * U, m]`` rule points and ``[P * U]`` consequents (``P <= k`` distinct centres; for each centre the
         action cores in order)
     """
-    observations = np.asarray(observations, dtype=np.float64)
-    if policy.angle_pairs:
-        # The env's observations, with cosines and sines: the rules' states, the angles in the observation space's
-        # precision as the engine computes them from the env's observations (so that an observed state stays a hit).
-        dtype = policy.observation_space.dtype
-        own = observations.reshape(-1, policy.n_observation_dims).astype(dtype)
-        observations = observation_angles(own, policy.angle_pairs).astype(np.float64)
-    observations = observations.reshape(-1, policy.n_state_dims)
+    # The env's observations as the rules' states (with angle_pairs, the angles as the engine computes them).
+    observations = np.asarray(observations, dtype=np.float64).reshape(-1, policy.n_observation_dims)
+    observations = recorded_states(observations, policy.angle_pairs, policy.observation_space.dtype)
     if not (isinstance(k, int | np.integer) and 1 <= int(k) <= len(observations)):
         raise ValueError(f"path_prototypes needs 1 <= k <= {len(observations)} (the observations), got {k!r}")
     low = np.array([cores[0] for cores in policy.state_cores], dtype=np.float64)
@@ -1411,7 +1406,7 @@ def path_prototypes(
     _, first = np.unique(prototypes, axis=0, return_index=True)
     prototypes = prototypes[np.sort(first)]
     # The answers take observations: for angle_pairs each prototype's angles as a cosine and a sine.
-    asked = angle_observations(prototypes, policy.angle_pairs) if policy.angle_pairs else prototypes
+    asked = angle_observations(prototypes, policy.angle_pairs)
     values = policy.answer_q_values(asked).detach().cpu().numpy().astype(np.float64)  # [P, U] (9)
     n_actions = policy.n_actions
     points = np.concatenate(

@@ -7,7 +7,14 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_friq import FRIQ
-from sb3_friq.angles import angle_observations, angle_space, check_angle_pairs, detect_angle_pairs, observation_angles
+from sb3_friq.angles import (
+    angle_observations,
+    angle_space,
+    check_angle_pairs,
+    detect_angle_pairs,
+    observation_angles,
+    recorded_states,
+)
 from sb3_friq.callbacks import RuleBaseSliceCallback
 from sb3_friq.policies import FiveRuleBase
 from sb3_friq.reduction import path_prototypes
@@ -36,6 +43,11 @@ def test_angles_are_atan2_of_each_pair_in_the_observations_precision() -> None:
     back = angle_observations(states, check_angle_pairs(ACROBOT_PAIRS, 6))
     assert np.allclose(back, observations, atol=1e-6)
     assert observation_angles(np.array([[1, 0, 3]]), ((0, 1),)).dtype == np.float64  # integers: float64 angles
+    # Recorded (float64) observations give the float32 angles the engine computes from the env's float32 observations.
+    recorded = recorded_states(observations.astype(np.float64), check_angle_pairs(ACROBOT_PAIRS, 6), np.float32)
+    assert recorded.dtype == np.float64 and np.array_equal(recorded, states.astype(np.float64))
+    assert np.array_equal(angle_observations(states, ()), states)  # no pairs: the states are the observations
+    assert np.array_equal(recorded_states(back, (), np.float32), back)
 
 
 @pytest.mark.parametrize(
