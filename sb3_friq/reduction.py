@@ -939,8 +939,12 @@ def greedy_observations(
 
     :param env: one env for the episodes one after the other, or one env per episode for the episodes side by side
         (:func:`lockstep_episodes`, one batched greedy action per step; the same observations)
-    :return: ``[T, N]`` float64 observations
+    :return: ``[T, D]`` observations in the observation space's float dtype (float64 for other dtypes): the env's own
+        values, so that the conclusions at them, their snapping to the cores (section 4) and their angles included, are
+        those the learning loop computes
     """
+    space_dtype = np.dtype(policy.observation_space.dtype)
+    dtype = space_dtype if space_dtype.kind == "f" else np.dtype(np.float64)
 
     def act(batch: np.ndarray) -> np.ndarray:
         return policy.action_from_index(policy.greedy_indices(batch.reshape(len(batch), -1)))
@@ -950,18 +954,18 @@ def greedy_observations(
             raise ValueError(f"greedy_observations needs one env per episode: {episodes} episodes, {len(env)} envs")
         record: list[list[np.ndarray]] = []
         lockstep_episodes(env, seed, max_steps, act, record)
-        observations = [np.asarray(obs, dtype=np.float64).reshape(-1) for episode in record for obs in episode]
-        return np.array(observations, dtype=np.float64).reshape(-1, policy.n_observation_dims)
+        observations = [np.asarray(obs, dtype=dtype).reshape(-1) for episode in record for obs in episode]
+        return np.array(observations, dtype=dtype).reshape(-1, policy.n_observation_dims)
     observations = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         for _ in range(max_steps):
-            observations.append(np.asarray(obs, dtype=np.float64).reshape(-1))
+            observations.append(np.asarray(obs, dtype=dtype).reshape(-1))
             action = act(np.asarray(obs).reshape(1, -1))[0]
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
-    return np.array(observations, dtype=np.float64).reshape(-1, policy.n_observation_dims)
+    return np.array(observations, dtype=dtype).reshape(-1, policy.n_observation_dims)
 
 
 def rule_usage(policy: FiveRuleBase, env: gym.Env | Sequence[gym.Env], episodes: int, seed: int, max_steps: int) -> np.ndarray:

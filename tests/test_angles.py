@@ -227,3 +227,23 @@ def test_slices_and_prototypes_are_over_the_angles() -> None:
     points, q = path_prototypes(model.policy, ends, k=2)
     by_end = {np.sign(point[0]): value for point, value in zip(points[::n_actions], q.reshape(-1, n_actions).max(axis=1))}
     assert by_end[1.0] == pytest.approx(10.0, abs=1e-3) and by_end[-1.0] == pytest.approx(-10.0, abs=1e-3)
+
+
+def test_greedy_paths_usage_and_refit_targets_on_pairs_are_the_wrapped_ones() -> None:
+    from sb3_friq.reduction import ConsequentRefit, GreedyValidator, rule_usage
+
+    on_pairs = FRIQ("FiveRuleBase", make_vec_env("Pendulum-v1", seed=8), seed=8, policy_kwargs=dict(angle_pairs="auto"))
+    on_pairs.learn(600)
+    wrapper = lambda env: CosSinToAngle(env, [[0, 1]])  # noqa: E731
+    wrapped = FRIQ("FiveRuleBase", make_vec_env("Pendulum-v1", seed=8, wrapper_class=wrapper), seed=8)
+    wrapped.learn(600)
+    assert th.equal(on_pairs.policy.rule_q, wrapped.policy.rule_q)
+    # The greedy episodes' observations stay the env's float32 ones, so their angles are the wrapper's, bit for bit.
+    usage = rule_usage(on_pairs.policy, gym.make("Pendulum-v1"), episodes=2, seed=0, max_steps=50)
+    assert np.array_equal(usage, rule_usage(wrapped.policy, wrapper(gym.make("Pendulum-v1")), 2, 0, 50))
+    targets = ConsequentRefit().targets(on_pairs.policy, GreedyValidator(lambda: gym.make("Pendulum-v1"), episodes=2))
+    wrapped_targets = ConsequentRefit().targets(
+        wrapped.policy, GreedyValidator(lambda: wrapper(gym.make("Pendulum-v1")), episodes=2)
+    )
+    assert np.array_equal(targets.conclusions, wrapped_targets.conclusions)
+    assert np.array_equal(on_pairs.policy.observation_states(targets.observations), wrapped_targets.observations)

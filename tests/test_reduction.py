@@ -690,3 +690,33 @@ def test_confirmation_errors_leave_the_rules_unchanged():
     with pytest.raises(ValueError, match="confirm must be a validator"):
         reduce_rule_base(policy, lambda p: True, strategies=(MIN_Q,), confirm=3)
     assert same_rules(rules_of(policy), original)
+
+
+class TenthGridWorld(GridWorld):
+    """The grid world on cores 0, 0.1, 0.2, 0.3: float32 observations that equal no core in float64."""
+
+    def __init__(self) -> None:
+        super().__init__(SIZE)
+        self.observation_space = spaces.Box(0.0, 0.1 * (SIZE - 1), shape=(2,), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        obs, info = super().reset(seed=seed, options=options)
+        return (obs * np.float32(0.1)).astype(np.float32), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = super().step(action)
+        return (obs * np.float32(0.1)).astype(np.float32), reward, terminated, truncated, info
+
+
+def test_greedy_observations_are_the_envs_own_so_they_hit_the_cores_the_learning_loop_hits() -> None:
+    env = TimeLimit(TenthGridWorld(), max_episode_steps=30)
+    policy = FiveRuleBase(env.observation_space, env.action_space, state_cores=[[0.1 * i for i in range(SIZE)]] * 2)
+    policy.set_rules(policy.rule_points, th.as_tensor(grid_values(grid_policy())))
+    path = greedy_observations(policy, env, episodes=1, seed=0, max_steps=30)
+    assert path.dtype == np.float32 and len(path) == 6  # the optimal path: 6 steps to the goal
+    # float32 observations snap to the cores (exact hits), as in learn(): the usage counts visits, in whole numbers.
+    usage = rule_usage(policy, env, episodes=1, seed=0, max_steps=30)
+    assert usage.sum() == 6.0 and set(np.unique(usage).tolist()) == {0.0, 1.0}
+    # Exact hits answer with the rules' own consequents: those of the integer grid at the same cells.
+    on_integer_grid = grid_policy().q_values(np.round(path.astype(np.float64) * 10)).numpy()
+    np.testing.assert_array_equal(policy.q_values(path).numpy(), on_integer_grid)
