@@ -9,8 +9,11 @@ DOCS_STAMP := $(VENV)/.docs-installed
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	# The CPU build of torch first (a plain "torch" requirement would pull a CUDA build of several GB).
-	$(PY) -m pip install -q torch==2.13.0 || $(PY) -m pip install -q "torch>=2.3"
+	# The CPU build of torch first (a plain "torch" requirement would pull a CUDA build of several GB on Linux): the
+	# wheel named +cpu where pip finds one (a local wheel house, a mirror), else PyTorch's CPU index, else any torch.
+	$(PY) -m pip install -q "torch==2.13.0+cpu" \
+		|| $(PY) -m pip install -q torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu \
+		|| $(PY) -m pip install -q "torch>=2.3"
 	$(PY) -m pip install -q -e ".[tests,plots,zoo]"
 	touch $(STAMP)
 

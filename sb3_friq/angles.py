@@ -118,7 +118,8 @@ def recorded_states(observations: np.ndarray, pairs: Sequence[tuple[int, int]], 
 
 def angle_space(space: spaces.Box, pairs: Sequence[tuple[int, int]]) -> spaces.Box:
     """
-    The Box the angles of ``space``'s observations lie in: ``[-pi, pi]`` for each angle, the other bounds as they were.
+    The Box the angles of ``space``'s observations lie in: ``[-pi, pi]`` for each angle, the other bounds as they were,
+    in the space's dtype (a float64 space keeps its bounds, and so the cores placed on them, to the last bit).
 
     :param space: a flat Box observation space
     :param pairs: checked pairs (:func:`check_angle_pairs`)
@@ -127,9 +128,41 @@ def angle_space(space: spaces.Box, pairs: Sequence[tuple[int, int]]) -> spaces.B
         return space
     angles = {c for c, _ in pairs}
     order = angle_order(pairs, space.shape[0])
-    low = np.array([-np.pi if i in angles else space.low[i] for i in order], dtype=np.float32)
-    high = np.array([np.pi if i in angles else space.high[i] for i in order], dtype=np.float32)
-    return spaces.Box(low, high, dtype=np.float32)
+    dtype = space.dtype if np.issubdtype(space.dtype, np.floating) else np.float64
+    low = np.array([-np.pi if i in angles else space.low[i] for i in order], dtype=dtype)
+    high = np.array([np.pi if i in angles else space.high[i] for i in order], dtype=dtype)
+    return spaces.Box(low, high, dtype=dtype)
+
+
+def doubtful_angle_pairs(
+    space: spaces.Box, pairs: Sequence[tuple[int, int]], observations: np.ndarray | None = None
+) -> list[str]:
+    """
+    What speaks against reading ``pairs`` as cosines and sines. The angle of a pair keeps no radius, so a pair that is
+    not a unit vector loses information silently.
+
+    :param space: the flat Box observation space
+    :param pairs: checked pairs (:func:`check_angle_pairs`)
+    :param observations: ``None``: the pairs whose dimensions the space does not bound within ``[-1, 1]``; ``[N, D]``
+        sampled observations: the pairs whose samples lie off the unit circle (by more than
+        :data:`UNIT_CIRCLE_TOLERANCE`)
+    :return: one line per doubtful pair (empty: none)
+    """
+    doubts = []
+    if observations is None:
+        low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
+        for c, s in pairs:
+            unbounded = [i for i in (c, s) if low[i] < -1.0 or high[i] > 1.0]
+            if unbounded:
+                doubts.append(f"[{c}, {s}]: dimension(s) {unbounded} are not bounded within [-1, 1] by the observation space")
+        return doubts
+    data = np.asarray(observations, dtype=np.float64).reshape(-1, space.shape[0])
+    for c, s in pairs:
+        if len(data):
+            off = float(np.abs(np.sqrt(data[:, c] ** 2 + data[:, s] ** 2) - 1.0).max())
+            if off > UNIT_CIRCLE_TOLERANCE:
+                doubts.append(f"[{c}, {s}]: the random rollout's observations lie up to {off:.3g} off the unit circle")
+    return doubts
 
 
 def detect_angle_pairs(

@@ -23,9 +23,9 @@ from stable_baselines3.common.utils import (
     get_system_info,
     is_vectorized_observation,
 )
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
-from sb3_friq.angles import angle_space, check_angle_pairs, detect_angle_pairs, recorded_states
+from sb3_friq.angles import angle_space, check_angle_pairs, detect_angle_pairs, doubtful_angle_pairs, recorded_states
 from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
 from sb3_friq.core_placement import loose_bounds
 from sb3_friq.hyperparameters import HYPERPARAMETERS, check_hyperparameters
@@ -98,6 +98,13 @@ def _finite_sum(values: Any) -> bool:
     if type(values) is np.ndarray and values.ndim == 2:
         return math.isfinite(sum(map(sum, values.tolist())))
     return math.isfinite(sum(_flat_list(values)))
+
+
+#: Why ``angle_pairs`` and ``VecNormalize(norm_obs=True)`` are refused together (constructor, ``set_env``, ``load``).
+ANGLES_UNDER_VECNORMALIZE = (
+    "angle_pairs needs the env's own cosines and sines, and VecNormalize(norm_obs=True) moves them off the unit circle "
+    "(their angles would drift with its statistics): use norm_obs=False, or no angle_pairs"
+)
 
 
 class FRIQ(OffPolicyAlgorithm):
@@ -412,11 +419,10 @@ class FRIQ(OffPolicyAlgorithm):
     def _setup_model(self) -> None:
         # A copy: the cores placed on data and the derived defaults must not leak into a dict the caller reuses.
         self.policy_kwargs = dict(self.policy_kwargs)
+        if isinstance(self.policy_kwargs.get("angle_pairs"), np.ndarray):  # as the policy takes them: [[c, s], ...]
+            self.policy_kwargs["angle_pairs"] = self.policy_kwargs["angle_pairs"].tolist()
         if self.policy_kwargs.get("angle_pairs") and self._normalized_observations():
-            raise ValueError(
-                "angle_pairs needs the env's own cosines and sines, and VecNormalize(norm_obs=True) moves them off the unit "
-                "circle (their angles would drift with its statistics): use norm_obs=False, or no angle_pairs"
-            )
+            raise ValueError(ANGLES_UNDER_VECNORMALIZE)
         needs_cores = self.env is not None and self._needs_data_cores()
         # q_init is derived from the same rollout, only when FRIQ runs one for the cores: an env given with its cores is
         # never stepped before learning.
@@ -435,6 +441,8 @@ class FRIQ(OffPolicyAlgorithm):
                     print(f"FRIQ: (cos, sin) pairs of the observation seen as angles: {pairs}")
             # The cores are placed on the rules' states (with angle_pairs, the angles).
             angle_pairs = check_angle_pairs(self.policy_kwargs.get("angle_pairs"), data.shape[1])
+            for doubt in doubtful_angle_pairs(self.observation_space, angle_pairs, data):  # type: ignore[arg-type]
+                warnings.warn(f"angle_pairs {doubt}: the rules see each pair's angle only, not its radius", stacklevel=3)
             dtype = self.observation_space.dtype
             data, terminal = recorded_states(data, angle_pairs, dtype), recorded_states(terminal, angle_pairs, dtype)
             derived["state_cores"] = self._cores_from_data(data, terminal)
@@ -536,6 +544,12 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _needs_data_cores(self) -> bool:
         assert isinstance(self.observation_space, spaces.Box)
+        if self.policy_kwargs.get("angle_pairs") == "auto" and self.policy_kwargs.get("rules") is None:
+            # The state dimensions are known after the rollout that finds the pairs: counts (one per state dimension) are
+            # checked there; cores given as lists are not placed on data, and "auto" then has no rollout to look at.
+            state_cores = self.policy_kwargs.get("state_cores")
+            counts = isinstance(state_cores, Sequence) and all(isinstance(c, int | np.integer) for c in state_cores)
+            return state_cores is None or isinstance(state_cores, int | np.integer) or counts
         counts = core_counts(self.policy_kwargs.get("state_cores"), self._state_space().shape[0])
         if self.policy_kwargs.get("rules") is not None or counts is None:
             return False
@@ -544,6 +558,32 @@ class FRIQ(OffPolicyAlgorithm):
         # Bounded dimensions of a new model need data too: the rollout shows whether the env ends episodes well inside
         # the bounds. (A model saved before that check, with counted cores over bounds, still loads as it was built.)
         return self._check_loose_bounds
+
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """
+        SB3's wrapping, after FRIQ's checks of the env's spaces as given: SB3 would transpose an image space before any
+        check saw it, and it asserts on a Box action's bounds (an AssertionError, gone under ``python -O``) before FRIQ's
+        ValueError could name the problem. Every route to an env goes through here: the constructor, ``set_env`` and
+        ``load(env=...)``.
+        """
+        check_observation_space(env.observation_space)
+        check_action_space(env.action_space)
+        return OffPolicyAlgorithm._wrap_env(env, verbose, monitor_wrapper)
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """
+        SB3's ``set_env``, which also refuses a ``VecNormalize(norm_obs=True)`` env under ``angle_pairs`` (as the
+        constructor and ``load`` do) before anything changes.
+
+        :param env: the new env, with the model's spaces and number of envs
+        :param force_reset: reset the env before the next ``learn()`` (SB3's default)
+        """
+        env = self._wrap_env(env, self.verbose)
+        normalize = unwrap_vec_normalize(env)
+        if self.policy.angle_pairs and normalize is not None and bool(getattr(normalize, "norm_obs", False)):
+            raise ValueError(ANGLES_UNDER_VECNORMALIZE)
+        super().set_env(env, force_reset)
 
     def _normalized_observations(self) -> bool:
         """Whether FIVE sees VecNormalize-d observations: then cores live in normalised units, not the space's."""
@@ -1598,13 +1638,19 @@ class FRIQ(OffPolicyAlgorithm):
         data = check_model_data(cls, data, overridden, name)
         # Settings given here replace the file's: they pass the constructor's checks (gamma=2.0 is refused as it is
         # there), the rules between settings included, together with the file's checked settings they meet (replay=True
-        # on a model saved with trace_decay > 0 is refused). custom_objects stay unchecked, as in SB3 (rl_zoo3's enjoy
-        # passes learning_rate=0.0 there).
+        # on a model saved with trace_decay > 0 is refused). So do custom_objects, but for learning_rate: rl_zoo3's
+        # enjoy passes learning_rate=0.0 there (a model that answers and never learns), which alpha's check refuses.
         given = {key: value for key, value in kwargs.items() if key in HYPERPARAMETERS}
-        if given:
+        custom = {
+            key: value
+            for key, value in (custom_objects or {}).items()
+            if key in HYPERPARAMETERS and key != "learning_rate" and key not in given
+        }
+        if given or custom:
             kept = {key: value for key, value in data.items() if key in HYPERPARAMETERS and key not in overridden}
-            checked = check_hyperparameters({**kept, **given})
+            checked = check_hyperparameters({**kept, **custom, **given})
             kwargs.update({key: checked[key] for key in given})
+            data.update({key: checked[key] for key in custom})
         if isinstance(data.get("policy_kwargs"), dict):
             data["policy_kwargs"] = {key: value for key, value in data["policy_kwargs"].items() if key != "device"}
         if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != data.get("policy_kwargs"):

@@ -29,7 +29,7 @@ import tempfile
 import zipfile
 from collections import deque
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import torch as th
@@ -302,6 +302,24 @@ REFERENCED_CLASSES: frozenset[tuple[str, str]] = frozenset(
 )
 
 
+def pickles_python_objects(source: str | os.PathLike | IO[bytes]) -> bool:
+    """
+    Whether a file that torch's ``weights_only`` load refused is a torch checkpoint holding pickled Python objects beyond
+    tensors (``True``: it could run code), rather than a damaged one (``False``), so that a damaged file is not sent to
+    ``trusted=True``. A torch without ``get_unsafe_globals_in_checkpoint`` (before 2.5) cannot tell: ``True``, the
+    cautious reading.
+
+    :param source: the file, or its bytes
+    """
+    finder = getattr(th.serialization, "get_unsafe_globals_in_checkpoint", None)
+    if finder is None:
+        return True
+    try:
+        return bool(finder(source))
+    except Exception:  # not a checkpoint torch can read at all
+        return False
+
+
 class UnsafeModelError(ValueError):
     """A model file whose loading would need to unpickle something other than plain data (it could run code)."""
 
@@ -458,9 +476,12 @@ def read_model_file(
             if not member.endswith(".pth"):
                 continue
             with archive.open(member) as file:
+                raw = file.read()
                 try:
-                    value = th.load(io.BytesIO(file.read()), map_location=device, weights_only=True)
+                    value = th.load(io.BytesIO(raw), map_location=device, weights_only=True)
                 except pickle.UnpicklingError as error:
+                    if not pickles_python_objects(io.BytesIO(raw)):
+                        raise ValueError(f"{name}: the member {member!r} is damaged: {error}") from error
                     raise UnsafeModelError(
                         f"{name}: the member {member!r} holds pickled Python objects beyond tensors, which FRIQ does not "
                         "load by default (it could run code): load the file with trusted=True only if you trust it"

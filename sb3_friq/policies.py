@@ -24,10 +24,10 @@ from stable_baselines3.common.utils import get_device
 
 from sb3_friq import engine as five_engine
 from sb3_friq import five
-from sb3_friq.angles import angle_space, check_angle_pairs
+from sb3_friq.angles import angle_space, check_angle_pairs, doubtful_angle_pairs
 from sb3_friq.engine import FiveEngine, Plan, TakagiSugenoEngine
 from sb3_friq.five import Scaling
-from sb3_friq.persistence import UnsafeModelError, atomic_save, decode_space, encode_space, plain
+from sb3_friq.persistence import UnsafeModelError, atomic_save, decode_space, encode_space, pickles_python_objects, plain
 from sb3_friq.rule_base_settings import (  # noqa: F401  (re-exported: the public names of version 0.1)
     DEFAULT_BOX_ACTION_CORES,
     DEFAULT_CORES_PER_DIMENSION,
@@ -256,6 +256,8 @@ class FiveRuleBase(BasePolicy):
         #: The observation's size, and the (cos, sin) pairs the rules see as angles.
         self.n_observation_dims = int(observation_space.shape[0])
         self.angle_pairs = check_angle_pairs(angle_pairs, self.n_observation_dims)
+        for doubt in doubtful_angle_pairs(observation_space, self.angle_pairs):  # type: ignore[arg-type]
+            warnings.warn(f"angle_pairs {doubt}: the rules see each pair's angle only, not its radius", stacklevel=2)
         #: The Box of the states the rules live in: the observation space, with an angle in [-pi, pi] for each pair.
         self.state_space = angle_space(observation_space, self.angle_pairs)  # type: ignore[arg-type]
         self.n_state_dims = int(self.state_space.shape[0])
@@ -595,6 +597,11 @@ class FiveRuleBase(BasePolicy):
         :raises ValueError: when a rule already sits at one of the points
         """
         new_points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        if new_points.ndim != 2 or new_points.shape[1] != self.n_antecedents:
+            raise ValueError(
+                f"insert_rules needs points of shape [K, {self.n_antecedents}] (the {self.n_state_dims} state antecedents and "
+                f"the action), got shape {np.shape(points)}"
+            )
         q_array = np.asarray(q, dtype=np.float64)
         if q_array.ndim > 1 or (q_array.ndim == 1 and len(q_array) != len(new_points)):
             raise ValueError(
@@ -966,6 +973,9 @@ class FiveRuleBase(BasePolicy):
         try:
             saved = th.load(path, map_location="cpu", weights_only=True)
         except pickle.UnpicklingError as error:
+            if not pickles_python_objects(path):
+                damaged = f"{str(path)!r} is not a policy file saved by {cls.__name__}.save (damaged: {error})"
+                raise ValueError(damaged) from error
             if not trusted:
                 raise UnsafeModelError(
                     f"{str(path)!r} holds pickled Python objects (SB3's policy format, as sb3_friq 0.1 saved it): loading "

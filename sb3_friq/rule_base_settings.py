@@ -81,6 +81,13 @@ def check_action_space(action_space: spaces.Space) -> spaces.Discrete | spaces.B
                 f"FRIQ supports Box action spaces of shape (1,) only (one action antecedent), got shape "
                 f"{action_space.shape}. Use a Discrete space or one action dimension."
             )
+        if not np.issubdtype(action_space.dtype, np.floating):
+            # The action cores lie anywhere between the bounds, and SB3 stores actions in the space's dtype: an integer
+            # Box would round the stored actions, and learning would credit the wrong action cores.
+            raise ValueError(
+                f"FRIQ needs a floating-point Box action space (its action cores lie between the bounds), got dtype "
+                f"{action_space.dtype} in {action_space}: use Discrete(n) for integer actions, or a float32 Box"
+            )
         if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
             raise ValueError(f"FRIQ needs finite bounds on a Box action space, got {action_space}")
         if not float(action_space.low[0]) < float(action_space.high[0]):
@@ -171,7 +178,7 @@ def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
     ``None`` when it gives the cores themselves.
 
     :param state_cores: the ``state_cores`` argument of :class:`FiveRuleBase`
-    :param n_dims: number of observation dimensions
+    :param n_dims: number of state dimensions (the observation's, each angle pair as one)
     """
     if isinstance(state_cores, bool | np.bool_) or (
         isinstance(state_cores, Sequence) and any(isinstance(c, bool | np.bool_) for c in state_cores)
@@ -185,7 +192,10 @@ def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:
         counts = [int(state_cores)] * n_dims
     elif isinstance(state_cores, Sequence) and all(isinstance(c, int | np.integer) for c in state_cores):
         if len(state_cores) != n_dims:
-            raise ValueError(f"state_cores needs one count per observation dimension ({n_dims}), got {list(state_cores)}")
+            raise ValueError(
+                f"state_cores needs one count per state dimension ({n_dims}: the observation's, with each of angle_pairs "
+                f"as one angle), got {list(state_cores)}"
+            )
         counts = [int(c) for c in state_cores]
     else:
         return None

@@ -40,6 +40,9 @@ def main() -> None:
 
     model = FRIQ("FiveRuleBase", env, tensorboard_log=str(runs), seed=args.seed, verbose=1, **preset("CartPole-v1"))
     print(f"FRIQ on CartPole-v1: {model.policy.n_rules} rules, training {args.steps} steps")
+    monitor = env.envs[0]  # the Monitor wrapper make_vec_env put around the env
+    # The random rollout that placed the cores went through the Monitor too: its episodes are no training episodes.
+    rollout_episodes = len(monitor.get_episode_lengths())
     start = time.perf_counter()
     model.learn(args.steps, callback=eval_callback, progress_bar=True)
     wall = time.perf_counter() - start
@@ -56,8 +59,8 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    monitor = env.envs[0]  # the Monitor wrapper make_vec_env put around the env
-    lengths, rewards = np.array(monitor.get_episode_lengths()), np.array(monitor.get_episode_rewards())
+    lengths = np.array(monitor.get_episode_lengths()[rollout_episodes:])
+    rewards = np.array(monitor.get_episode_rewards()[rollout_episodes:])
     evaluations = np.load(runs / "eval" / "evaluations.npz")
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(np.cumsum(lengths), rewards, ".", ms=2, alpha=0.4, label="training episodes (epsilon-greedy)")

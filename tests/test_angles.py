@@ -1,5 +1,7 @@
 """Rule bases on angles instead of (cos, sin) pairs: sb3_friq.angles, FiveRuleBase(angle_pairs=...), FRIQ's "auto"."""
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -143,6 +145,14 @@ def test_pairs_under_vecnormalize_are_refused() -> None:
     for pairs in ([[0, 1]], "auto"):
         with pytest.raises(ValueError, match="VecNormalize"):
             FRIQ("FiveRuleBase", env, policy_kwargs=dict(angle_pairs=pairs))
+    # set_env is no way round it, and refuses before anything changes.
+    model = FRIQ("FiveRuleBase", make_vec_env("Pendulum-v1", seed=0), seed=0, policy_kwargs=dict(angle_pairs="auto"))
+    before = model.get_env()
+    with pytest.raises(ValueError, match="VecNormalize"):
+        model.set_env(env)
+    assert model.get_env() is before
+    model.set_env(VecNormalize(make_vec_env("Pendulum-v1", seed=1), norm_obs=False))  # rewards only: the cosines stay
+    model.learn(50)
 
 
 def test_construction_on_pairs_is_refused() -> None:
@@ -247,3 +257,45 @@ def test_greedy_paths_usage_and_refit_targets_on_pairs_are_the_wrapped_ones() ->
     )
     assert np.array_equal(targets.conclusions, wrapped_targets.conclusions)
     assert np.array_equal(on_pairs.policy.observation_states(targets.observations), wrapped_targets.observations)
+
+
+def test_auto_takes_one_count_per_state_dimension() -> None:
+    # Acrobot-v1: 6 observation dimensions, 4 states (two angles, two velocities) once the pairs are found.
+    model = FRIQ("FiveRuleBase", "Acrobot-v1", seed=0, policy_kwargs=dict(angle_pairs="auto", state_cores=[3, 3, 4, 5]))
+    assert model.policy_kwargs["angle_pairs"] == ACROBOT_PAIRS
+    assert [len(cores) for cores in model.policy.state_cores] == [3, 3, 4, 5]
+    with pytest.raises(ValueError, match=r"one count per state dimension \(4"):
+        FRIQ("FiveRuleBase", "Acrobot-v1", seed=0, policy_kwargs=dict(angle_pairs="auto", state_cores=[3] * 6))
+
+
+def test_pairs_as_a_numpy_array_are_pairs() -> None:
+    model = FRIQ("FiveRuleBase", "Pendulum-v1", seed=0, policy_kwargs=dict(angle_pairs=np.array([[0, 1]]), state_cores=3))
+    assert model.policy.angle_pairs == ((0, 1),) and model.policy_kwargs["angle_pairs"] == [[0, 1]]
+
+
+def test_a_float64_space_keeps_its_bounds_and_cores_beside_the_angles() -> None:
+    space = gym.spaces.Box(np.array([-1.0, -1.0, -0.1]), np.array([1.0, 1.0, 0.1]), dtype=np.float64)
+    assert angle_space(space, ((0, 1),)).dtype == np.float64
+    assert angle_space(space, ((0, 1),)).high[1] == 0.1  # not float32's 0.10000000149
+    on_pairs = FiveRuleBase(space, gym.spaces.Discrete(2), lambda _: 0.1, state_cores=3, angle_pairs=[[0, 1]])
+    assert on_pairs.state_cores[1] == (-0.1, 0.0, 0.1)
+    assert type(on_pairs.engine.plan_of(np.array([1.0, 0.0, 0.1]))).__name__ == "HitPlan"  # the bound is a core: a hit
+
+
+def test_doubtful_pairs_warn() -> None:
+    # MountainCar-v0's position and velocity are no cosine and sine: the space says so, and so does the rollout.
+    with pytest.warns(UserWarning) as record:
+        FRIQ("FiveRuleBase", "MountainCar-v0", seed=0, policy_kwargs=dict(angle_pairs=[[0, 1]]))
+    messages = [str(warning.message) for warning in record]
+    assert any("[0, 1]: dimension(s) [0] are not bounded within [-1, 1]" in message for message in messages)
+    assert any("[0, 1]: the random rollout's observations lie up to" in message for message in messages)
+    space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+    off_circle = np.array([[1.0, 0.0], [0.5, 0.0]])
+    assert detect_angle_pairs(space, off_circle) == []
+    from sb3_friq.angles import doubtful_angle_pairs
+
+    assert doubtful_angle_pairs(space, ((0, 1),)) == []  # bounded by [-1, 1]
+    assert "off the unit circle" in doubtful_angle_pairs(space, ((0, 1),), off_circle)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        FRIQ("FiveRuleBase", "Pendulum-v1", seed=0, policy_kwargs=dict(angle_pairs=[[0, 1]]))  # a true pair: no warning

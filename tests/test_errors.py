@@ -34,7 +34,8 @@ BOX2 = spaces.Box(-1.0, 1.0, shape=(2,))
     [
         (spaces.Dict({"a": BOX2}), "Box observation space"),
         (spaces.Discrete(3), "Box observation space"),
-        (spaces.Box(0, 255, shape=(8, 8, 3), dtype=np.uint8), "flat"),
+        # The space as given, not as SB3's image wrapping would transpose it (3, 8, 8).
+        (spaces.Box(0, 255, shape=(8, 8, 3), dtype=np.uint8), r"flat.*\(8, 8, 3\)"),
     ],
 )
 def test_unsupported_observation_spaces(observation_space, match):
@@ -49,6 +50,10 @@ def test_unsupported_observation_spaces(observation_space, match):
         (spaces.MultiBinary(2), "Discrete and 1-D Box"),
         (spaces.Box(-1.0, 1.0, shape=(2,)), r"shape \(1,\)"),
         (spaces.Discrete(1), "at least 2"),
+        # An integer Box would round the stored action cores (-1.6 ... 1.6 to -1, 0, 1) and credit the wrong ones.
+        (spaces.Box(-2, 2, shape=(1,), dtype=np.int64), "floating-point Box action space.*int64.*Discrete"),
+        # FRIQ's ValueError, not SB3's AssertionError (which python -O removes).
+        (spaces.Box(-np.inf, np.inf, shape=(1,)), "finite bounds on a Box action space"),
     ],
 )
 def test_unsupported_action_spaces(action_space, match):

@@ -34,6 +34,10 @@ def test_inserting_at_an_existing_point_is_refused_and_nothing_changes():
     policy.insert_rules([0.5, 0.5, 1.0], 7.0)
     assert policy.n_rules == 5 and th.equal(policy.rule_q[:4], before) and policy.rule_q[4] == 7.0
     assert policy.has_rule([0.5, 0.5, 1.0]) and not policy.has_rule([0.5, 0.5, 0.0])
+    for points in ([[0.5, 1.0]], [[0.5, 0.5, 0.0, 1.0]], [[[0.5, 0.5, 0.0]]]):  # not [K, 3]: named, nothing changes
+        with pytest.raises(ValueError, match=r"points of shape \[K, 3\]"):
+            policy.insert_rules(points, 1.0)
+    assert policy.n_rules == 5
 
 
 def test_removing_rules_keeps_the_others_consequents():

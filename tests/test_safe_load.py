@@ -374,3 +374,41 @@ def test_traces_and_counts_written_as_lists_load_as_arrays_and_train(tmp_path):
     loaded._last_obs = loaded.env.reset()
     loaded.learn(20, reset_num_timesteps=False)
     assert loaded.rule_visits.sum() == pytest.approx(50.0)
+
+
+def test_a_damaged_tensor_member_is_called_damaged_not_unsafe(saved, tmp_path):
+    _, path = saved
+    crafted = rewrite(path, tmp_path / "damaged.zip", members={"policy.pth": b"garbage"})
+    with pytest.raises(ValueError, match=r"'policy\.pth' is damaged") as raised:
+        FRIQ.load(crafted)
+    assert not isinstance(raised.value, UnsafeModelError)  # trusted=True would not help: nothing to send the user to
+    (tmp_path / "policy.pt").write_bytes(b"garbage")
+    with pytest.raises(ValueError, match=r"is not a policy file saved by FiveRuleBase\.save") as raised:
+        FiveRuleBase.load(tmp_path / "policy.pt")
+    assert not isinstance(raised.value, UnsafeModelError)
+
+
+@pytest.mark.parametrize(
+    "custom, match",
+    [
+        (dict(gamma=2.0), r"gamma must be in \[0, 1\]"),
+        (dict(batch_size=0), "batch_size must be an integer >= 1"),
+        (dict(averaging_start="x"), "averaging_start"),
+        (dict(trace_decay=0.5), "trace_decay"),  # with the file's replay=True: refused as by the constructor
+    ],
+)
+def test_custom_objects_pass_the_constructors_checks(tmp_path, custom, match):
+    model = FRIQ("FiveRuleBase", GridWorld(3), policy_kwargs=GRID, replay=True, seed=0)
+    model.save(tmp_path / "replay")
+    with pytest.raises(ValueError, match=match):
+        FRIQ.load(tmp_path / "replay", custom_objects=custom)
+    with pytest.raises(ValueError, match=match):  # the same as a keyword
+        FRIQ.load(tmp_path / "replay", **custom)
+
+
+def test_custom_objects_may_still_stop_learning_as_rl_zoo3s_enjoy_does(tmp_path):
+    model = FRIQ("FiveRuleBase", GridWorld(3), policy_kwargs=GRID, seed=0)
+    model.save(tmp_path / "model")
+    loaded = FRIQ.load(tmp_path / "model", custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0})
+    assert loaded.lr_schedule(1.0) == 0.0
+    assert FRIQ.load(tmp_path / "model", custom_objects={"gamma": 0.5}).gamma == 0.5
