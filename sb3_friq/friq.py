@@ -128,8 +128,10 @@ class FRIQ(OffPolicyAlgorithm):
     the rules see one angle per ``[cos, sin]`` pair of the observation, as the ``friq.yml`` entries' ``CosSinToAngle``
     wrapper does, while the model keeps taking the env's observations; ``angle_pairs="auto"`` finds the pairs on the
     random rollout (:func:`~sb3_friq.angles.detect_angle_pairs`: neighbouring dimensions bounded by ``[-1, 1]`` whose
-    values all lie on the unit circle) and writes them into ``policy_kwargs`` (``state_cores`` then as ``None`` or one
-    count for every dimension; not with VecNormalize-d observations). Not a default: with the other defaults
+    values all lie on the unit circle) and writes them into ``policy_kwargs`` (``state_cores`` then as counts: ``None``,
+    one count, or one per state dimension, each angle counted once; not with VecNormalize-d observations). Named pairs
+    whose dimensions the space does not bound within ``[-1, 1]``, or whose rollout lies off the unit circle, warn: an
+    angle keeps no radius. Not a default: with the other defaults
     it helped Pendulum-v1 and hurt Acrobot-v1 (issue 12, twenty-sixth round, ``benchmarks/RESULTS.md``).
 
     :param policy: ``"FiveRuleBase"`` or a policy class
