@@ -276,6 +276,10 @@ def variants() -> dict[str, dict[str, Any]]:
     # summed weight (alpha_half_visits): the often-visited rules of a good policy settle while rare ones keep learning.
     for half in (200, 1000):
         named[f"defaults+avg0.1+half{half}"] = dict(averaging_start=0.1, alpha_half_visits=float(half))
+    # (Twenty-seventh round) the preset without epsilon's last 1 %, or without epsilon at all: a failure that a random
+    # action causes moves the rules of the steps before it, where the evaluations answer from the mean.
+    named["defaults+avg0.1+epsfinal0"] = dict(averaging_start=0.1, exploration_final_eps=0.0)
+    named["defaults+avg0.1+eps0"] = dict(averaging_start=0.1, exploration_initial_eps=0.0, exploration_final_eps=0.0)
     return named
 
 
