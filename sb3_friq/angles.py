@@ -143,18 +143,18 @@ def doubtful_angle_pairs(
 
     :param space: the flat Box observation space
     :param pairs: checked pairs (:func:`check_angle_pairs`)
-    :param observations: ``None``: the pairs whose dimensions the space does not bound within ``[-1, 1]``; ``[N, D]``
-        sampled observations: the pairs whose samples lie off the unit circle (by more than
-        :data:`UNIT_CIRCLE_TOLERANCE`)
+    :param observations: ``None``: the pairs with a finite bound outside ``[-1, 1]`` in the space (infinite bounds say
+        nothing: MuJoCo's envs declare their cosines and sines so); ``[N, D]`` sampled observations: the pairs whose
+        samples lie off the unit circle (by more than :data:`UNIT_CIRCLE_TOLERANCE`)
     :return: one line per doubtful pair (empty: none)
     """
     doubts = []
     if observations is None:
         low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
         for c, s in pairs:
-            unbounded = [i for i in (c, s) if low[i] < -1.0 or high[i] > 1.0]
-            if unbounded:
-                doubts.append(f"[{c}, {s}]: dimension(s) {unbounded} are not bounded within [-1, 1] by the observation space")
+            outside = [i for i in (c, s) if -np.inf < low[i] < -1.0 or 1.0 < high[i] < np.inf]
+            if outside:
+                doubts.append(f"[{c}, {s}]: dimension(s) {outside} have bounds beyond [-1, 1] in the observation space")
         return doubts
     data = np.asarray(observations, dtype=np.float64).reshape(-1, space.shape[0])
     for c, s in pairs:

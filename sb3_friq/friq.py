@@ -24,6 +24,7 @@ from stable_baselines3.common.utils import (
     is_vectorized_observation,
 )
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
+from stable_baselines3.common.vec_env.patch_gym import _patch_env
 
 from sb3_friq.angles import angle_space, check_angle_pairs, detect_angle_pairs, doubtful_angle_pairs, recorded_states
 from sb3_friq.construction import RulePlaces, construction_updates, reference_construction_update
@@ -568,7 +569,14 @@ class FRIQ(OffPolicyAlgorithm):
         check saw it, and it asserts on a Box action's bounds (an AssertionError, gone under ``python -O``) before FRIQ's
         ValueError could name the problem. Every route to an env goes through here: the constructor, ``set_env`` and
         ``load(env=...)``.
+
+        :param env: a Gymnasium (or gym) env or a VecEnv
+        :param verbose: SB3's verbosity (it says which wrappers it adds)
+        :param monitor_wrapper: wrap a single env in a ``Monitor``
+        :return: the env as a VecEnv
         """
+        if not isinstance(env, VecEnv):
+            env = _patch_env(env)  # SB3's own first step (a gym env to Gymnasium; not an env: its ValueError)
         check_observation_space(env.observation_space)
         check_action_space(env.action_space)
         return OffPolicyAlgorithm._wrap_env(env, verbose, monitor_wrapper)

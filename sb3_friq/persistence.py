@@ -304,20 +304,31 @@ REFERENCED_CLASSES: frozenset[tuple[str, str]] = frozenset(
 
 def pickles_python_objects(source: str | os.PathLike | IO[bytes]) -> bool:
     """
-    Whether a file that torch's ``weights_only`` load refused is a torch checkpoint holding pickled Python objects beyond
-    tensors (``True``: it could run code), rather than a damaged one (``False``), so that a damaged file is not sent to
-    ``trusted=True``. A torch without ``get_unsafe_globals_in_checkpoint`` (before 2.5) cannot tell: ``True``, the
-    cautious reading.
+    Whether a file that torch's ``weights_only`` load refused may hold pickled Python objects beyond tensors (it could
+    run code), rather than being damaged, so that a damaged file is not sent to ``trusted=True``. A file that is neither
+    a zip archive nor a pickle (protocol 2 or later) is damaged; a checkpoint whose pickle torch can scan is read by
+    what it names (``get_unsafe_globals_in_checkpoint``, torch >= 2.5); anything else counts as pickled objects, the
+    cautious reading (older serializations, a torch that cannot scan).
 
     :param source: the file, or its bytes
+    :return: ``False`` where the file is damaged for certain, else ``True``
     """
+    if isinstance(source, str | os.PathLike):
+        with open(source, "rb") as file:
+            head = file.read(4)
+    else:
+        position = source.tell()
+        head = source.read(4)
+        source.seek(position)
+    if not (head.startswith(b"PK\x03\x04") or head.startswith(b"\x80")):
+        return False
     finder = getattr(th.serialization, "get_unsafe_globals_in_checkpoint", None)
     if finder is None:
         return True
     try:
         return bool(finder(source))
-    except Exception:  # not a checkpoint torch can read at all
-        return False
+    except Exception:  # a serialization the scanner does not read (the legacy format, pickle protocol 4)
+        return True
 
 
 class UnsafeModelError(ValueError):

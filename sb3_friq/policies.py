@@ -973,7 +973,7 @@ class FiveRuleBase(BasePolicy):
         try:
             saved = th.load(path, map_location="cpu", weights_only=True)
         except pickle.UnpicklingError as error:
-            if not pickles_python_objects(path):
+            if not trusted and not pickles_python_objects(path):
                 damaged = f"{str(path)!r} is not a policy file saved by {cls.__name__}.save (damaged: {error})"
                 raise ValueError(damaged) from error
             if not trusted:
@@ -982,7 +982,12 @@ class FiveRuleBase(BasePolicy):
                     "it could run code, so FRIQ does not by default. Pass trusted=True only if you trust the file, then "
                     "save it again to get the pickle-free format"
                 ) from error
-            saved = th.load(path, map_location="cpu", weights_only=False)
+            try:
+                saved = th.load(path, map_location="cpu", weights_only=False)
+            except Exception as trusted_error:  # damaged after all: a handler's error escapes the clauses below
+                raise ValueError(
+                    f"{str(path)!r} is not a policy file saved by {cls.__name__}.save: {trusted_error}"
+                ) from error
         except FileNotFoundError:
             raise
         except Exception as error:

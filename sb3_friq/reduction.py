@@ -546,7 +546,10 @@ class ConsequentRefit:
             )
             observations = greedy_observations(policy, env, episodes, seed, max_steps)
         else:
-            observations = np.asarray(self.observations, dtype=np.float64)
+            # A float dtype as given (greedy_observations' float32 ones snap and give angles as in learn()).
+            observations = np.asarray(self.observations)
+            if observations.dtype.kind != "f":
+                observations = observations.astype(np.float64)
             if observations.ndim == 1:
                 observations = observations.reshape(1, -1)
             if observations.ndim != 2 or observations.shape[1] != policy.n_observation_dims or len(observations) == 0:

@@ -14,6 +14,7 @@ from sb3_friq.angles import (
     angle_space,
     check_angle_pairs,
     detect_angle_pairs,
+    doubtful_angle_pairs,
     observation_angles,
     recorded_states,
 )
@@ -257,6 +258,9 @@ def test_greedy_paths_usage_and_refit_targets_on_pairs_are_the_wrapped_ones() ->
     )
     assert np.array_equal(targets.conclusions, wrapped_targets.conclusions)
     assert np.array_equal(on_pairs.policy.observation_states(targets.observations), wrapped_targets.observations)
+    # Given observations keep their float dtype too: the same path given explicitly gives the same targets.
+    given = ConsequentRefit(observations=targets.observations).targets(on_pairs.policy, None)
+    assert given.observations.dtype == np.float32 and np.array_equal(given.conclusions, targets.conclusions)
 
 
 def test_auto_takes_one_count_per_state_dimension() -> None:
@@ -287,15 +291,28 @@ def test_doubtful_pairs_warn() -> None:
     with pytest.warns(UserWarning) as record:
         FRIQ("FiveRuleBase", "MountainCar-v0", seed=0, policy_kwargs=dict(angle_pairs=[[0, 1]]))
     messages = [str(warning.message) for warning in record]
-    assert any("[0, 1]: dimension(s) [0] are not bounded within [-1, 1]" in message for message in messages)
+    assert any("[0, 1]: dimension(s) [0] have bounds beyond [-1, 1]" in message for message in messages)
     assert any("[0, 1]: the random rollout's observations lie up to" in message for message in messages)
     space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
     off_circle = np.array([[1.0, 0.0], [0.5, 0.0]])
     assert detect_angle_pairs(space, off_circle) == []
-    from sb3_friq.angles import doubtful_angle_pairs
-
     assert doubtful_angle_pairs(space, ((0, 1),)) == []  # bounded by [-1, 1]
     assert "off the unit circle" in doubtful_angle_pairs(space, ((0, 1),), off_circle)[0]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         FRIQ("FiveRuleBase", "Pendulum-v1", seed=0, policy_kwargs=dict(angle_pairs=[[0, 1]]))  # a true pair: no warning
+        # Infinite bounds say nothing (MuJoCo's envs declare cosines and sines so): the rollout is on the circle.
+        unbounded = gym.spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float32)
+        assert doubtful_angle_pairs(unbounded, ((0, 1),)) == []
+        FRIQ("FiveRuleBase", UnboundedPendulum(), seed=0, policy_kwargs=dict(angle_pairs=[[0, 1]]))
+
+
+class UnboundedPendulum(gym.ObservationWrapper):
+    """Pendulum-v1 with its observation space declared unbounded, as MuJoCo's envs declare theirs."""
+
+    def __init__(self) -> None:
+        super().__init__(gym.make("Pendulum-v1"))
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return observation

@@ -61,6 +61,11 @@ def test_unsupported_action_spaces(action_space, match):
         FRIQ("FiveRuleBase", SpaceEnv(BOX2, action_space), policy_kwargs=dict(state_cores=3))
 
 
+def test_what_is_no_env_gets_sb3s_error():
+    with pytest.raises(ValueError, match="not a Gymnasium environment"):
+        FRIQ("FiveRuleBase", 3)
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [

@@ -412,3 +412,13 @@ def test_custom_objects_may_still_stop_learning_as_rl_zoo3s_enjoy_does(tmp_path)
     loaded = FRIQ.load(tmp_path / "model", custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0})
     assert loaded.lr_schedule(1.0) == 0.0
     assert FRIQ.load(tmp_path / "model", custom_objects={"gamma": 0.5}).gamma == 0.5
+
+
+@pytest.mark.parametrize("serialization", [dict(pickle_protocol=4), dict(_use_new_zipfile_serialization=False)])
+def test_pickled_policy_files_in_other_serializations_are_unsafe_and_load_when_trusted(tmp_path, serialization):
+    policy = FRIQ("FiveRuleBase", GridWorld(3), policy_kwargs=GRID, seed=0).policy
+    sb3_format = {"state_dict": policy.state_dict(), "data": policy._get_constructor_parameters()}
+    th.save(sb3_format, tmp_path / "p.pt", **serialization)
+    with pytest.raises(UnsafeModelError, match="trusted=True"):  # not "damaged": torch's scanner cannot read these
+        FiveRuleBase.load(tmp_path / "p.pt")
+    assert th.equal(FiveRuleBase.load(tmp_path / "p.pt", trusted=True).rule_q, policy.rule_q)
