@@ -153,7 +153,12 @@ def run(
     conf_file: Path,
     perturb: float = 0.0,
     perturb_seed: int = 0,
+    trained: list[Any] | None = None,
 ) -> dict[str, Any]:
+    """
+    One run of ``algo`` on ``env_id`` under the protocol above; ``trained``, if given, receives the trained model and
+    its entry (``benchmarks/episode_returns.py`` evaluates it further).
+    """
     model, entry = make_model(algo, env_id, seed, conf_file, perturb, perturb_seed)
     eval_env = make_vec_env(
         env_id, n_envs=1, seed=10_000 + seed, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]
@@ -169,6 +174,8 @@ def run(
     wall = time.perf_counter() - start - callback.eval_seconds
     curve = np.asarray(callback.evaluations_results, dtype=np.float64)
     shutil.rmtree(log_path, ignore_errors=True)
+    if trained is not None:
+        trained.extend([model, entry])
     return dict(
         algo=algo,
         env=env_id,

@@ -783,3 +783,21 @@ def test_n_step_cut_lengths_are_never_longer_with_the_cut(monkeypatch):
     uncut, cut = script.return_lengths(model, 512, rng_seed=0)
     assert set(np.unique(uncut).tolist()) <= {1.0, 2.0, 3.0, 4.0, 5.0} and (uncut == 5).mean() > 0.5
     assert (cut <= uncut).all() and (cut < uncut).mean() > 0.2  # epsilon 0.5: many later actions are not greedy
+
+
+def test_episode_returns_plays_the_episodes_it_names():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sb3_friq import FRIQ
+
+    episode_returns = load("episode_returns")
+    model = FRIQ("FiveRuleBase", "CartPole-v1", seed=0)
+    model.learn(2000)
+    entry = dict(env_kwargs=None, wrapper_class=None)
+    returns = episode_returns.greedy_returns(model, entry, "CartPole-v1", 3)
+    # Episode 0 is reset with seed 50,000: SB3's evaluation on an env seeded so plays the same first episode.
+    first, _ = evaluate_policy(model, make_vec_env("CartPole-v1", seed=50_000), n_eval_episodes=1, deterministic=True)
+    assert returns.shape == (3,) and returns[0] == first
+    assert np.array_equal(returns, episode_returns.greedy_returns(model, entry, "CartPole-v1", 3))  # seeded: repeats
+    assert len(set(returns.tolist())) > 1  # other reset seeds, other episodes

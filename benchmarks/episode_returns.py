@@ -1,0 +1,91 @@
+"""
+Issue 12, twenty-seventh round: how much of a final evaluation's figure is the episodes' own scatter.
+
+``benchmarks/run.py`` scores a run by its last evaluation, 20 deterministic episodes (the RL Zoo's protocol). This
+script repeats a run of ``run.py`` (the same model, and the same 20-episode final, which it checks against
+``--against``'s json when given), then plays the trained model's greedy policy on ``--episodes`` more episodes, reset
+with seeds ``50,000 + i`` on a fresh env, and reports per seed: the 20-episode final, the mean over the many, their
+difference, and the episode returns' percentiles. One JSON line per seed goes to ``--out``.
+
+    python benchmarks/episode_returns.py --env Acrobot-v1 --seeds 10 11 12 13 14 --episodes 200 --out returns.jsonl \\
+        --against benchmarks/results/issue12/round27_fresh/entries_seeds10-14/Acrobot-v1.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from run import ENVS, run  # the same runs, protocol and budget as run.py
+
+from sb3_friq.zoo import DEFAULT_CONF_FILE
+
+#: The first reset seed of the extra episodes (run.py's evaluation envs are seeded 10,000 + seed).
+FIRST_EPISODE_SEED = 50_000
+
+
+def greedy_returns(model: Any, entry: dict[str, Any], env_id: str, episodes: int) -> np.ndarray:
+    """The undiscounted return of each of ``episodes`` greedy episodes, episode ``i`` reset with ``50,000 + i``."""
+    env = make_vec_env(env_id, n_envs=1, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]).envs[0]
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=FIRST_EPISODE_SEED + episode)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return np.array(returns)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", required=True, choices=sorted(ENVS))
+    parser.add_argument("--seeds", type=int, nargs="+", required=True)
+    parser.add_argument("--episodes", type=int, default=200, help="extra greedy episodes per trained model")
+    parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE)
+    parser.add_argument("--against", type=Path, help="a run.py json of the same runs: their finals must repeat")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    expected = {}
+    if args.against is not None:
+        expected = {row["seed"]: row["final_mean"] for row in json.loads(args.against.read_text())["rows"]}
+    budget = ENVS[args.env]["budget"]
+    for seed in args.seeds:
+        trained: list[Any] = []
+        row = run("friq", args.env, seed, budget, 10, 20, args.conf_file, trained=trained)
+        if seed in expected and row["final_mean"] != expected[seed]:
+            raise SystemExit(f"seed {seed}: the final {row['final_mean']} does not repeat {args.against}'s {expected[seed]}")
+        returns = greedy_returns(*trained, args.env, args.episodes)
+        result = dict(
+            env=args.env,
+            seed=seed,
+            final20=row["final_mean"],
+            episodes=args.episodes,
+            mean=float(returns.mean()),
+            std=float(returns.std()),
+            standard_error=float(returns.std(ddof=1) / np.sqrt(len(returns))),
+            percentiles={str(p): float(np.percentile(returns, p)) for p in (1, 5, 50, 95, 99)},
+            returns=returns.tolist(),
+        )
+        with args.out.open("a") as file:
+            print(json.dumps(result), file=file, flush=True)
+        print(
+            f"{args.env} seed {seed}: final (20 episodes) {row['final_mean']:.2f}, {args.episodes} more episodes "
+            f"{returns.mean():.2f} +- {result['standard_error']:.2f} (1st percentile {result['percentiles']['1']:.1f})"
+        )
+
+
+if __name__ == "__main__":
+    main()
