@@ -24,6 +24,7 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from gym_reduction import greedy_returns as play_greedy  # one greedy episode per reset seed
 from run import ENVS, run  # the same runs, protocol and budget as run.py
 
 from sb3_friq.zoo import DEFAULT_CONF_FILE
@@ -34,18 +35,11 @@ FIRST_EPISODE_SEED = 50_000
 
 def greedy_returns(model: Any, entry: dict[str, Any], env_id: str, episodes: int) -> np.ndarray:
     """The undiscounted return of each of ``episodes`` greedy episodes, episode ``i`` reset with ``50,000 + i``."""
-    env = make_vec_env(env_id, n_envs=1, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]).envs[0]
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=FIRST_EPISODE_SEED + episode)
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return np.array(returns)
+
+    def make_env() -> Any:
+        return make_vec_env(env_id, n_envs=1, env_kwargs=entry["env_kwargs"], wrapper_class=entry["wrapper_class"]).envs[0]
+
+    return np.array(play_greedy(model, make_env, range(FIRST_EPISODE_SEED, FIRST_EPISODE_SEED + episodes)))
 
 
 def main() -> None:
