@@ -131,8 +131,8 @@ class FRIQ(OffPolicyAlgorithm):
     random rollout (:func:`~sb3_friq.angles.detect_angle_pairs`: neighbouring dimensions bounded by ``[-1, 1]`` whose
     values all lie on the unit circle) and writes them into ``policy_kwargs`` (``state_cores`` then as counts: ``None``,
     one count, or one per state dimension, each angle counted once; not with VecNormalize-d observations). Named pairs
-    whose dimensions the space does not bound within ``[-1, 1]``, or whose rollout lies off the unit circle, warn: an
-    angle keeps no radius. Not a default: with the other defaults
+    with a finite bound beyond ``[-1, 1]`` in the space, or whose rollout lies off the unit circle, warn: an angle keeps
+    no radius. Not a default: with the other defaults
     it helped Pendulum-v1 and hurt Acrobot-v1 (issue 12, twenty-sixth round, ``benchmarks/RESULTS.md``).
 
     :param policy: ``"FiveRuleBase"`` or a policy class

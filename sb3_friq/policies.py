@@ -987,7 +987,7 @@ class FiveRuleBase(BasePolicy):
             except Exception as trusted_error:  # damaged after all: a handler's error escapes the clauses below
                 raise ValueError(
                     f"{str(path)!r} is not a policy file saved by {cls.__name__}.save: {trusted_error}"
-                ) from error
+                ) from trusted_error
         except FileNotFoundError:
             raise
         except Exception as error:
