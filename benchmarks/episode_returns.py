@@ -5,7 +5,8 @@ Issue 12, twenty-seventh round: how much of a final evaluation's figure is the e
 script repeats a run of ``run.py`` (the same model, and the same 20-episode final, which it checks against
 ``--against``'s json when given), then plays the trained model's greedy policy on ``--episodes`` more episodes, reset
 with seeds ``50,000 + i`` on a fresh env, and reports per seed: the 20-episode final, the mean over the many, their
-difference, and the episode returns' percentiles. One JSON line per seed goes to ``--out``.
+difference, and the episode returns' percentiles. One JSON line per seed goes to ``--out``. ``--perturb X
+--perturb-seed K`` repeats ``run.py``'s perturbed twins.
 
     python benchmarks/episode_returns.py --env Acrobot-v1 --seeds 10 11 12 13 14 --episodes 200 --out returns.jsonl \\
         --against benchmarks/results/issue12/round27_fresh/entries_seeds10-14/Acrobot-v1.json
@@ -48,6 +49,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", required=True)
     parser.add_argument("--episodes", type=int, default=200, help="extra greedy episodes per trained model")
     parser.add_argument("--conf-file", type=Path, default=DEFAULT_CONF_FILE)
+    parser.add_argument("--perturb", type=float, default=0.0, help="as run.py's: initial consequents moved by up to this")
+    parser.add_argument("--perturb-seed", type=int, default=0, help="as run.py's --perturb-seed")
     parser.add_argument("--against", type=Path, help="a run.py json of the same runs: their finals must repeat")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
@@ -58,13 +61,15 @@ def main() -> None:
     budget = ENVS[args.env]["budget"]
     for seed in args.seeds:
         trained: list[Any] = []
-        row = run("friq", args.env, seed, budget, 10, 20, args.conf_file, trained=trained)
+        row = run("friq", args.env, seed, budget, 10, 20, args.conf_file, args.perturb, args.perturb_seed, trained=trained)
         if seed in expected and row["final_mean"] != expected[seed]:
             raise SystemExit(f"seed {seed}: the final {row['final_mean']} does not repeat {args.against}'s {expected[seed]}")
         returns = greedy_returns(*trained, args.env, args.episodes)
         result = dict(
             env=args.env,
             seed=seed,
+            perturb=args.perturb,
+            perturb_seed=args.perturb_seed,
             final20=row["final_mean"],
             episodes=args.episodes,
             mean=float(returns.mean()),

@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
@@ -801,3 +802,33 @@ def test_episode_returns_plays_the_episodes_it_names():
     assert returns.shape == (3,) and returns[0] == first
     assert np.array_equal(returns, episode_returns.greedy_returns(model, entry, "CartPole-v1", 3))  # seeded: repeats
     assert len(set(returns.tolist())) > 1  # other reset seeds, other episodes
+
+
+def test_episode_returns_repeats_perturbed_twins_and_checks_the_finals(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    episode_returns = load("episode_returns")
+    calls = []
+
+    def fake_run(algo, env_id, seed, budget, evals, episodes, conf_file, perturb=0.0, perturb_seed=0, trained=None):
+        calls.append((seed, perturb, perturb_seed))
+        trained.extend(["model", "entry"])
+        return dict(final_mean=-80.0 - seed)
+
+    monkeypatch.setattr(episode_returns, "run", fake_run)
+    monkeypatch.setattr(episode_returns, "greedy_returns", lambda model, entry, env_id, n: np.full(n, -90.0))
+    against = tmp_path / "against.json"
+    against.write_text(json.dumps(dict(rows=[dict(seed=1, final_mean=-81.0), dict(seed=2, final_mean=-99.0)])))
+    out = tmp_path / "out.jsonl"
+    argv = ["episode_returns.py", "--env", "Acrobot-v1", "--seeds", "1", "--episodes", "4", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", [*argv, "--perturb", "1e-6", "--perturb-seed", "3", "--against", str(against)])
+    episode_returns.main()
+    row = json.loads(out.read_text())
+    assert calls == [(1, 1e-6, 3)] and (row["perturb"], row["perturb_seed"]) == (1e-6, 3)
+    assert row["final20"] == -81.0 and row["mean"] == -90.0 and row["episodes"] == 4
+    # A final that does not repeat the committed one stops the script before it writes anything.
+    monkeypatch.setattr(sys, "argv", [*argv, "--seeds", "2", "--against", str(against)])
+    with pytest.raises(SystemExit, match="does not repeat"):
+        episode_returns.main()
+    assert len(out.read_text().splitlines()) == 1
