@@ -802,6 +802,19 @@ def test_episode_returns_plays_the_episodes_it_names():
     assert returns.shape == (3,) and returns[0] == first
     assert np.array_equal(returns, episode_returns.greedy_returns(model, entry, "CartPole-v1", 3))  # seeded: repeats
     assert len(set(returns.tolist())) > 1  # other reset seeds, other episodes
+    # Recorded, each episode's observations are those acted on: one per step (CartPole-v1 pays 1 per step).
+    states: list = []
+    assert np.array_equal(episode_returns.greedy_returns(model, entry, "CartPole-v1", 3, states), returns)
+    assert [len(episode) for episode in states] == returns.astype(int).tolist()
+    assert np.array_equal(states[0][0], make_vec_env("CartPole-v1", seed=50_000).reset()[0])
+    where = episode_returns.beyond_cores(model.policy, states, returns, long_return=float(np.median(returns)))
+    visited = np.concatenate([np.array(states[i]) for i in range(3) if returns[i] <= np.median(returns)])
+    last = np.array([cores[-1] for cores in model.policy.state_cores])
+    first = np.array([cores[0] for cores in model.policy.state_cores])
+    expected = ((visited < first) | (visited > last)).mean(axis=0)
+    assert where["long"]["steps"] == len(visited) and np.allclose(where["long"]["share_beyond"], expected, atol=1e-4)
+    assert where["long"]["episodes"] + where["other"]["episodes"] == 3
+    assert np.allclose(where["long"]["largest"], np.abs(visited).max(axis=0), atol=1e-3)
 
 
 def test_episode_returns_repeats_perturbed_twins_and_checks_the_finals(tmp_path, monkeypatch):
@@ -817,7 +830,7 @@ def test_episode_returns_repeats_perturbed_twins_and_checks_the_finals(tmp_path,
         return dict(final_mean=-80.0 - seed)
 
     monkeypatch.setattr(episode_returns, "run", fake_run)
-    monkeypatch.setattr(episode_returns, "greedy_returns", lambda model, entry, env_id, n: np.full(n, -90.0))
+    monkeypatch.setattr(episode_returns, "greedy_returns", lambda model, entry, env_id, n, states=None: np.full(n, -90.0))
     against = tmp_path / "against.json"
     against.write_text(json.dumps(dict(rows=[dict(seed=1, final_mean=-81.0), dict(seed=2, final_mean=-99.0)])))
     out = tmp_path / "out.jsonl"
