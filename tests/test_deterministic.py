@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch as th
 
 from sb3_friq import FRIQ
 
@@ -24,3 +25,24 @@ def test_same_seed_same_run(replay, n_envs):
     assert np.array_equal(q_1, q_2)
     assert actions_1 == actions_2 and rewards_1 == rewards_2
     assert np.abs(q_1).sum() > 0
+
+
+def test_evaluations_during_learn_do_not_change_what_is_learnt() -> None:
+    # benchmarks compare the same trained models under different evaluation protocols (issue 12, twenty-seventh round):
+    # greedy evaluations take no random draws from the learner, so their number and episodes leave learning as it was.
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    learnt = []
+    for episodes, eval_seed in ((0, 0), (2, 11), (5, 12)):
+        env = make_vec_env("Acrobot-v1", seed=5)
+        model = FRIQ("FiveRuleBase", env, seed=5, replay=True, batch_size=8, n_steps=4, policy_kwargs=dict(state_cores=3))
+        callback = (
+            None
+            if episodes == 0
+            else EvalCallback(make_vec_env("Acrobot-v1", seed=eval_seed), n_eval_episodes=episodes, eval_freq=500, verbose=0)
+        )
+        model.learn(1500, callback=callback)
+        learnt.append(model.policy.rule_q.clone())
+    assert th.equal(learnt[0], learnt[1]) and th.equal(learnt[0], learnt[2])
+    assert not th.equal(learnt[0], th.full_like(learnt[0], learnt[0][0]))  # it learnt something
