@@ -21,7 +21,6 @@ from stable_baselines3.common.utils import (
     LinearSchedule,
     check_for_correct_spaces,
     get_system_info,
-    is_vectorized_observation,
 )
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 from stable_baselines3.common.vec_env.patch_gym import _patch_env
@@ -31,7 +30,7 @@ from sb3_friq.construction import RulePlaces, construction_updates, reference_co
 from sb3_friq.core_placement import loose_bounds
 from sb3_friq.hyperparameters import HYPERPARAMETERS, check_hyperparameters
 from sb3_friq.loading import check_loaded_model, check_model_data, check_same_rule_base
-from sb3_friq.persistence import atomic_save, check_model_file, read_model_file
+from sb3_friq.persistence import atomic_save, check_model_file, plain, read_model_file
 from sb3_friq.policies import (
     MAX_MAGNITUDE,
     FiveRuleBase,
@@ -83,6 +82,22 @@ def _as_numpy(values: Any) -> np.ndarray | None:
     if isinstance(values, th.Tensor):
         return values.detach().cpu().numpy().astype(np.float64)
     return np.asarray(values, dtype=np.float64)
+
+
+def _plain_or_none(value: Any) -> Any:
+    """``value`` as plain JSON values (:func:`~sb3_friq.persistence.plain`), or None where it has no plain form."""
+    try:
+        return plain(value)
+    except ValueError:
+        return None
+
+
+def _same_settings(given: Any, stored: Any) -> bool:
+    """Whether two settings dicts are equal, NumPy arrays compared by value (``==`` on them would be ambiguous)."""
+    if stored is None:
+        return given is None
+    plain_given = _plain_or_none(given)
+    return plain_given is not None and plain_given == _plain_or_none(stored)
 
 
 def _like(values: Any, q: Any) -> Any:
@@ -340,6 +355,13 @@ class FRIQ(OffPolicyAlgorithm):
             # FRIQ checks its spaces itself, with a ValueError that says what is supported (SB3 would assert).
             supported_action_spaces=None,
         )
+        if not issubclass(self.policy_class, FiveRuleBase):
+            raise ValueError(
+                f"FRIQ's policy is a rule base: 'FiveRuleBase', 'TakagiSugenoRuleBase' or a subclass of FiveRuleBase, got "
+                f"{self.policy_class.__name__}"
+            )
+        if not callable(checked["learning_rate"]) and checked["learning_rate"] == 0:
+            warnings.warn("learning_rate=0: learn() updates no rule (a frozen rule base)", stacklevel=2)
         self.replay = checked["replay"]
         self.watkins_n_step: bool = checked["watkins_n_step"]
         if self.watkins_n_step and self.n_steps == 1:
@@ -361,6 +383,13 @@ class FRIQ(OffPolicyAlgorithm):
         self._q_average_sum: Any = None
         self._q_average_count = 0
         self._q_average_rules: tuple[int, int] | None = None
+        # A save inside the averaging window (a checkpoint during learn()) keeps the window's mean as the rules, and these
+        # for learn(..., reset_num_timesteps=False) to go on from: the consequents learning had reached, the window's sum
+        # and count. Loaded with the file; _resume_rules holds the rules they go with (transient).
+        self._resume_q: np.ndarray | None = None
+        self._resume_average_sum: np.ndarray | None = None
+        self._resume_average_count = 0
+        self._resume_rules: Any = None
         # The target rule base's consequents (target_update_interval), the step they were copied at, and the rule base
         # they were copied from (a replaced or reduced rule base takes a new copy before its next update).
         self._target_q: Any = None
@@ -409,6 +438,8 @@ class FRIQ(OffPolicyAlgorithm):
         self._check_loose_bounds = bool(_init_setup_model)
         if _init_setup_model:
             self.policy_kwargs = dict(self.policy_kwargs)
+            # The policy_kwargs as given, before the derived entries join them: load(policy_kwargs=...) accepts them too.
+            self._given_policy_kwargs = _plain_or_none(self.policy_kwargs)
             five = not issubclass(self.policy_class, TakagiSugenoRuleBase)  # Takagi-Sugeno has no scaling
             if five and "scaling" not in self.policy_kwargs and isinstance(self.action_space, spaces.Discrete):
                 # Discrete actions are categories: a factor of 100 on the action antecedent keeps each action's conclusion
@@ -729,15 +760,10 @@ class FRIQ(OffPolicyAlgorithm):
         self._last_plan = (engine, key, observation.dtype, plan)
         return plan
 
-    def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float, answers: bool = False) -> np.ndarray:
-        """
-        Greedy action-core indices, each replaced by a uniformly random core with probability epsilon.
-
-        :param answers: greedy under the policy's ``answer_interpolation`` (:meth:`predict`), not the learning one
-        """
+    def _epsilon_greedy_indices(self, observation: np.ndarray, epsilon: float) -> np.ndarray:
+        """Greedy action-core indices (as the learning loop chooses them), each replaced by a uniformly random core
+        with probability epsilon."""
         greedy_indices = self._greedy_indices
-        if answers and self.policy.answer_interpolation is not None:
-            greedy_indices = self.policy.greedy_indices
         if epsilon <= 0:
             return greedy_indices(observation)
         n = len(observation)
@@ -779,16 +805,19 @@ class FRIQ(OffPolicyAlgorithm):
 
     def _epsilon_greedy_predict(self, observation: np.ndarray | dict[str, np.ndarray]) -> tuple[np.ndarray, None]:
         """:meth:`predict` with exploration: an epsilon-greedy action core for each observation."""
-        obs = np.asarray(observation)
-        # SB3's own shape check (the deterministic path's, through policy.predict): one observation or a batch.
-        vectorized = is_vectorized_observation(obs, self.observation_space)
-        indices = self._epsilon_greedy_indices(
-            obs.reshape(-1, self.policy.n_observation_dims), self.exploration_rate, answers=True
-        )
-        actions = self.policy.action_from_index(indices)
-        if not vectorized:
-            actions = actions[0]
-        return actions, None
+        # The greedy answers through the deterministic path first, for every observation: what it refuses (a dict, a
+        # reset's (obs, info) tuple, a wrong shape, NaN or inf) this refuses too, whatever the coin flips, and the
+        # actions have its shapes and dtypes (one observation: a 0-d array for Discrete, [1] for Box).
+        greedy, _ = self.policy.predict(observation, deterministic=True)
+        greedy = np.asarray(greedy)
+        batch = greedy.reshape(-1, *self.action_space.shape)
+        explore = np.random.rand(len(batch)) < self.exploration_rate
+        if not explore.any():
+            return greedy, None
+        random = self.policy.action_from_index(np.random.randint(self.policy.n_actions, size=len(batch)))
+        random = random.reshape(batch.shape).astype(batch.dtype)
+        mask = explore.reshape(-1, *([1] * (batch.ndim - 1)))
+        return np.where(mask, random, batch).reshape(greedy.shape), None
 
     def _traced_sample_indices(self, learning_starts: int, n_envs: int) -> np.ndarray:
         """
@@ -1078,6 +1107,30 @@ class FRIQ(OffPolicyAlgorithm):
             if self.verbose >= 1:
                 print(f"FRIQ: the consequents are the mean of their last {self._q_average_count} updates (averaging_start)")
         self._drop_window()
+
+    def _resume_window(self, total_timesteps: int, reset_num_timesteps: bool) -> None:
+        """
+        At the start of ``learn()``: a model loaded from a file saved inside the averaging window (a checkpoint during
+        ``learn()``) holds the window's mean as its rules. With ``reset_num_timesteps=False`` and those rules unchanged
+        since the load, learning goes on from the consequents it had reached, and the window from its sum and count, as
+        the run would have gone on; otherwise (a new run, changed rules) from the rules as they are.
+        """
+        live, average_sum, count = self._resume_q, self._resume_average_sum, self._resume_average_count
+        loaded, self._resume_rules = self._resume_rules, None
+        self._resume_q, self._resume_average_sum, self._resume_average_count = None, None, 0
+        if live is None or reset_num_timesteps or loaded is None:
+            return
+        q = self.policy.q_array
+        revision, loaded_q = loaded
+        if revision != self._rule_base_revision() or not np.array_equal(_as_numpy(q), loaded_q):
+            return
+        q[...] = _like(live, q)
+        # SB3 runs a continued learn() over total_timesteps + num_timesteps steps: its progress starts here.
+        progress = self.num_timesteps / (total_timesteps + self.num_timesteps)
+        if self.averaging_start is not None and progress >= self.averaging_start and average_sum is not None:
+            self._q_average_sum = _like(np.array(average_sum), q)
+            self._q_average_count = int(count)
+            self._q_average_rules = revision
 
     def _drop_window(self) -> None:
         """Forget the averaging window (``averaging_start``): its sum, its count and the rule base it belongs to."""
@@ -1538,6 +1591,7 @@ class FRIQ(OffPolicyAlgorithm):
         if reset_num_timesteps or self._last_obs is None:
             self._traces = None  # the env is reset: every episode starts with empty traces
         self._drop_window()
+        self._resume_window(total_timesteps, reset_num_timesteps)
         try:
             super().learn(
                 total_timesteps=total_timesteps,
@@ -1589,12 +1643,18 @@ class FRIQ(OffPolicyAlgorithm):
             self._traces = None if self._traces is None else [_as_numpy(trace) for trace in self._traces]
         else:  # they belong to rules replaced since (a reduction): the next update would start afresh anyway
             self.rule_visits, self._traces = None, None
+        if self._window_mean() is not None:  # inside the averaging window: what a resumed learn() goes on from
+            # Copies: q_array is a view of the rules, which hold the window's mean while the file is written.
+            self._resume_q = np.array(_as_numpy(self.policy.q_array))
+            self._resume_average_sum = np.array(_as_numpy(self._q_average_sum))
+            self._resume_average_count = self._q_average_count
         try:
             with self._showing_window_mean():  # during learn(): the rule base learn() would return now, as predict
                 atomic_save(path, lambda file: super(FRIQ, self).save(file, exclude=exclude, include=include))
         finally:
             self.rule_visits, self._traces = per_rule["rule_visits"], per_rule["_traces"]
             self._target_q = per_rule["_target_q"]
+            self._resume_q, self._resume_average_sum, self._resume_average_count = None, None, 0
 
     @classmethod
     def load(  # type: ignore[override]
@@ -1663,7 +1723,10 @@ class FRIQ(OffPolicyAlgorithm):
             data.update({key: checked[key] for key in custom})
         if isinstance(data.get("policy_kwargs"), dict):
             data["policy_kwargs"] = {key: value for key, value in data["policy_kwargs"].items() if key != "device"}
-        if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != data.get("policy_kwargs"):
+        if "policy_kwargs" in kwargs and _same_settings(kwargs["policy_kwargs"], data.get("_given_policy_kwargs")):
+            # The dict the model was built from: the stored policy_kwargs (with what was derived) rebuild the same rules.
+            del kwargs["policy_kwargs"]
+        if "policy_kwargs" in kwargs and not _same_settings(kwargs["policy_kwargs"], data.get("policy_kwargs")):
             raise ValueError(
                 "The specified policy kwargs do not equal the stored policy kwargs. Stored kwargs: "
                 f"{data.get('policy_kwargs')}, specified kwargs: {kwargs['policy_kwargs']}"
@@ -1673,6 +1736,12 @@ class FRIQ(OffPolicyAlgorithm):
             check_for_correct_spaces(env, data["observation_space"], data["action_space"])
             if force_reset:
                 data["_last_obs"] = None  # the env is reset before training (SB3 issue 597)
+            elif data.get("_last_obs") is not None and data.get("n_envs") != env.num_envs:
+                raise ValueError(
+                    f"{name} was saved with {data.get('n_envs')} env(s) and env has {env.num_envs}: learning cannot go on "
+                    "from the saved last observations (force_reset=False). Load with force_reset=True (the env is reset "
+                    f"before learning), or with an env of {data.get('n_envs')} env(s)"
+                )
             data["n_envs"] = env.num_envs
         if pytorch_variables:
             raise ValueError(f"{name} holds PyTorch variables {sorted(pytorch_variables)}, which a FRIQ model has none of")
@@ -1699,6 +1768,8 @@ class FRIQ(OffPolicyAlgorithm):
         check_loaded_model(model, data, overridden, name)
         # Loading wrote the rules (set_parameters): the saved traces and visit counts belong to these rules.
         model._rules_seen = model._target_rules = model._rule_base_revision()  # the target copy too
+        if model._resume_q is not None:  # saved inside an averaging window: a continued learn() goes on from it
+            model._resume_rules = (model._rule_base_revision(), np.array(_as_numpy(model.policy.q_array)))  # a copy
         # SB3's load re-seeds every generator from the saved seed; put the saved stream back instead.
         rng_state = getattr(model, "_saved_rng_state", None)
         if rng_state is not None:
@@ -1757,6 +1828,7 @@ class FRIQ(OffPolicyAlgorithm):
         transient += ["_train_calls", "_divergence_warned"]  # set again by _setup_model()
         transient += ["_target_rules"]  # an object id: a loaded target copy belongs to the loaded rules
         transient += ["_q_average_sum", "_q_average_count", "_q_average_rules"]  # one learn() call's averaging window
+        transient += ["_resume_rules"]  # set by load(): the rules the saved window belongs to
         return [*super()._excluded_save_params(), "exploration_schedule", *transient]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

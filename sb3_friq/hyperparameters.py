@@ -28,10 +28,9 @@ def is_integral(value: Any) -> bool:
     return math.isfinite(float(value)) and float(value) == int(value)
 
 
-def _fraction(name: str, value: Any, low_open: bool = False) -> float:
-    interval = "(0, 1]" if low_open else "[0, 1]"
-    if not is_real(value) or not math.isfinite(float(value)) or not 0 <= float(value) <= 1 or (low_open and value == 0):
-        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+def _fraction(name: str, value: Any) -> float:
+    if not is_real(value) or not math.isfinite(float(value)) or not 0 <= float(value) <= 1:
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
     return float(value)
 
 
@@ -50,7 +49,7 @@ def _number(name: str, value: Any) -> float:
 def _learning_rate(value: Any) -> float | Callable[[float], float]:
     if callable(value):
         return value  # a schedule: train() checks each alpha it gives
-    return _fraction("learning_rate (alpha)", value, low_open=True)
+    return _fraction("learning_rate (alpha)", value)  # 0 freezes the rule base (rl_zoo3's enjoy, DQN's users)
 
 
 def _train_freq(value: Any) -> int | tuple[int, str]:
@@ -72,8 +71,9 @@ def _gradient_steps(value: Any) -> int:
 def _seed(value: Any) -> int | None:
     if value is None:
         return None
-    if not is_integral(value):
-        raise ValueError(f"seed must be None or an integer, got {value!r}")
+    if not is_integral(value) or not 0 <= int(value) < 2**32:
+        # The range of NumPy's global seed, which SB3 sets from it.
+        raise ValueError(f"seed must be None or an integer between 0 and 2**32 - 1, got {value!r}")
     return int(value)
 
 

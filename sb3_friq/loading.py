@@ -195,6 +195,24 @@ def check_loaded_model(model: Any, data: Mapping[str, Any], overridden: set[str]
         if not valid:
             _fail(name, "the target rule base (_target_q) is not one finite consequent per rule")
         model._target_q = np.asarray(values, dtype=np.float64)
+    # A save inside the averaging window: the consequents a continued learn() goes on from, the window's sum and count.
+    resume = getattr(model, "_resume_q", None)
+    if "_resume_q" not in overridden and resume is not None:
+        average_sum = getattr(model, "_resume_average_sum", None)
+        count = getattr(model, "_resume_average_count", 0)
+        try:
+            arrays = [np.asarray(a, dtype=np.float64) for a in (resume, average_sum)]
+            valid = (
+                all(a.shape == (policy.n_rules,) and bool(np.isfinite(a).all()) for a in arrays)
+                and isinstance(count, int | np.integer)
+                and int(count) >= 1
+            )
+        except (TypeError, ValueError):
+            valid = False
+        if not valid:
+            problem = "the averaging window saved with it (_resume_q, _resume_average_sum, _resume_average_count)"
+            _fail(name, f"{problem} does not fit the rules")
+        model._resume_q, model._resume_average_sum, model._resume_average_count = arrays[0], arrays[1], int(count)
     # The last observations are used only when learning continues without a reset (force_reset=False).
     for key in ("_last_obs", "_last_original_obs") if getattr(model, "_last_obs", None) is not None else ():
         value = getattr(model, key, None)

@@ -37,6 +37,7 @@ from sb3_friq.rule_base_settings import (  # noqa: F401  (re-exported: the publi
     bounded_dimensions,
     check_action_space,
     check_cores,
+    check_grid_size,
     check_labels,
     check_observation_space,
     check_rules,
@@ -314,8 +315,10 @@ class FiveRuleBase(BasePolicy):
 
         if rule_points is None:
             if self.construct:
+                check_grid_size([2] * len(self.cores))  # the corner rules, before they are allocated
                 rule_points = th.cartesian_prod(*(th.tensor([min(c), max(c)], dtype=th.float64) for c in self.cores))
             else:
+                check_grid_size([len(cores) for cores in self.cores])  # before the grid is allocated
                 rule_points = self._full_grid()
             rule_q = th.full((len(rule_points),), self.q_init, dtype=th.float64)
         self.register_buffer("rule_points", rule_points)

@@ -7,6 +7,7 @@ No SB3 import.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,6 +24,12 @@ DEFAULT_CORES_PER_DIMENSION = 5
 DEFAULT_RULE_BUDGET = 1250
 #: ... and at most this many cores per dimension (the most any ``friq.yml`` entry uses; not measured beyond).
 MAX_DEFAULT_CORES = 25
+#: Derived cores keep :data:`DEFAULT_CORES_PER_DIMENSION` per dimension while their full grid stays within this many
+#: rules (Acrobot-v1's 6 observation dimensions: 5^6 x 3 = 46,875); beyond it, fewer cores (down to 2), with a warning.
+MAX_DEFAULT_GRID_RULES = 100_000
+#: The largest full grid a rule base builds: 10 million rules hold about 1 GB of float64 antecedents on 12 dimensions,
+#: before the engine's own arrays. A larger one is refused with a ValueError instead of exhausting the memory.
+MAX_GRID_RULES = 10_000_000
 #: Action cores of a 1-D Box action space when none are given (``docs/method.md`` section 2 leaves the count open).
 DEFAULT_BOX_ACTION_CORES = 11
 #: Bounds at or beyond this magnitude count as unbounded: Gymnasium spaces often use float32 max, 1e30 or the like
@@ -169,7 +176,35 @@ def default_core_count(n_state_dims: int, n_action_cores: int) -> int:
     # Integer arithmetic: a float root (625 ** 0.25) could round the boundary case to the wrong side.
     while count < MAX_DEFAULT_CORES and (count + 1) ** n_state_dims * n_action_cores <= DEFAULT_RULE_BUDGET:
         count += 1
+    if count**n_state_dims * n_action_cores > MAX_DEFAULT_GRID_RULES:
+        # Many dimensions (a frame stack, a robot's joints): a full grid grows as count ** dimensions.
+        wanted, wanted_count = count**n_state_dims * n_action_cores, count
+        while count > 2 and count**n_state_dims * n_action_cores > MAX_DEFAULT_GRID_RULES:
+            count -= 1
+        warnings.warn(
+            f"{n_state_dims} state dimensions: a full grid of {wanted_count} cores per dimension would "
+            f"have {wanted:,} rules, so FRIQ derives {count} per dimension ({count**n_state_dims * n_action_cores:,} "
+            "rules). A full FIVE grid grows exponentially with the dimensions: give state_cores yourself, or grow the "
+            "rule base where it is needed (construct=True)",
+            stacklevel=3,
+        )
     return count
+
+
+def check_grid_size(core_counts: Sequence[int]) -> None:
+    """
+    Refuse a full grid of more than :data:`MAX_GRID_RULES` rules before anything is allocated.
+
+    :param core_counts: the number of cores of each antecedent (the state dimensions', then the action cores')
+    """
+    rules = math.prod(int(n) for n in core_counts)
+    if rules > MAX_GRID_RULES:
+        counts = " x ".join(str(int(n)) for n in core_counts)
+        raise ValueError(
+            f"the full grid of these cores has {counts} = {rules:,} rules, more than the {MAX_GRID_RULES:,} a rule base "
+            f"builds ({len(core_counts) - 1} state dimensions): give fewer state_cores per dimension, fewer action_cores, "
+            "or grow the rule base where it is needed (construct=True)"
+        )
 
 
 def core_counts(state_cores: Any, n_dims: int) -> list[int] | None:

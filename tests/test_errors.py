@@ -9,6 +9,9 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import DQN
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecFrameStack
+from stable_baselines3.dqn.policies import DQNPolicy
 
 from sb3_friq import FRIQ, FiveRuleBase
 from tests.envs import GridWorld, ScriptedEnv
@@ -108,8 +111,10 @@ def test_unbounded_observations_need_cores():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(learning_rate=0.0), r"learning_rate \(alpha\) must be in \(0, 1\]"),
-        (dict(learning_rate=1.5), r"learning_rate \(alpha\) must be in \(0, 1\]"),
+        (dict(learning_rate=-0.1), r"learning_rate \(alpha\) must be in \[0, 1\]"),
+        (dict(learning_rate=1.5), r"learning_rate \(alpha\) must be in \[0, 1\]"),
+        (dict(seed=-1), r"seed must be None or an integer between 0 and 2\*\*32 - 1"),
+        (dict(seed=2**32), r"seed must be None or an integer between 0 and 2\*\*32 - 1"),
         (dict(gamma=1.01), r"gamma must be in \[0, 1\]"),
         (dict(gamma=-0.1), r"gamma must be in \[0, 1\]"),
         (dict(exploration_initial_eps=2.0), "exploration_initial_eps"),
@@ -348,6 +353,60 @@ def test_stochastic_predict_refuses_a_wrong_observation_size():
             model.predict(np.zeros(shape, dtype=np.float32))
     assert model.predict(np.zeros((3, 4), dtype=np.float32))[0].shape == (3,)
     assert np.ndim(model.predict(np.zeros(4, dtype=np.float32))[0]) == 0
+
+
+def test_stochastic_predict_answers_as_the_deterministic_path_does():
+    # Whatever the coin flips: a NaN is always refused, a dict gets SB3's message, one observation gives a 0-d array.
+    model = FRIQ("FiveRuleBase", "CartPole-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    model.exploration_rate = 0.9
+    for _ in range(20):
+        with pytest.raises(ValueError, match="NaN or inf"):
+            model.predict(np.array([np.nan, 0.0, 0.0, 0.0], dtype=np.float32))
+    with pytest.raises(AssertionError, match="observation provided is a dict"):
+        model.predict({"obs": np.zeros(4, dtype=np.float32)})
+    single = [model.predict(np.zeros(4, dtype=np.float32))[0] for _ in range(20)]
+    assert all(isinstance(a, np.ndarray) and a.shape == () and a.dtype == np.int64 for a in single)
+    assert {int(a) for a in single} == {0, 1}  # exploration did act
+    box = FRIQ("FiveRuleBase", "Pendulum-v1", policy_kwargs=dict(state_cores=3), seed=0)
+    box.exploration_rate = 0.9
+    greedy = box.predict(np.zeros((6, 3), dtype=np.float32), deterministic=True)[0]
+    actions = [box.predict(np.zeros((6, 3), dtype=np.float32))[0] for _ in range(5)]
+    assert all(a.shape == greedy.shape == (6, 1) and a.dtype == greedy.dtype == np.float32 for a in actions)
+    assert set(np.concatenate(actions).ravel().tolist()) <= set(np.float32(box.policy.action_cores).tolist())
+    assert any(not np.array_equal(a, greedy) for a in actions)
+    assert box.predict(np.zeros(3, dtype=np.float32))[0].shape == (1,)
+
+
+def test_a_full_grid_too_large_to_build_is_refused_before_it_is_allocated():
+    # 12 dimensions (a frame stack of CartPole-v1) at 5 cores: 5^12 x 2 = 488 million rules.
+    with pytest.raises(ValueError, match=r"488,281,250 rules, more than the 10,000,000"):
+        FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(12,)), spaces.Discrete(2))
+    with pytest.raises(ValueError, match="488,281,250 rules"):
+        FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(12,)), spaces.Discrete(2), state_cores=5)
+    # Construction starts from the corners (2^12 x 2 rules): that builds.
+    assert FiveRuleBase(spaces.Box(-1.0, 1.0, shape=(12,)), spaces.Discrete(2), state_cores=3, construct=True).n_rules == 2**13
+
+
+def test_many_state_dimensions_get_fewer_derived_cores_with_a_warning():
+    env = VecFrameStack(make_vec_env("CartPole-v1", n_envs=1, seed=0), 3)  # 12 dimensions
+    with pytest.warns(UserWarning, match=r"12 state dimensions: a full grid of 5 cores per dimension would have 488,281,250"):
+        model = FRIQ("FiveRuleBase", env, seed=0)
+    assert [len(cores) for cores in model.policy.state_cores] == [2] * 12 and model.policy.n_rules == 2**12 * 2
+    with pytest.raises(ValueError, match="488,281,250 rules"):
+        FRIQ("FiveRuleBase", env, seed=0, policy_kwargs=dict(state_cores=5))
+
+
+def test_another_algorithms_policy_class_is_refused_by_name():
+    with pytest.raises(ValueError, match=r"FRIQ's policy is a rule base.*got DQNPolicy"):
+        FRIQ(DQNPolicy, "CartPole-v1")
+
+
+def test_a_learning_rate_of_zero_freezes_the_rule_base_with_a_warning():
+    with pytest.warns(UserWarning, match="learning_rate=0: learn"):
+        model = FRIQ("FiveRuleBase", "CartPole-v1", learning_rate=0.0, policy_kwargs=dict(state_cores=3), seed=0)
+    before = model.policy.rule_q.clone()
+    model.learn(300)
+    assert th.equal(model.policy.rule_q, before) and model.num_timesteps == 300
 
 
 def test_remove_rules_refuses_fractional_indices():

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import LinearSchedule
@@ -422,3 +423,34 @@ def test_pickled_policy_files_in_other_serializations_are_unsafe_and_load_when_t
     with pytest.raises(UnsafeModelError, match="trusted=True"):  # not "damaged": torch's scanner cannot read these
         FiveRuleBase.load(tmp_path / "p.pt")
     assert th.equal(FiveRuleBase.load(tmp_path / "p.pt", trusted=True).rule_q, policy.rule_q)
+
+
+class SaveAt(BaseCallback):
+    """Saves the model before the rollout that starts at step ``at``."""
+
+    def __init__(self, at: int, path) -> None:
+        super().__init__()
+        self.at, self.path = at, path
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps == self.at:
+            self.model.save(self.path)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("window", ["nan", "short", "count"])
+def test_a_bad_saved_averaging_window_is_refused(tmp_path, window):
+    saver = SaveAt(40, tmp_path / "window.zip")  # inside the window of the last half of 60 steps
+    FRIQ("FiveRuleBase", GridWorld(3), averaging_start=0.5, policy_kwargs=GRID, seed=0).learn(60, callback=saver)
+    loaded = FRIQ.load(tmp_path / "window.zip")
+    rules = loaded.policy.n_rules
+    assert loaded._resume_q.shape == (rules,) and loaded._resume_average_count >= 1  # the file as saved loads
+    bad = {
+        "nan": dict(_resume_q=[float("nan")] * rules),
+        "short": dict(_resume_average_sum=[0.0] * (rules - 1)),
+        "count": dict(_resume_average_count=0),
+    }[window]
+    with pytest.raises(ValueError, match="averaging window saved with it"):
+        FRIQ.load(rewrite(tmp_path / "window.zip", tmp_path / "bad.zip", data=bad), trusted=True)
