@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_friq.angles import detect_angle_pairs
 from sb3_friq.friq import FRIQ
 
 #: The package's hyperparameter file (rl_zoo3 format, package data: installed with the wheel); the default
@@ -68,8 +69,9 @@ class FRIQSampler:
     cores; whether each conclusion comes from every rule or from the ``neighbourhood=1`` window around the
     observation; window trials sample their own cores per dimension (up to :data:`MAX_WINDOW_CORES`, capped at
     ``max_window_rules``) and Shepard power (from 1 to the antecedent count: within a window a small power blends its
-    rules smoothly, issue 12's twelfth round), in place of the counts above. Last, the target rule base's copy interval
-    (none, 250, 500, 1,000 or 2,000 steps).
+    rules smoothly, issue 12's twelfth round), in place of the counts above. Then the target rule base's copy interval
+    (none, 250, 500, 1,000 or 2,000 steps), and last, only where the observations hold (cos, sin) pairs (found on a
+    short seeded random rollout), whether the rules see their angles (``angle_pairs="auto"``) or not.
     Without an environment id the space-dependent entries are left to the hyperparameter file.
 
     :param env_id: Gymnasium id of the environment being tuned (its spaces bound the grid), or None
@@ -94,6 +96,8 @@ class FRIQSampler:
         self.max_window_rules = int(max_window_rules)
         self.n_state_dims: int | None = None
         self.action_space: spaces.Space | None = None
+        #: Whether the observations hold (cos, sin) pairs (then a trial may learn on their angles, ``angle_pairs``).
+        self.has_angle_pairs = False
         if env_id is not None:
             env = gym.make(env_id, **(env_kwargs or {}))
             if wrapper_class is not None:
@@ -103,6 +107,7 @@ class FRIQSampler:
                     raise ValueError(f"FRIQ needs a flat Box observation space, {env_id} has {env.observation_space}")
                 self.n_state_dims = int(env.observation_space.shape[0])
                 self.action_space = env.action_space
+                self.has_angle_pairs = bool(detect_angle_pairs(env.observation_space, _random_observations(env)))
             finally:
                 env.close()
 
@@ -163,6 +168,11 @@ class FRIQSampler:
         # Last again: a target rule base copied every N steps (DQN's target network, which rl_zoo3's DQN sampler draws
         # too; friq.yml's Pendulum-v1 and MountainCar-v0 use 500, issue 12's seventeenth round).
         trial.suggest_categorical("target_update_interval", ["none", "250", "500", "1000", "2000"])
+        # Last again, and only where the observations hold (cos, sin) pairs (Pendulum-v1 and Acrobot-v1 unwrapped), so
+        # that other envs' studies keep their draws: the rules on each pair's angle (FRIQ finds the pairs on its rollout).
+        # The core counts above are capped on the observation's dimensions, more than the angles leave: conservative.
+        if self.has_angle_pairs:
+            trial.suggest_categorical("angle_pairs", ["none", "auto"])
         return self.convert(trial.params)
 
     def convert(self, params: dict[str, Any], schedule_as_string: bool = False) -> dict[str, Any]:
@@ -221,6 +231,10 @@ class FRIQSampler:
         # None for trials stored before it was sampled (they bootstrapped from the yml's interval of their day).
         interval = params.get("target_update_interval", "none")
         kwargs["target_update_interval"] = None if interval == "none" else int(interval)
+        if params.get("angle_pairs", "none") == "auto":  # none for trials stored before it was sampled
+            policy_kwargs["angle_pairs"] = "auto"
+            if isinstance(policy_kwargs.get("scaling"), list):  # fewer antecedents than observation dimensions
+                policy_kwargs["scaling"] = {"action": policy_kwargs["scaling"][-1]}
         return kwargs
 
     def convert_for_rl_zoo3(self, params: dict[str, Any]) -> dict[str, Any]:
@@ -231,6 +245,16 @@ class FRIQSampler:
         :return: hyperparameters in rl_zoo3's file format (``policy_kwargs`` as a dict)
         """
         return self.convert(params, schedule_as_string=True)
+
+
+def _random_observations(env: gym.Env, steps: int = 200) -> np.ndarray:
+    """Observations of a short random rollout (seeded), for :func:`~sb3_friq.angles.detect_angle_pairs`."""
+    env.action_space.seed(0)
+    observations = [env.reset(seed=0)[0]]
+    for _ in range(steps):
+        observation, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        observations.append(env.reset()[0] if terminated or truncated else observation)
+    return np.asarray(observations, dtype=np.float64)
 
 
 def policy_kwargs_namespace() -> dict[str, Any]:

@@ -239,9 +239,8 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
         assert model.policy.neighbourhood == (1 if window else None)
         if window:  # its own cores and lambda, on a grid of at most max_window_rules
             assert model.policy.n_rules <= sampler.max_window_rules
-            assert [len(c) for c in model.policy.state_cores] == [trial.params["window_cores"]] * env.observation_space.shape[
-                0
-            ]
+            # One count per state dimension the rules see (with angle_pairs, each pair's angle is one).
+            assert [len(c) for c in model.policy.state_cores] == [trial.params["window_cores"]] * model.policy.n_state_dims
             assert model.policy.lam == trial.params["window_lam"]
             assert 1.0 <= model.policy.lam <= env.observation_space.shape[0] + 1
         else:
@@ -262,6 +261,30 @@ def test_sampler_returns_valid_friq_kwargs(env_id: str | None) -> None:
     assert None in seen_target and len(seen_target) >= 3
     assert seen_averaging == {None, 0.5, 0.75}
     assert seen_window == {False, True}
+
+
+def test_sampler_draws_angle_pairs_only_where_the_observations_hold_them() -> None:
+    # Pendulum-v1 and Acrobot-v1 unwrapped: some trials learn on the angles, some on the cosines and sines.
+    for env_id, pairs in (("Pendulum-v1", [[0, 1]]), ("Acrobot-v1", [[0, 1], [2, 3]])):
+        sampler = FRIQSampler(env_id)
+        assert sampler.has_angle_pairs
+        study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+        seen = set()
+        for _ in range(6):
+            trial = study.ask()
+            kwargs = sampler(trial)
+            assert repr(sampler.convert(trial.params)) == repr(kwargs)
+            model = FRIQ("FiveRuleBase", env_id, seed=0, **kwargs)
+            assert [list(p) for p in model.policy.angle_pairs] == (pairs if trial.params["angle_pairs"] == "auto" else [])
+            assert model.policy.n_rules <= max(sampler.max_rules, sampler.max_window_rules)
+            seen.add(trial.params["angle_pairs"])
+        assert seen == {"none", "auto"}
+    # Elsewhere (CartPole-v1, or the yml's CosSinToAngle-wrapped envs) nothing is drawn: earlier studies keep their draws.
+    entry = read_hyperparams(DEFAULT_CONF_FILE, "Pendulum-v1")
+    for sampler in (FRIQSampler("CartPole-v1"), FRIQSampler("Pendulum-v1", wrapper_class=entry["wrapper_class"])):
+        assert not sampler.has_angle_pairs
+        trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+        assert "angle_pairs" not in sampler(trial) and "angle_pairs" not in trial.params
 
 
 def test_sampled_trials_fit_an_n_step_entry() -> None:
