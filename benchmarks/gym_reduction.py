@@ -24,6 +24,9 @@ training is the same, and the reduced rule base (no full grid) answers from the 
 instead of from every rule. --nearest-rules 0 builds it without (friq.yml's MountainCar-v0 has nearest_rules=9 since issue
 12's thirteenth round; the earlier reductions of its window entry ran without).
 
+--core-removal: before every other strategy, CoreRemoval: whole inner cores of the state dimensions, least used first,
+so that the rules stay a full grid on fewer cores (issue 12, twenty-eighth round).
+
 --verbose 2: every candidate's outcome on stderr as it is validated (a long reduction stopped by hand keeps its log).
 
 --path-prototypes: before every other strategy, PathPrototypes: k-means centres of the greedy validation episodes'
@@ -63,6 +66,7 @@ from sb3_friq.reduction import (
     HALF_GROUP_REMOVAL,
     MIN_Q,
     ConsequentRefit,
+    CoreRemoval,
     GreedyValidator,
     KMeans,
     LeastUsedRemoval,
@@ -122,6 +126,7 @@ def run(
     perturb_seed: int = 0,
     sequential_validation: bool = False,
     confirm_episodes: int = 0,
+    core_removal: bool = False,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -162,6 +167,8 @@ def run(
             strategies = (LeastUsedRemoval(), *strategies)
         if path_prototypes:  # before them: k prototype states of the greedy path times the action cores
             strategies = (PathPrototypes(ks=prototype_ks), *strategies)
+        if core_removal:  # first of all: whole inner cores, least used first (the rules stay a full grid)
+            strategies = (CoreRemoval(), *strategies)
         # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
         # seeds (25,000 + i) than the validation's and the held-out ones; ConsequentRefit's defaults otherwise.
         consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
@@ -198,6 +205,9 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=None, help="default: benchmarks/run.py's budget for the env")
     parser.add_argument("--max-candidates", type=int, default=60, help="candidates per strategy at most (0: no limit)")
     parser.add_argument("--least-used", action="store_true", help="least-used group removal first (LeastUsedRemoval)")
+    parser.add_argument(
+        "--core-removal", action="store_true", help="before every other strategy, whole inner cores (CoreRemoval)"
+    )
     parser.add_argument("--validation-episodes", type=int, default=10, help="greedy episodes per validation")
     parser.add_argument(
         "--path-prototypes", action="store_true", help="first a new rule base on the greedy path's states (PathPrototypes)"
@@ -241,7 +251,7 @@ def main() -> None:
                        validation_tolerance=args.validation_tolerance, path_prototypes=args.path_prototypes,
                        prototype_ks=tuple(args.prototype_ks) if args.prototype_ks else None, perturb=args.perturb,
                        perturb_seed=args.perturb_seed, sequential_validation=args.sequential_validation,
-                       confirm_episodes=args.confirm_episodes)  # fmt: skip
+                       confirm_episodes=args.confirm_episodes, core_removal=args.core_removal)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose, export_dir=args.export_rules,

@@ -1067,6 +1067,60 @@ class LeastUsedRemoval(ReductionStrategy):
 
 
 @dataclass(frozen=True)
+class CoreRemoval(ReductionStrategy):
+    """
+    CORE_REMOVAL: whole cores of the state dimensions go. Each candidate drops every rule whose antecedent in one
+    state dimension lies on one inner core of that dimension, so a full grid stays a full grid on fewer cores: the
+    reduced controller is still a table over a coarser partition of each dimension (issue 12, twenty-eighth round).
+    The inner cores are tried in order of how little the greedy path uses their rules (:func:`rule_usage` summed over
+    each core's rules; ties: lower dimension, then lower core), the usage recomputed after each accepted removal. A
+    core whose removal was rejected is not tried again, so there are at most two validations per inner core. The
+    outermost cores of each dimension stay (the range the rules cover), as do "don't care" antecedents and the action
+    cores.
+
+    :param env: the environment of the usage episodes, or a callable that makes it; ``None``: the validator's own
+        (a :class:`GreedyValidator`, with its episodes, seed and ``max_steps`` unless given here)
+    :param episodes: usage episodes (``None``: the validator's, else 5)
+    :param seed: reset seed of the first usage episode (``None``: the validator's, else 0)
+    :param max_steps: usage episodes are cut after this many steps (``None``: the validator's, else 10,000)
+    """
+
+    env: Any = None
+    episodes: int | None = None
+    seed: int | None = None
+    max_steps: int | None = None
+
+    @property
+    def label(self) -> str:
+        return "core_removal"
+
+    def run(self, session: _Session) -> None:
+        env, episodes, seed, max_steps = _episode_settings(
+            "CoreRemoval", self.env, self.episodes, self.seed, self.max_steps, session.validator
+        )
+        rejected: set[tuple[int, float]] = set()
+        while session.n_rules > 1:
+            usage = rule_usage(session.policy, env, episodes, seed, max_steps)  # the accepted rules are in the policy
+            inner = []
+            for dim in range(session.policy.n_state_dims):
+                column = session.points[:, dim]
+                cores = np.unique(column[~np.isnan(column)])
+                for core in cores[1:-1].tolist():
+                    if (dim, core) not in rejected:
+                        inner.append((float(usage[column == core].sum()), dim, core))
+            accepted = False
+            for used, dim, core in sorted(inner):
+                keep = session.points[:, dim] != core
+                description = f"remove core {core:.6g} of state dimension {dim} ({int((~keep).sum())} rules, usage {used:.6g})"
+                if session.try_candidate(session.points[keep], session.q[keep], description):
+                    accepted = True
+                    break
+                rejected.add((dim, core))
+            if not accepted:
+                return
+
+
+@dataclass(frozen=True)
 class AntecedentRedundancy(ReductionStrategy):
     """
     ANTECEDENT_REDUNDANCY: for each state dimension ``n`` in turn, rules equal in every other antecedent (the
@@ -1543,6 +1597,7 @@ MIN_Q = MinQ()
 MAX_Q = MaxQ()
 HALF_GROUP_REMOVAL = HalfGroupRemoval()
 LEAST_USED_REMOVAL = LeastUsedRemoval()
+CORE_REMOVAL = CoreRemoval()
 ANTECEDENT_REDUNDANCY = AntecedentRedundancy()
 #: Rules that an observation cannot tell apart (within the exact-hit tolerance): merged, mean q.
 DUPLICATES = SimilarRules(distance=five.HIT_TOLERANCE, keep="mean")
@@ -1557,6 +1612,7 @@ STRATEGIES: dict[str, ReductionStrategy] = {
     "max_q": MAX_Q,
     "half_group_removal": HALF_GROUP_REMOVAL,
     "least_used_removal": LEAST_USED_REMOVAL,
+    "core_removal": CORE_REMOVAL,
     "antecedent_redundancy": ANTECEDENT_REDUNDANCY,
     "duplicates": DUPLICATES,
     "similar_rules": SIMILAR_RULES,
@@ -1757,6 +1813,7 @@ def _confirm(session: _Session, confirm: Validator) -> Confirmation:
 __all__ = [
     "ANTECEDENT_REDUNDANCY",
     "BUILD_UP",
+    "CORE_REMOVAL",
     "DEFAULT_STRATEGIES",
     "DUPLICATES",
     "HALF_GROUP_REMOVAL",
@@ -1772,6 +1829,7 @@ __all__ = [
     "Candidate",
     "Confirmation",
     "ConsequentRefit",
+    "CoreRemoval",
     "Evaluation",
     "GreedyValidator",
     "HalfGroupRemoval",

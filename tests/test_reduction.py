@@ -21,6 +21,7 @@ from sb3_friq.reduction import (
     MAX_Q,
     MIN_Q,
     AntecedentRedundancy,
+    CoreRemoval,
     Evaluation,
     GreedyValidator,
     KMeans,
@@ -47,6 +48,7 @@ ALL_STRATEGIES = (
     KMEANS,
     BUILD_UP,
     LeastUsedRemoval(env=lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=30), episodes=1),
+    CoreRemoval(env=lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=30), episodes=1),
     PathPrototypes(env=lambda: TimeLimit(GridWorld(SIZE), max_episode_steps=30), episodes=1),
 )
 
@@ -571,6 +573,36 @@ def test_least_used_removal_removes_unused_rules_first_and_keeps_the_return():
     for k in np.flatnonzero(usage):
         assert tuple(grid_policy().rule_points.numpy()[k].tolist()) in kept
     assert validator.evaluate(policy).rewards == validator.reference.rewards
+    check_report(report, policy, 64)
+
+
+def is_full_grid(points: np.ndarray) -> bool:
+    cores = [np.unique(column) for column in points.T]
+    return len(points) == int(np.prod([len(c) for c in cores])) and len({tuple(p) for p in points.tolist()}) == len(points)
+
+
+def test_core_removal_takes_whole_inner_cores_least_used_first_and_keeps_a_full_grid():
+    usage = rule_usage(grid_policy(), grid_env(), episodes=1, seed=0, max_steps=30)
+    points = grid_policy().rule_points.numpy()
+    inner = sorted((usage[points[:, d] == c].sum(), d, c) for d in (0, 1) for c in (1.0, 2.0))
+    # Every candidate accepted: only the outermost cores (0 and 3) of each state dimension stay, with every action.
+    policy = grid_policy()
+    validator = Recorder(lambda points, q: True)
+    report = reduce_rule_base(policy, validator, strategies=(CoreRemoval(env=grid_env, episodes=1),))
+    assert policy.n_rules == 2 * 2 * 4 and report.tried == report.accepted == 4
+    assert [c.rules_after for c in report.candidates] == [48, 36, 24, 16]  # 16, then 12, 12, 8 rules per core
+    assert all(is_full_grid(seen) for seen, _, _ in validator.calls)
+    first = inner[0]
+    assert report.candidates[0].description.startswith(f"remove core {first[2]:.6g} of state dimension {first[1]} ")
+    np.testing.assert_array_equal(np.unique(policy.rule_points.numpy()[:, :2]), [0.0, 3.0])
+    check_report(report, policy, 64)
+    # A core whose removal fails stays, and is not tried again.
+    policy = grid_policy()
+    refuse = Recorder(lambda points, q: 1.0 in points[:, 0])
+    report = reduce_rule_base(policy, refuse, strategies=(CoreRemoval(env=grid_env, episodes=1),))
+    assert report.tried == 4 and report.accepted == 3 and policy.n_rules == 3 * 2 * 4
+    assert sum("core 1 of state dimension 0 " in c.description for c in report.candidates) == 1
+    assert is_full_grid(policy.rule_points.numpy())
     check_report(report, policy, 64)
 
 
