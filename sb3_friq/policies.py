@@ -584,11 +584,18 @@ class FiveRuleBase(BasePolicy):
         )
         checked_points = th.as_tensor(check_rules_fit(checked_points.numpy(), self.cores))
         device = self.rule_q.device
+        unchanged = (
+            hasattr(self, "rule_q")
+            and th.equal(checked_points, self.rule_points.cpu())
+            and th.equal(checked_q, self.rule_q.cpu().to(checked_q.dtype))
+        )
         self.rule_points = checked_points.to(device)
         self.rule_q = checked_q.to(device)
         # Counts every replacement of the rules (not device or backend moves): per-rule state kept elsewhere (FRIQ's
-        # traces and visit counts) belongs to the rules it was built on.
-        self.rule_changes = getattr(self, "rule_changes", 0) + 1
+        # traces and visit counts, the target copy, the averaging window) belongs to the rules it was built on, and
+        # starts afresh after a change. The very same rules (remove_rules([]), a reduction that kept nothing) are none.
+        if not unchanged:
+            self.rule_changes = getattr(self, "rule_changes", 0) + 1
         self._refresh()
 
     def insert_rules(self, points: np.ndarray | th.Tensor, q: np.ndarray | th.Tensor | float) -> None:
@@ -611,6 +618,9 @@ class FiveRuleBase(BasePolicy):
                 f"insert_rules needs one consequent per point ({len(new_points)}) or one for all, got shape {q_array.shape}"
             )
         new_q = np.broadcast_to(q_array, (len(new_points),))
+        # Put values within 1e-9 of a bound or an action core on it first, as set_rules would: a rule 1e-12 off an
+        # existing one is that rule.
+        new_points = check_rules_fit(new_points, self.cores)
         for row in new_points:
             if self.has_rule(row):
                 raise ValueError(f"a rule already sits at {row.tolist()}: update its consequent instead of inserting")
@@ -629,7 +639,9 @@ class FiveRuleBase(BasePolicy):
 
     def remove_rules(self, indices: Sequence[int] | np.ndarray | th.Tensor) -> None:
         """
-        Remove rules (reduction); the others keep their consequents and their order.
+        Remove rules (reduction); the others keep their consequents and their order. FRIQ's per-rule learning state
+        (traces, visit counts, the target copy, the averaging window) starts afresh after a removal, as after any
+        change of the rules; removing nothing changes nothing.
 
         :param indices: 0-based rule indices
         :raises ValueError: for an index out of range or when no rule would be left
@@ -881,7 +893,9 @@ class FiveRuleBase(BasePolicy):
         ``threshold``, sorted by rule number.
 
         :param obs: one observation ``[N]``
-        :param action: an environment action (Discrete: the action; Box: any value, used as it is)
+        :param action: an environment action (Discrete: the action; Box: an action core, in float64 or in the action
+            space's dtype as ``predict`` gives it, or any other value within the bounds, used as it is: exact FIVE over
+            every rule, with a warning where the rule base has a window or ``nearest_rules``)
         :param threshold: smallest weight to report
         :return: dicts with ``rule``, ``weight``, ``q``, ``antecedents`` (and ``labels``)
         """
@@ -921,8 +935,20 @@ class FiveRuleBase(BasePolicy):
         low, high = float(self.action_space.low[0]), float(self.action_space.high[0])
         if not (math.isfinite(number) and low <= number <= high):
             raise ValueError(f"action must be a finite value within the action bounds [{low}, {high}], got {action!r}")
-        matches = np.nonzero(self._action_core_array == number)[0]
-        return int(matches[0]) if len(matches) else None
+        # A core as the agent gives it (predict returns the cores in the action space's dtype, float32 1.6 is not 1.6).
+        dtype = self.action_space.dtype
+        own_precision = self._action_core_array.astype(dtype) == np.asarray(number).astype(dtype)
+        matches = np.nonzero((self._action_core_array == number) | own_precision)[0]
+        if len(matches):
+            return int(matches[0])
+        if self.neighbourhood is not None or self.nearest_rules is not None:
+            warnings.warn(
+                f"explain: the action {number!r} lies between the action cores, where the conclusion comes from exact FIVE "
+                "over every rule (the neighbourhood window and nearest_rules work on the action cores, which are the only "
+                "actions FRIQ takes)",
+                stacklevel=3,
+            )
+        return None
 
     # ------------------------------------------------------------------ policy files
     def settings(self) -> dict[str, Any]:

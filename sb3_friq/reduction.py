@@ -1687,6 +1687,10 @@ def reduce_rule_base(
     :return: the report
     """
     rule_base = rule_base_of(policy)
+    if isinstance(strategies, str | ReductionStrategy):
+        raise ValueError(f"strategies is a sequence of strategies, e.g. ({strategies!r},), got {strategies!r}")
+    if not callable(validator):
+        raise ValueError(f"validator must be callable on the rule base (e.g. a GreedyValidator), got {validator!r}")
     resolved = [_resolve(strategy) for strategy in strategies]
     if max_candidates is not None and not (isinstance(max_candidates, int) and max_candidates >= 0):
         raise ValueError(f"max_candidates must be None or an integer >= 0, got {max_candidates!r}")
@@ -1698,10 +1702,15 @@ def reduce_rule_base(
         raise ValueError(f"confirm must be a validator (callable on the rule base) or None, got {confirm!r}")
     start = time.perf_counter()
     window = rule_base.neighbourhood is not None and rule_base.engine.grid is not None
+    initial = (rule_base.rule_points.clone(), rule_base.rule_q.clone(), getattr(rule_base, "rule_changes", 0))
     with warnings.catch_warnings():
         # Each candidate that is not the full grid would warn that the neighbourhood window stops acting: once, below.
         warnings.filterwarnings("ignore", message=WINDOW_LOST_WARNING, category=UserWarning)
         report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None, confirm)
+    if th.equal(rule_base.rule_points, initial[0]) and th.equal(rule_base.rule_q, initial[1]):
+        # Every candidate was rejected: the rules are the ones it started with, and so is what belongs to them (FRIQ's
+        # traces, visit counts, target copy and averaging window follow rule_changes).
+        rule_base.rule_changes = initial[2]
     if window and rule_base.engine.grid is None and rule_base.nearest_rules is None:
         # With nearest_rules the reduced rules answer from their k nearest, as the rule base was built to.
         warnings.warn(
@@ -1822,6 +1831,7 @@ __all__ = [
     "LEAST_USED_REMOVAL",
     "MAX_Q",
     "MIN_Q",
+    "PATH_PROTOTYPES",
     "SIMILAR_RULES",
     "STRATEGIES",
     "AntecedentRedundancy",
@@ -1837,6 +1847,7 @@ __all__ = [
     "LeastUsedRemoval",
     "MaxQ",
     "MinQ",
+    "PathPrototypes",
     "ReductionReport",
     "ReductionStrategy",
     "SimilarRules",
@@ -1844,6 +1855,7 @@ __all__ = [
     "Validator",
     "greedy_observations",
     "lockstep_episodes",
+    "path_prototypes",
     "reduce_rule_base",
     "rule_base_of",
     "rule_usage",

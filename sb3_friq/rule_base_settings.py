@@ -432,12 +432,22 @@ def check_rules(rules: dict[str, Any], n_antecedents: int, q_init: float) -> tup
     if np.any(np.abs(q) > MAX_MAGNITUDE):
         k = int(np.argmax(np.abs(q) > MAX_MAGNITUDE))
         raise ValueError(f"rule consequents must lie within +-{MAX_MAGNITUDE:g}; rule {k + 1} has q = {q[k]!r}")
+    check_distinct_points(points)
+    return th.tensor(points), th.tensor(q)
+
+
+def check_distinct_points(points: np.ndarray, note: str = "") -> None:
+    """
+    Refuse rules that repeat a point ("don't care" NaN counts as a value of its own).
+
+    :param points: ``[R, m]`` antecedents
+    :param note: why the points may coincide, added to the error
+    """
     unique, counts = np.unique(rule_keys(points), axis=0, return_counts=True)
     if np.any(counts > 1):
         duplicate = unique[counts > 1][0]
         duplicate = np.where(np.isinf(duplicate), np.nan, duplicate)
-        raise ValueError(f"rules must not repeat a point; duplicated: {duplicate.tolist()}")
-    return th.tensor(points), th.tensor(q)
+        raise ValueError(f"rules must not repeat a point{note}; duplicated: {duplicate.tolist()}")
 
 
 def check_rules_fit(points: np.ndarray, cores: Sequence[tuple[float, ...]]) -> np.ndarray:
@@ -450,7 +460,8 @@ def check_rules_fit(points: np.ndarray, cores: Sequence[tuple[float, ...]]) -> n
     :param points: ``[R, m]`` float64 antecedents
     :param cores: the cores of every antecedent (states, then the action)
     :return: the points, with action values snapped onto their cores
-    :raises ValueError: naming the first rule (1-based) and antecedent that does not fit
+    :raises ValueError: naming the first rule (1-based) and antecedent that does not fit, or a point that two rules share
+        once snapped
     """
     points = np.array(points, dtype=np.float64)
     names = [f"observation dimension {n}" for n in range(len(cores) - 1)] + ["the action"]
@@ -477,6 +488,9 @@ def check_rules_fit(points: np.ndarray, cores: Sequence[tuple[float, ...]]) -> n
             "every rule's action antecedent must be an action core"
         )
     points[:, -1] = action_cores[nearest]
+    # Values within 1e-9 of a bound or an action core were just put on it: two rules that differed only by that now
+    # coincide, and would give a rule base that no file of it could load.
+    check_distinct_points(points, " (once values within 1e-9 of a bound or an action core are put on it)")
     return points
 
 

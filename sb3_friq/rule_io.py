@@ -11,6 +11,7 @@ import io
 import json
 import math
 import pathlib
+import reprlib
 from typing import Any
 
 import numpy as np
@@ -76,16 +77,28 @@ def export_rules(policy: FiveRuleBase, path: str | pathlib.Path, file_format: st
     atomic_save(path, write)
 
 
-def _number(cell: Any, where: str) -> float:
-    """One antecedent or consequent of a rule file: a number (``None``/empty: NaN, a "don't care")."""
+def _number(cell: Any, where: str, dont_care: bool = True, text: bool = True) -> float:
+    """
+    One antecedent or consequent of a rule file: a finite number, or (``None`` / an empty cell, where ``dont_care``)
+    NaN, a "don't care".
+
+    :param dont_care: whether this cell may be "don't care" (a state antecedent; not the action nor q)
+    :param text: whether numbers come as text (a CSV cell), not as JSON numbers
+    """
     if cell is None or cell == "":
-        return math.nan
-    if isinstance(cell, bool) or not isinstance(cell, str | int | float):
+        if dont_care:
+            return math.nan
+        raise ValueError(f"{where} is empty: only a state antecedent may be 'don't care' (an empty cell or null)")
+    if isinstance(cell, bool) or not isinstance(cell, (str, int, float) if text else (int, float)):
         raise ValueError(f"{where} must be a number, got {cell!r}")
     try:
-        return float(cell)
-    except ValueError as error:
-        raise ValueError(f"{where} must be a number, got {cell!r}") from error
+        value = float(cell)
+    except (ValueError, OverflowError) as error:
+        raise ValueError(f"{where} must be a number within the float range, got {reprlib.repr(cell)}") from error
+    if not math.isfinite(value):
+        # "nan" is not "don't care" (that is an empty cell or null), and no rule holds an infinite value.
+        raise ValueError(f"{where} must be a finite number, got {cell!r} (an empty cell or null means 'don't care')")
+    return value
 
 
 def _check_columns(columns: list[str], where: str) -> None:
@@ -120,8 +133,8 @@ def _read_json(path: pathlib.Path) -> tuple[list[str], list[list[float]], list[f
         values = rule["antecedents"]
         if not isinstance(values, list) or len(values) != len(columns):
             raise ValueError(f"{where} needs {len(columns)} antecedents ({', '.join(columns)}), got {values!r}")
-        points.append([_number(v, f"{where}, {c}") for v, c in zip(values, columns)])
-        q.append(_number(rule["q"], f"{where}, q"))
+        points.append([_number(v, f"{where}, {c}", c != "action", text=False) for v, c in zip(values, columns)])
+        q.append(_number(rule["q"], f"{where}, q", dont_care=False, text=False))
         labels.append(rule.get("labels"))
     labelled = [entry is not None for entry in labels]
     if any(labelled) and not all(labelled):
@@ -138,6 +151,8 @@ def _read_csv(path: pathlib.Path) -> tuple[list[str], list[list[float]], list[fl
     if not rows:
         raise ValueError(f"{path} is empty: a rule file starts with the header s0, ..., action, q")
     header = rows[0]
+    if any(cell != cell.strip() for cell in header):
+        raise ValueError(f"{path}: the header's names have spaces around them ({header}); write s0,s1,...,action,q")
     if "q" not in header:
         raise ValueError(
             f"{path} has no header: its first line must be s0, ..., action, q (then label_... columns), got {header}"
@@ -155,8 +170,8 @@ def _read_csv(path: pathlib.Path) -> tuple[list[str], list[list[float]], list[fl
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
             raise ValueError(f"{path}, line {line}: {len(header)} cells expected (as in the header), got {len(row)}")
-        points.append([_number(cell, f"{path}, line {line}, {c}") for cell, c in zip(row[:width], columns)])
-        q.append(_number(row[width], f"{path}, line {line}, q"))
+        points.append([_number(cell, f"{path}, line {line}, {c}", c != "action") for cell, c in zip(row[:width], columns)])
+        q.append(_number(row[width], f"{path}, line {line}, q", dont_care=False))
         labels.append(row[width + 1 :])
     return columns, points, q, labels if label_columns else None
 

@@ -443,8 +443,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         namespace = argparse.Namespace()
         StoreDict(option_strings=["--env-kwargs"], dest="env_kwargs")(argparse.ArgumentParser(), namespace, seen.env_kwargs)
         env_kwargs = namespace.env_kwargs
-    # The sampler and converter read the tuned env's spaces (for -optimize and --trial-id).
-    tuned_env = seen.env if command == "train" and seen.env in gym.envs.registry else None
+    # The sampler and converter read the tuned env's spaces (for FRIQ's -optimize and --trial-id); rl_zoo3's own
+    # algorithms never build FRIQ's sampler on it (FrozenLake-v1 with --algo ppo has no Box to read).
+    tuned_env = seen.env if command == "train" and seen.algo == "friq" and seen.env in gym.envs.registry else None
     if command == "enjoy":
         import rl_zoo3.enjoy  # before register(), so that its ALGOS gets FRIQ too
     wrapper_class = None

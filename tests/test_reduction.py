@@ -606,6 +606,23 @@ def test_core_removal_takes_whole_inner_cores_least_used_first_and_keeps_a_full_
     check_report(report, policy, 64)
 
 
+def test_reduce_rule_base_names_a_lone_strategy_and_a_validator_that_is_not_callable():
+    policy = grid_policy()
+    with pytest.raises(ValueError, match=r"strategies is a sequence of strategies, e\.g\. \('min_q',\)"):
+        reduce_rule_base(policy, Recorder(lambda points, q: True), strategies="min_q")
+    with pytest.raises(ValueError, match="validator must be callable"):
+        reduce_rule_base(policy, 3, strategies=("min_q",))
+    assert policy.n_rules == 64
+
+
+def test_every_public_name_of_the_reduction_module_is_exported():
+    import sb3_friq.reduction as reduction
+
+    for name in ("PathPrototypes", "PATH_PROTOTYPES", "path_prototypes", "CoreRemoval", "CORE_REMOVAL"):
+        assert name in reduction.__all__
+    assert all(hasattr(reduction, name) for name in reduction.__all__)
+
+
 def test_least_used_removal_needs_an_env_without_a_greedy_validator():
     with pytest.raises(ValueError, match="needs an env"):
         reduce_rule_base(grid_policy(), Recorder(lambda points, q: True), strategies=(LeastUsedRemoval(),))

@@ -40,6 +40,25 @@ def test_inserting_at_an_existing_point_is_refused_and_nothing_changes():
     assert policy.n_rules == 5
 
 
+def test_a_rule_that_snapping_puts_on_an_existing_one_is_refused_and_nothing_changes(tmp_path):
+    # Within 1e-9 of a bound or an action core, a value is put on it: 1e-12 off an existing rule is that rule.
+    policy = sparse_policy()
+    before = policy.rule_q.clone()
+    for near in ([-1.0 - 1e-12, -1.0, 0.0], [1.0, -1.0, 1.0 + 1e-12]):
+        assert not policy.has_rule(near)
+        with pytest.raises(ValueError, match=r"a rule already sits at \[-?1\.0, -1\.0, [01]\.0\]"):
+            policy.insert_rules(near, 9.0)
+        assert policy.n_rules == 4 and th.equal(policy.rule_q, before)
+    points = policy.rule_points.clone()
+    points[2] = th.tensor([1.0, 1.0, 1.0 - 1e-12], dtype=th.float64)  # rule 3 would become rule 4
+    with pytest.raises(ValueError, match=r"repeat a point \(once values within 1e-9 .*duplicated: \[1\.0, 1\.0, 1\.0\]"):
+        policy.set_rules(points, policy.rule_q)
+    assert policy.n_rules == 4 and th.equal(policy.rule_q, before)
+    # The rule base still saves a file that loads.
+    policy.save(tmp_path / "policy.pth")
+    assert th.equal(FiveRuleBase.load(tmp_path / "policy.pth").rule_q, before)
+
+
 def test_removing_rules_keeps_the_others_consequents():
     policy = sparse_policy()
     policy.remove_rules([1, 3])
@@ -358,3 +377,28 @@ def test_a_nan_observation_during_construction_updates_no_rule():
     with pytest.raises(ValueError, match="NaN or inf in dimension"):
         model.learn(4)
     assert th.equal(model.policy.rule_points, points) and th.equal(model.policy.rule_q, q)
+
+
+def test_a_change_of_the_rules_that_changes_nothing_keeps_what_belongs_to_them():
+    # Visit counts (alpha_half_visits) and traces belong to the rules: removing nothing, or a reduction that kept
+    # nothing, leaves them, so learning goes on as if neither call had been made.
+    def model() -> FRIQ:
+        kwargs = dict(alpha_half_visits=5.0, trace_decay=0.5, policy_kwargs=dict(state_cores=3), seed=0)
+        return FRIQ("FiveRuleBase", GridWorld(3), **kwargs).learn(60)
+
+    # One after the other: both draw from NumPy's global generator.
+    untouched = model()
+    halfway = untouched.policy.rule_q.clone()
+    untouched.learn(60, reset_num_timesteps=False)
+    touched = model()
+    touched.policy.remove_rules([])
+    rules = touched.policy.n_rules
+    reduce_rule_base(touched, lambda policy: policy.n_rules == rules, strategies=("min_q",))  # every candidate rejected
+    assert th.equal(touched.policy.rule_q, halfway)
+    touched.learn(60, reset_num_timesteps=False)
+    assert th.equal(touched.policy.rule_q, untouched.policy.rule_q)
+    assert np.array_equal(touched.rule_visits, untouched.rule_visits) and touched.rule_visits.sum() > 60
+    # A real removal starts them afresh (documented): the counts are those of the steps since.
+    touched.policy.remove_rules([0])
+    touched.learn(10, reset_num_timesteps=False)
+    assert touched.rule_visits.sum() == pytest.approx(10.0)

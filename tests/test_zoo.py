@@ -402,3 +402,15 @@ def test_cos_sin_to_angle() -> None:
         CosSinToAngle(env, pairs=[[0, 0]])
     with pytest.raises(ValueError, match="pairs"):
         CosSinToAngle(env, pairs=[[0, 9]])
+
+
+def test_rl_zoo3_algorithms_on_other_spaces_never_build_friqs_sampler_on_them(monkeypatch, tmp_path) -> None:
+    # FrozenLake-v1 has a Discrete observation space: FRIQ's sampler cannot read it, and --algo ppo does not need it.
+    import rl_zoo3.train
+
+    calls = []
+    monkeypatch.setattr(rl_zoo3.train, "train", lambda: calls.append(True))
+    main(["train", "--algo", "ppo", "--env", "FrozenLake-v1", "-f", str(tmp_path)])
+    assert calls == [True]
+    with pytest.raises(ValueError, match="flat Box observation space"):  # FRIQ itself on it: the sampler names why
+        main(["train", "--algo", "friq", "--env", "FrozenLake-v1", "-f", str(tmp_path)])
