@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
@@ -844,6 +845,12 @@ class ReductionStrategy:
         """Propose candidates; the session keeps those that pass."""
         raise NotImplementedError
 
+    def check(self, validator: Any) -> None:
+        """
+        Refuse settings that cannot run with ``validator``; :func:`reduce_rule_base` calls it for every strategy
+        before any change, so that a later strategy's mistake does not surface after earlier ones reduced the rules.
+        """
+
 
 def _remove_in_order(session: _Session, largest_first: bool, passes: int) -> None:
     """
@@ -990,6 +997,21 @@ def rule_usage(policy: FiveRuleBase, env: gym.Env | Sequence[gym.Env], episodes:
     return usage
 
 
+def _check_episode_settings(
+    owner: str, env: Any, episodes: int | None, seed: int | None, max_steps: int | None, validator: Any
+) -> None:
+    """The checks of :func:`_episode_settings` that need no env made (run before any change to the rules too)."""
+    if env is None and not isinstance(validator, GreedyValidator):
+        raise ValueError(
+            f"{owner} needs an env for its greedy episodes: pass {owner}(env=...) or validate with a GreedyValidator"
+        )
+    if seed is not None and not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"{owner}'s seed must be an integer >= 0 (the first episode's reset seed), got {seed!r}")
+    for name, value in (("episodes", episodes), ("max_steps", max_steps)):
+        if value is not None and not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{owner}'s {name} must be an integer >= 1, got {value!r}")
+
+
 def _episode_settings(
     owner: str, env: Any, episodes: int | None, seed: int | None, max_steps: int | None, validator: Any
 ) -> tuple[gym.Env | list[gym.Env], int, int, int]:
@@ -1000,11 +1022,8 @@ def _episode_settings(
 
     :param env: a Gymnasium env, a callable that makes one, or ``None`` for the validator's
     """
+    _check_episode_settings(owner, env, episodes, seed, max_steps, validator)
     if env is None:
-        if not isinstance(validator, GreedyValidator):
-            raise ValueError(
-                f"{owner} needs an env for its greedy episodes: pass {owner}(env=...) or validate with a GreedyValidator"
-            )
         made: gym.Env | list[gym.Env] | None = None  # the validator's, once the episodes are known
     else:
         made = env if isinstance(env, gym.Env) else env()
@@ -1047,6 +1066,9 @@ class LeastUsedRemoval(ReductionStrategy):
     def label(self) -> str:
         return "least_used_removal"
 
+    def check(self, validator: Any) -> None:
+        _check_episode_settings("LeastUsedRemoval", self.env, self.episodes, self.seed, self.max_steps, validator)
+
     def run(self, session: _Session) -> None:
         env, episodes, seed, max_steps = _episode_settings(
             "LeastUsedRemoval", self.env, self.episodes, self.seed, self.max_steps, session.validator
@@ -1073,10 +1095,16 @@ class CoreRemoval(ReductionStrategy):
     state dimension lies on one inner core of that dimension, so a full grid stays a full grid on fewer cores: the
     reduced controller is still a table over a coarser partition of each dimension (issue 12, twenty-eighth round).
     The inner cores are tried in order of how little the greedy path uses their rules (:func:`rule_usage` summed over
-    each core's rules; ties: lower dimension, then lower core), the usage recomputed after each accepted removal. A
-    core whose removal was rejected is not tried again, so there are at most two validations per inner core. The
-    outermost cores of each dimension stay (the range the rules cover), as do "don't care" antecedents and the action
-    cores.
+    each core's rules, to 12 significant digits; ties: lower dimension, then lower core), the usage recomputed after
+    each accepted removal. Each inner core is one candidate at most: a core whose removal was rejected is not tried
+    again. The outermost cores of each dimension stay (the range the rules cover), as do "don't care" antecedents and
+    the action cores: on a rule base that is not a full grid, a core whose rules are the only ones reaching another
+    dimension's outermost core, or the last ones of an action core, is not tried. The cores are the distinct values of
+    the rules' antecedents, values within a relative 1e-6 of each other taken as one (a float32 copy of a core).
+
+    The rules keep the rule base's declared cores for its scaling functions. A neighbourhood window acts only on the
+    full grid of those cores, so after the first removal every conclusion comes from every rule, as after any other
+    strategy (``nearest_rules`` keeps answers local; :func:`reduce_rule_base` warns).
 
     :param env: the environment of the usage episodes, or a callable that makes it; ``None``: the validator's own
         (a :class:`GreedyValidator`, with its episodes, seed and ``max_steps`` unless given here)
@@ -1094,30 +1122,78 @@ class CoreRemoval(ReductionStrategy):
     def label(self) -> str:
         return "core_removal"
 
+    def check(self, validator: Any) -> None:
+        _check_episode_settings("CoreRemoval", self.env, self.episodes, self.seed, self.max_steps, validator)
+
     def run(self, session: _Session) -> None:
         env, episodes, seed, max_steps = _episode_settings(
             "CoreRemoval", self.env, self.episodes, self.seed, self.max_steps, session.validator
         )
-        rejected: set[tuple[int, float]] = set()
+        n_state = session.policy.n_state_dims
+        skipped: set[tuple[int, float]] = set()  # rejected, or taking an outermost core or an action's last rule
         while session.n_rules > 1:
+            cores = []
+            for dim in range(n_state):
+                for members in _core_groups(session.points[:, dim])[1:-1]:
+                    if not any((dim, value) in skipped for value in members.tolist()):
+                        cores.append((dim, members))
+            if not cores:
+                return  # before the usage episodes: nothing left to try
+            if session.budget is not None and session.tried >= session.budget:
+                raise _BudgetExhausted
             usage = rule_usage(session.policy, env, episodes, seed, max_steps)  # the accepted rules are in the policy
             inner = []
-            for dim in range(session.policy.n_state_dims):
-                column = session.points[:, dim]
-                cores = np.unique(column[~np.isnan(column)])
-                for core in cores[1:-1].tolist():
-                    if (dim, core) not in rejected:
-                        inner.append((float(usage[column == core].sum()), dim, core))
+            for dim, members in cores:
+                on_core = np.isin(session.points[:, dim], members)
+                # Ties by value, not by the order of summation (0.1 + 0.2 + 0.3 against 0.3 + 0.2 + 0.1).
+                used = float(f"{usage[on_core].sum():.12g}")
+                inner.append((used, dim, float(members[0]) + 0.0, members, on_core))  # + 0.0: -0 prints as 0
             accepted = False
-            for used, dim, core in sorted(inner):
-                keep = session.points[:, dim] != core
-                description = f"remove core {core:.6g} of state dimension {dim} ({int((~keep).sum())} rules, usage {used:.6g})"
+            for used, dim, core, members, on_core in sorted(inner, key=lambda item: item[:3]):
+                if not _keeps_extent(session.points, on_core, n_state):
+                    skipped.update((dim, value) for value in members.tolist())  # removals only shrink what is left
+                    continue
+                keep = ~on_core
+                description = f"remove core {core:.6g} of state dimension {dim} ({int(on_core.sum())} rules, usage {used:.6g})"
                 if session.try_candidate(session.points[keep], session.q[keep], description):
                     accepted = True
                     break
-                rejected.add((dim, core))
+                skipped.update((dim, value) for value in members.tolist())
             if not accepted:
                 return
+
+
+def _core_groups(column: np.ndarray) -> list[np.ndarray]:
+    """
+    The cores of one state dimension among the rules' antecedents, in increasing order: each the distinct values
+    within a relative 1e-6 of the group's first (a float32 copy of a core is that core), "don't care" (NaN) left out.
+    """
+    values = np.unique(column[~np.isnan(column)])
+    groups: list[list[float]] = []
+    for value in values.tolist():
+        if groups and abs(value - groups[-1][0]) <= 1e-6 * max(abs(groups[-1][0]), abs(value)):
+            groups[-1].append(value)
+        else:
+            groups.append([value])
+    return [np.array(group) for group in groups]
+
+
+def _keeps_extent(points: np.ndarray, removed: np.ndarray, n_state: int) -> bool:
+    """
+    Whether the rules left after removing ``removed`` still reach every state dimension's outermost cores and hold
+    every action core (always so on a full grid; a rule base with holes can hang an outermost core or an action on
+    one inner core's rules).
+    """
+    kept = points[~removed]
+    if len(kept) == 0:
+        return False
+    for dim in range(n_state):
+        before, after = points[:, dim], kept[:, dim]
+        before, after = before[~np.isnan(before)], after[~np.isnan(after)]
+        if len(before) and (len(after) == 0 or after.min() != before.min() or after.max() != before.max()):
+            return False
+    actions = points[:, n_state:]
+    return len(np.unique(actions[~removed], axis=0)) == len(np.unique(actions, axis=0))
 
 
 @dataclass(frozen=True)
@@ -1518,6 +1594,9 @@ class PathPrototypes(ReductionStrategy):
     def label(self) -> str:
         return f"path_prototypes(seed={self.kmeans_seed})"
 
+    def check(self, validator: Any) -> None:
+        _check_episode_settings("PathPrototypes", self.env, self.episodes, self.seed, self.max_steps, validator)
+
     def run(self, session: _Session) -> None:
         env, episodes, seed, max_steps = _episode_settings(
             "PathPrototypes", self.env, self.episodes, self.seed, self.max_steps, session.validator
@@ -1700,17 +1779,22 @@ def reduce_rule_base(
         raise ValueError(f"refit must be a ConsequentRefit, True, False or None, got {refit!r}")
     if confirm is not None and not callable(confirm):
         raise ValueError(f"confirm must be a validator (callable on the rule base) or None, got {confirm!r}")
+    for strategy in resolved:  # every strategy's settings before any change (a later one's would surface too late)
+        strategy.check(validator)
     start = time.perf_counter()
     window = rule_base.neighbourhood is not None and rule_base.engine.grid is not None
     initial = (rule_base.rule_points.clone(), rule_base.rule_q.clone(), getattr(rule_base, "rule_changes", 0))
     with warnings.catch_warnings():
         # Each candidate that is not the full grid would warn that the neighbourhood window stops acting: once, below.
         warnings.filterwarnings("ignore", message=WINDOW_LOST_WARNING, category=UserWarning)
-        report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None, confirm)
-    if th.equal(rule_base.rule_points, initial[0]) and th.equal(rule_base.rule_q, initial[1]):
-        # Every candidate was rejected: the rules are the ones it started with, and so is what belongs to them (FRIQ's
-        # traces, visit counts, target copy and averaging window follow rule_changes).
-        rule_base.rule_changes = initial[2]
+        try:
+            report = _reduce(rule_base, validator, resolved, max_candidates, verbose, refit or None, confirm)
+        finally:
+            if th.equal(rule_base.rule_points, initial[0]) and th.equal(rule_base.rule_q, initial[1]):
+                # Every candidate was rejected, or an exception came before any was accepted: the rules are the ones
+                # it started with, and so is what belongs to them (FRIQ's traces, visit counts, target copy and
+                # averaging window follow rule_changes).
+                rule_base.rule_changes = initial[2]
     if window and rule_base.engine.grid is None and rule_base.nearest_rules is None:
         # With nearest_rules the reduced rules answer from their k nearest, as the rule base was built to.
         warnings.warn(

@@ -606,6 +606,104 @@ def test_core_removal_takes_whole_inner_cores_least_used_first_and_keeps_a_full_
     check_report(report, policy, 64)
 
 
+def test_core_removal_keeps_the_outermost_cores_and_every_action_on_a_rule_base_with_holes():
+    # The only rules on the outermost core y = 3 lie on the inner core x = 1: removing x = 1 would take y = 3 with it.
+    policy = grid_policy()
+    points, q = rules_of(policy)
+    keep = ~((points[:, 1] == 3) & (points[:, 0] != 1))
+    policy.set_rules(th.as_tensor(points[keep]), th.as_tensor(q[keep]))
+    report = reduce_rule_base(policy, Recorder(lambda points, q: True), strategies=(CoreRemoval(env=grid_env, episodes=1),))
+    left = policy.rule_points.numpy()
+    assert np.unique(left[:, 0]).tolist() == [0.0, 1.0, 3.0] and np.unique(left[:, 1]).tolist() == [0.0, 3.0]
+    assert not any("core 1 of state dimension 0 " in c.description for c in report.candidates)
+    # Action 2 only on x = 2: that core stays, and so does every action core.
+    policy = grid_policy()
+    points, q = rules_of(policy)
+    keep = (points[:, 2] != 2) | (points[:, 0] == 2)
+    policy.set_rules(th.as_tensor(points[keep]), th.as_tensor(q[keep]))
+    reduce_rule_base(policy, Recorder(lambda points, q: True), strategies=(CoreRemoval(env=grid_env, episodes=1),))
+    left = policy.rule_points.numpy()
+    assert np.unique(left[:, 2]).tolist() == [0.0, 1.0, 2.0, 3.0] and 2.0 in left[:, 0]
+
+
+def test_core_removal_takes_a_float32_copy_of_a_core_with_it_and_breaks_ties_by_value():
+    policy = grid_policy()
+    points, q = rules_of(policy)
+    moved = (points[:, 0] == 1) & (points[:, 1] == 2)
+    points[moved, 0] = float(np.float32(1.0 + 1e-7))  # 1e-7 off the core 1: the same core
+    policy.set_rules(th.as_tensor(points), th.as_tensor(q))
+    report = reduce_rule_base(
+        policy, Recorder(lambda points, q: True), strategies=(CoreRemoval(env=grid_env, episodes=1),), max_candidates=4
+    )
+    assert [c.rules_after for c in report.candidates] == [48, 36, 24, 16]  # 16 rules on the first core removed
+    assert np.unique(policy.rule_points.numpy()[:, 0]).tolist() == [0.0, 3.0]
+    # Equal usage summed in another order (0.1 + 0.2 + 0.3 is not 0.3 + 0.2 + 0.1 in floats): lower dimension first.
+    rule_points = grid_policy().rule_points.numpy()
+    x, y = rule_points[:, 0], rule_points[:, 1]
+    usage = np.zeros(len(rule_points))
+    usage[np.nonzero((x == 1) & (y == 0))[0][:3]] = [0.1, 0.2, 0.3]  # core 1 of dimension 0
+    usage[np.nonzero((y == 1) & (x == 0))[0][:3]] = [0.3, 0.2, 0.1]  # core 1 of dimension 1
+    usage[((x == 2) & (y == 3)) | ((y == 2) & (x == 3))] = 5.0  # the cores 2 are used more
+    assert usage[x == 1].sum() > usage[y == 1].sum()  # 0.6000000000000001 against 0.6
+    import sb3_friq.reduction as reduction
+
+    original = reduction.rule_usage
+    try:
+        reduction.rule_usage = lambda policy, *args: usage[: policy.n_rules]
+        report = reduce_rule_base(
+            grid_policy(), Recorder(lambda points, q: True), strategies=(CoreRemoval(env=grid_env),), max_candidates=1
+        )
+    finally:
+        reduction.rule_usage = original
+    assert report.candidates[0].description.startswith("remove core 1 of state dimension 0 ")
+
+
+def test_core_removal_runs_no_usage_episodes_when_nothing_is_left_to_try(monkeypatch):
+    import sb3_friq.reduction as reduction
+
+    calls = []
+    original = reduction.rule_usage
+    monkeypatch.setattr(reduction, "rule_usage", lambda *args: calls.append(1) or original(*args))
+    reduce_rule_base(grid_policy(), Recorder(lambda points, q: True), strategies=(CoreRemoval(env=grid_env, episodes=1),))
+    assert len(calls) == 4  # one before each of the four accepted removals, none after the last inner core
+    calls.clear()
+    report = reduce_rule_base(
+        grid_policy(), Recorder(lambda points, q: True), strategies=(CoreRemoval(env=grid_env),), max_candidates=0
+    )
+    assert calls == [] and report.strategies[0].stopped == "max_candidates"
+
+
+def test_strategy_settings_are_refused_before_any_rule_changes():
+    policy = grid_policy()
+    validator = Recorder(lambda points, q: True)
+    changes = policy.rule_changes
+    with pytest.raises(ValueError, match=r"CoreRemoval needs an env .* CoreRemoval\(env=\.\.\.\)"):
+        reduce_rule_base(policy, validator, strategies=(HALF_GROUP_REMOVAL, CoreRemoval()))
+    assert validator.calls == [] and policy.n_rules == 64 and policy.rule_changes == changes
+    for strategy, message in (
+        (CoreRemoval(env=grid_env, seed="a"), "CoreRemoval's seed must be an integer >= 0"),
+        (LeastUsedRemoval(env=grid_env, seed=-1), "LeastUsedRemoval's seed must be an integer >= 0"),
+        (PathPrototypes(env=grid_env, episodes=0), "PathPrototypes's episodes must be an integer >= 1"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            reduce_rule_base(policy, validator, strategies=(HALF_GROUP_REMOVAL, strategy))
+        assert validator.calls == [] and policy.n_rules == 64
+
+
+def test_an_exception_before_any_accepted_candidate_keeps_rule_changes():
+    policy = grid_policy()
+    changes = policy.rule_changes
+
+    def validate(points: np.ndarray, q: np.ndarray) -> bool:
+        if len(q) < 64:
+            raise RuntimeError("validator broke")
+        return True
+
+    with pytest.raises(RuntimeError, match="validator broke"):
+        reduce_rule_base(policy, Recorder(validate), strategies=(CoreRemoval(env=grid_env, episodes=1),))
+    assert policy.n_rules == 64 and policy.rule_changes == changes
+
+
 def test_reduce_rule_base_names_a_lone_strategy_and_a_validator_that_is_not_callable():
     policy = grid_policy()
     with pytest.raises(ValueError, match=r"strategies is a sequence of strategies, e\.g\. \('min_q',\)"):
