@@ -1042,7 +1042,26 @@ def _episode_settings(
 
 
 @dataclass(frozen=True)
-class LeastUsedRemoval(ReductionStrategy):
+class _GreedyEpisodes(ReductionStrategy):
+    """
+    A strategy that runs greedy episodes of its own (rule usage, paths): ``env``, ``episodes``, ``seed`` and
+    ``max_steps`` as :func:`_episode_settings` reads them, checked before any change (:meth:`check`).
+    """
+
+    env: Any = None
+    episodes: int | None = None
+    seed: int | None = None
+    max_steps: int | None = None
+
+    def check(self, validator: Any) -> None:
+        _check_episode_settings(type(self).__name__, self.env, self.episodes, self.seed, self.max_steps, validator)
+
+    def _episode_settings(self, validator: Any) -> tuple[gym.Env | list[gym.Env], int, int, int]:
+        return _episode_settings(type(self).__name__, self.env, self.episodes, self.seed, self.max_steps, validator)
+
+
+@dataclass(frozen=True)
+class LeastUsedRemoval(_GreedyEpisodes):
     """
     LEAST_USED_REMOVAL: as :class:`HalfGroupRemoval`, but the groups are the rules the greedy policy weighs least
     (:func:`rule_usage` over greedy episodes, ties: smaller ``|q|`` first, then lower rule number), recomputed after
@@ -1057,22 +1076,12 @@ class LeastUsedRemoval(ReductionStrategy):
     :param max_steps: usage episodes are cut after this many steps (``None``: the validator's, else 10,000)
     """
 
-    env: Any = None
-    episodes: int | None = None
-    seed: int | None = None
-    max_steps: int | None = None
-
     @property
     def label(self) -> str:
         return "least_used_removal"
 
-    def check(self, validator: Any) -> None:
-        _check_episode_settings("LeastUsedRemoval", self.env, self.episodes, self.seed, self.max_steps, validator)
-
     def run(self, session: _Session) -> None:
-        env, episodes, seed, max_steps = _episode_settings(
-            "LeastUsedRemoval", self.env, self.episodes, self.seed, self.max_steps, session.validator
-        )
+        env, episodes, seed, max_steps = self._episode_settings(session.validator)
         group = session.n_rules // 2
         usage = None
         while group >= 1 and session.n_rules > 1:
@@ -1089,7 +1098,7 @@ class LeastUsedRemoval(ReductionStrategy):
 
 
 @dataclass(frozen=True)
-class CoreRemoval(ReductionStrategy):
+class CoreRemoval(_GreedyEpisodes):
     """
     CORE_REMOVAL: whole cores of the state dimensions go. Each candidate drops every rule whose antecedent in one
     state dimension lies on one inner core of that dimension, so a full grid stays a full grid on fewer cores: the
@@ -1113,22 +1122,12 @@ class CoreRemoval(ReductionStrategy):
     :param max_steps: usage episodes are cut after this many steps (``None``: the validator's, else 10,000)
     """
 
-    env: Any = None
-    episodes: int | None = None
-    seed: int | None = None
-    max_steps: int | None = None
-
     @property
     def label(self) -> str:
         return "core_removal"
 
-    def check(self, validator: Any) -> None:
-        _check_episode_settings("CoreRemoval", self.env, self.episodes, self.seed, self.max_steps, validator)
-
     def run(self, session: _Session) -> None:
-        env, episodes, seed, max_steps = _episode_settings(
-            "CoreRemoval", self.env, self.episodes, self.seed, self.max_steps, session.validator
-        )
+        env, episodes, seed, max_steps = self._episode_settings(session.validator)
         n_state = session.policy.n_state_dims
         skipped: set[tuple[int, float]] = set()  # rejected, or taking an outermost core or an action's last rule
         while session.n_rules > 1:
@@ -1557,7 +1556,7 @@ def path_prototypes(
 
 
 @dataclass(frozen=True)
-class PathPrototypes(ReductionStrategy):
+class PathPrototypes(_GreedyEpisodes):
     """
     PATH_PROTOTYPES: a new rule base on the states the greedy policy visits (:func:`path_prototypes`): ``k`` k-means
     centres of the observations of greedy episodes of the rules as they are when the strategy starts, each with one
@@ -1581,10 +1580,6 @@ class PathPrototypes(ReductionStrategy):
     :param refine: bisect after the halving search
     """
 
-    env: Any = None
-    episodes: int | None = None
-    seed: int | None = None
-    max_steps: int | None = None
     ks: tuple[int, ...] | None = None
     kmeans_seed: int = 0
     max_iter: int = 100
@@ -1594,13 +1589,8 @@ class PathPrototypes(ReductionStrategy):
     def label(self) -> str:
         return f"path_prototypes(seed={self.kmeans_seed})"
 
-    def check(self, validator: Any) -> None:
-        _check_episode_settings("PathPrototypes", self.env, self.episodes, self.seed, self.max_steps, validator)
-
     def run(self, session: _Session) -> None:
-        env, episodes, seed, max_steps = _episode_settings(
-            "PathPrototypes", self.env, self.episodes, self.seed, self.max_steps, session.validator
-        )
+        env, episodes, seed, max_steps = self._episode_settings(session.validator)
         policy = session.policy
         # The path of the rules as they are now (the accepted ones are in the policy here), and their answers on it:
         # every candidate is built from these, not from the previous candidate.
