@@ -43,6 +43,11 @@ named <env>_<settings>_seed<s>[_perturb<k>]_reduced.csv.
 --sequential-validation: the validator runs its episodes one after the other on one env, as before issue 12's twenty-first
 round, instead of side by side with one batched greedy action per step (GreedyValidator's lockstep; the same episodes).
 
+--rules-from DIR: no reduction; after training, the seed's reduced rules from DIR (an --export-rules folder) replace the
+rule base, and the held-out episodes are played as after a reduction: the committed controllers replayed, to the digit
+where training repeats. Every run reports held_out_change_standard_error: the standard error of the mean held-out
+change (after - before, paired by reset seed) as a fraction of |held_out_before|.
+
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
 """
@@ -76,7 +81,7 @@ from sb3_friq.reduction import (
     PathPrototypes,
     reduce_rule_base,
 )
-from sb3_friq.rule_io import export_rules
+from sb3_friq.rule_io import export_rules, import_rules
 from sb3_friq.zoo import DEFAULT_CONF_FILE, read_hyperparams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -108,6 +113,21 @@ def greedy_returns(model: FRIQ, make_env: Any, seeds: range) -> list[float]:
     return returns
 
 
+def paired_standard_error(before: list[float], after: list[float]) -> float | None:
+    """
+    The standard error of the held-out change (the mean of after - before over the same reset seeds), as a fraction
+    of ``|mean(before)|``: how far the goal's 5 % lies from the episodes' own noise. ``None`` below 2 episodes.
+    """
+    if len(before) < 2:
+        return None
+    differences = np.asarray(after, dtype=np.float64) - np.asarray(before, dtype=np.float64)
+    return float(np.std(differences, ddof=1) / np.sqrt(len(differences)) / abs(np.mean(before)))
+
+
+class _Replayed(Exception):
+    """--rules-from: the reduction is replaced by the rules of a file (not an error)."""
+
+
 def run(
     env_id: str,
     settings: str,
@@ -130,6 +150,7 @@ def run(
     sequential_validation: bool = False,
     confirm_episodes: int = 0,
     core_removal: bool = False,
+    rules_from: str | None = None,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -164,7 +185,12 @@ def run(
     # validation's, the refit's and the held-out ones, within the same tolerance, or the reduction steps back.
     confirm = greedy_validator(confirm_episodes, 40_000) if confirm_episodes else None
     start = time.perf_counter()
+    draw = f"_perturb{perturb_seed}" if perturb else ""  # a perturbed twin keeps the plain run's file
+    file_name = f"{env_id}_{settings}_seed{seed}{draw}_reduced.csv"
     try:
+        if rules_from is not None:  # --rules-from: the committed reduced rules instead of a reduction
+            import_rules(model.policy, Path(rules_from) / file_name)
+            raise _Replayed(f"rules from {Path(rules_from) / file_name}")
         strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
         if least_used:  # the rules the greedy path over the validation episodes weighs least go first
             strategies = (LeastUsedRemoval(), *strategies)
@@ -181,18 +207,20 @@ def run(
                 verbose=verbose, confirm=confirm,
             )  # fmt: skip
         reduced_ok = True
+    except _Replayed as replayed:
+        report, reduced_ok, confirm = str(replayed), True, None
     except ValueError as error:  # the unreduced rule base fails its own validation
         report, reduced_ok = str(error), False
     reduce_s = time.perf_counter() - start
     after = greedy_returns(model, make_env, held_out)
     if export_dir is not None:  # the reduced controller, readable: one row per rule (sb3_friq.rule_io)
         Path(export_dir).mkdir(parents=True, exist_ok=True)
-        draw = f"_perturb{perturb_seed}" if perturb else ""  # a perturbed twin keeps the plain run's file
-        export_rules(model.policy, Path(export_dir) / f"{env_id}_{settings}_seed{seed}{draw}_reduced.csv")
+        export_rules(model.policy, Path(export_dir) / file_name)
     return dict(
         env=env_id, settings=settings, seed=seed, rules_before=rules_before, rules_after=model.policy.n_rules,
         return_before=float(np.mean(before[:20])), return_after=float(np.mean(after[:20])), reduced=reduced_ok,
         held_out_episodes=held_out_episodes, held_out_before=float(np.mean(before)), held_out_after=float(np.mean(after)),
+        held_out_change_standard_error=paired_standard_error(before, after),
         within_max_rules=model.policy.n_rules <= max_rules, train_s=round(train_s, 1), reduce_s=round(reduce_s, 1),
         report=str(report).splitlines()[:12],
         confirmation=None if confirm is None or not reduced_ok else dataclasses.asdict(report.confirmation),
@@ -244,6 +272,11 @@ def main() -> None:
     )
     parser.add_argument("--export-rules", default=None, help="a folder: write each reduced rule base there as CSV")
     parser.add_argument(
+        "--rules-from",
+        default=None,
+        help="a folder of --export-rules files: train, then play the seed's reduced rules there instead of reducing",
+    )
+    parser.add_argument(
         "--verbose", type=int, default=0, help="1: each strategy's outcome, 2: each candidate's, on stderr as they come"
     )
     args = parser.parse_args()
@@ -257,7 +290,7 @@ def main() -> None:
                        confirm_episodes=args.confirm_episodes, core_removal=args.core_removal)  # fmt: skip
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
-            verbose=args.verbose, export_dir=args.export_rules,
+            verbose=args.verbose, export_dir=args.export_rules, rules_from=args.rules_from,
         )  # fmt: skip
         print(json.dumps(dict(result, **options)), flush=True)
 

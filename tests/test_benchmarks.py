@@ -589,6 +589,35 @@ def test_gym_reduction_validates_with_the_tolerance_asked_for_and_records_it(mon
     assert "confirmed on 2 ep." in load("summarize_reduction").protocol(confirmed)
 
 
+def test_gym_reduction_replays_exported_rules_to_the_digit_and_reports_the_paired_standard_error(
+    monkeypatch, capsys, tmp_path
+):
+    import json
+    import sys
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    reduction_script = load("gym_reduction")
+    argv = ["gym_reduction.py", "--env", "CartPole-v1", "--settings", "defaults", "--seeds", "3", "--budget", "300"]
+    argv += ["--max-candidates", "1", "--validation-episodes", "1", "--held-out-episodes", "3"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--export-rules", str(tmp_path)])
+    reduction_script.main()
+    reduced = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert reduced["rules_after"] < reduced["rules_before"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--rules-from", str(tmp_path)])
+    reduction_script.main()
+    replayed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # The same training, then the exported rules instead of a reduction: every held-out figure repeats.
+    for key in ("rules_before", "rules_after", "held_out_before", "held_out_after", "held_out_change_standard_error"):
+        assert replayed[key] == reduced[key], key
+    assert replayed["report"] == [f"rules from {tmp_path / 'CartPole-v1_defaults_seed3_reduced.csv'}"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--rules-from", str(tmp_path), "--perturb", "1e-6"])
+    with pytest.raises(FileNotFoundError, match=r"seed3_perturb0_reduced\.csv"):
+        reduction_script.main()  # the perturbed twin's file was never written
+    # after - before = 0, 1, 2: standard deviation 1 over 3 episodes, as a fraction of |mean(before)| = 2.
+    assert reduction_script.paired_standard_error([1.0, 2.0, 3.0], [1.0, 3.0, 5.0]) == pytest.approx(1 / 3**0.5 / 2)
+    assert reduction_script.paired_standard_error([1.0], [2.0]) is None
+
+
 def test_validation_speed_times_both_modes_on_the_same_episodes(monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
     speed = load("validation_speed")
