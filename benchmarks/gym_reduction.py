@@ -46,7 +46,8 @@ round, instead of side by side with one batched greedy action per step (GreedyVa
 --rules-from DIR: no reduction; after training, the seed's reduced rules from DIR (an --export-rules folder) replace the
 rule base, and the held-out episodes are played as after a reduction: the committed controllers replayed, to the digit
 where training repeats. Every run reports held_out_change_standard_error: the standard error of the mean held-out
-change (after - before, paired by reset seed) as a fraction of |held_out_before|.
+change (after - before, paired by reset seed) as a fraction of |held_out_before|; --episode-returns adds every held-out
+episode's return (held_out_returns_before, held_out_returns_after), to pair two runs' controllers episode by episode.
 
 --refit: every candidate's consequents are first refit by least squares to the unreduced rule base's conclusions at the
 observations of greedy episodes on reset seeds 25,000 + i (sb3_friq.reduction.ConsequentRefit).
@@ -151,6 +152,7 @@ def run(
     confirm_episodes: int = 0,
     core_removal: bool = False,
     rules_from: str | None = None,
+    episode_returns: bool = False,
 ) -> dict[str, Any]:
     if settings == "defaults":
         entry: dict[str, Any] = dict(policy="FiveRuleBase", kwargs={}, env_kwargs=None, wrapper_class=None, n_envs=1)
@@ -216,6 +218,8 @@ def run(
     if export_dir is not None:  # the reduced controller, readable: one row per rule (sb3_friq.rule_io)
         Path(export_dir).mkdir(parents=True, exist_ok=True)
         export_rules(model.policy, Path(export_dir) / file_name)
+    # --episode-returns: each held-out episode's return, unreduced and reduced, to pair two runs' controllers by episode.
+    returns = dict(held_out_returns_before=before, held_out_returns_after=after) if episode_returns else {}
     return dict(
         env=env_id, settings=settings, seed=seed, rules_before=rules_before, rules_after=model.policy.n_rules,
         return_before=float(np.mean(before[:20])), return_after=float(np.mean(after[:20])), reduced=reduced_ok,
@@ -223,7 +227,7 @@ def run(
         held_out_change_standard_error=paired_standard_error(before, after),
         within_max_rules=model.policy.n_rules <= max_rules, train_s=round(train_s, 1), reduce_s=round(reduce_s, 1),
         report=str(report).splitlines()[:12],
-        confirmation=None if confirm is None or not reduced_ok else dataclasses.asdict(report.confirmation),
+        confirmation=None if confirm is None or not reduced_ok else dataclasses.asdict(report.confirmation), **returns,
     )  # fmt: skip
 
 
@@ -272,6 +276,9 @@ def main() -> None:
     )
     parser.add_argument("--export-rules", default=None, help="a folder: write each reduced rule base there as CSV")
     parser.add_argument(
+        "--episode-returns", action="store_true", help="also every held-out episode's return, before and after"
+    )
+    parser.add_argument(
         "--rules-from",
         default=None,
         help="a folder of --export-rules files: train, then play the seed's reduced rules there instead of reducing",
@@ -291,6 +298,7 @@ def main() -> None:
         result = run(
             args.env, args.settings, seed, args.max_rules, args.budget, args.max_candidates or None, **options,
             verbose=args.verbose, export_dir=args.export_rules, rules_from=args.rules_from,
+            episode_returns=args.episode_returns,
         )  # fmt: skip
         print(json.dumps(dict(result, **options)), flush=True)
 

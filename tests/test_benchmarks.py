@@ -603,9 +603,12 @@ def test_gym_reduction_replays_exported_rules_to_the_digit_and_reports_the_paire
     reduction_script.main()
     reduced = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert reduced["rules_after"] < reduced["rules_before"]
-    monkeypatch.setattr(sys, "argv", [*argv, "--rules-from", str(tmp_path)])
+    monkeypatch.setattr(sys, "argv", [*argv, "--rules-from", str(tmp_path), "--episode-returns"])
     reduction_script.main()
     replayed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    before, after = replayed.pop("held_out_returns_before"), replayed.pop("held_out_returns_after")
+    assert len(before) == len(after) == 3 and "held_out_returns_before" not in reduced
+    assert np.mean(before) == reduced["held_out_before"] and np.mean(after) == reduced["held_out_after"]
     # The same training, then the exported rules instead of a reduction: every held-out figure repeats.
     for key in ("rules_before", "rules_after", "held_out_before", "held_out_after", "held_out_change_standard_error"):
         assert replayed[key] == reduced[key], key
