@@ -621,6 +621,41 @@ def test_gym_reduction_replays_exported_rules_to_the_digit_and_reports_the_paire
     assert reduction_script.paired_standard_error([1.0], [2.0]) is None
 
 
+def test_compare_controllers_pairs_two_reductions_episode_by_episode(monkeypatch, capsys, tmp_path):
+    import json
+    import sys
+
+    monkeypatch.syspath_prepend(str(BENCHMARKS))
+    compare = load("compare_controllers")
+
+    def run(seed: int, after: list[float], rules: int, before: list[float] | None = None) -> str:
+        before = before or [-100.0, -100.0, -100.0]
+        return json.dumps(
+            dict(env="Pendulum-v1", seed=seed, perturb=0.0, perturb_seed=0, rules_after=rules,
+                 held_out_returns_before=before, held_out_returns_after=after)
+        )  # fmt: skip
+
+    first, second = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
+    first.write_text(run(0, [-110.0, -100.0, -90.0], 80) + "\n" + run(1, [-100.0] * 3, 90) + "\n")
+    second.write_text(run(1, [-95.0, -100.0, -99.0], 50) + "\n" + run(0, [-108.0, -97.0, -85.0], 40) + "\n")
+    rows = compare.compare(compare.read_runs(str(first)), compare.read_runs(str(second)))
+    # Seed 0: B - A = 2, 3, 5 (mean 10/3, std 1.528 over 3: standard error 0.882), as fractions of 100.
+    assert [(row["seed"], row["rules_a"], row["rules_b"]) for row in rows] == [(0, 80, 40), (1, 90, 50)]
+    assert rows[0]["difference"] == pytest.approx(10 / 3 / 100)
+    assert rows[0]["standard_error"] == pytest.approx(np.std([2, 3, 5], ddof=1) / 3**0.5 / 100)
+    assert rows[1]["difference"] == pytest.approx(2 / 100)
+    monkeypatch.setattr(sys, "argv", ["compare_controllers.py", str(first), str(second)])
+    compare.main()
+    assert "B higher on 2" in capsys.readouterr().out
+    # Other trained models, or runs without their episodes, are refused.
+    second.write_text(run(0, [-100.0] * 3, 40, before=[-90.0] * 3) + "\n")
+    with pytest.raises(ValueError, match="not the same trained model"):
+        compare.compare(compare.read_runs(str(first)), compare.read_runs(str(second)))
+    second.write_text(json.dumps(dict(env="Pendulum-v1", seed=0)) + "\n")
+    with pytest.raises(ValueError, match="--episode-returns"):
+        compare.read_runs(str(second))
+
+
 def test_validation_speed_times_both_modes_on_the_same_episodes(monkeypatch):
     monkeypatch.syspath_prepend(str(BENCHMARKS))
     speed = load("validation_speed")
