@@ -125,8 +125,39 @@ def paired_standard_error(before: list[float], after: list[float]) -> float | No
     return float(np.std(differences, ddof=1) / np.sqrt(len(differences)) / abs(np.mean(before)))
 
 
-class _Replayed(Exception):
-    """--rules-from: the reduction is replaced by the rules of a file (not an error)."""
+def reduce_model(
+    model: FRIQ,
+    validator: GreedyValidator,
+    confirm: GreedyValidator | None,
+    max_candidates: int | None,
+    validation_episodes: int,
+    verbose: int,
+    least_used: bool,
+    path_prototypes: bool,
+    prototype_ks: tuple[int, ...] | None,
+    core_removal: bool,
+    refit: bool,
+) -> tuple[Any, bool]:
+    """The reduction of :func:`run`'s options: its report, and False (with the error) where the unreduced rules fail."""
+    strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
+    if least_used:  # the rules the greedy path over the validation episodes weighs least go first
+        strategies = (LeastUsedRemoval(), *strategies)
+    if path_prototypes:  # before them: k prototype states of the greedy path times the action cores
+        strategies = (PathPrototypes(ks=prototype_ks), *strategies)
+    if core_removal:  # first of all: whole inner cores, least used first (the rules stay a full grid)
+        strategies = (CoreRemoval(), *strategies)
+    # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
+    # seeds (25,000 + i) than the validation's and the held-out ones; ConsequentRefit's defaults otherwise.
+    consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):  # --verbose: the reduction's progress on stderr, stdout stays JSON
+            report = reduce_rule_base(
+                model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit,
+                verbose=verbose, confirm=confirm,
+            )  # fmt: skip
+    except ValueError as error:  # the unreduced rule base fails its own validation
+        return str(error), False
+    return report, True
 
 
 def run(
@@ -189,30 +220,14 @@ def run(
     start = time.perf_counter()
     draw = f"_perturb{perturb_seed}" if perturb else ""  # a perturbed twin keeps the plain run's file
     file_name = f"{env_id}_{settings}_seed{seed}{draw}_reduced.csv"
-    try:
-        if rules_from is not None:  # --rules-from: the committed reduced rules instead of a reduction
-            import_rules(model.policy, Path(rules_from) / file_name)
-            raise _Replayed(f"rules from {Path(rules_from) / file_name}")
-        strategies = (KMeans(seed=0), HALF_GROUP_REMOVAL, MIN_Q)
-        if least_used:  # the rules the greedy path over the validation episodes weighs least go first
-            strategies = (LeastUsedRemoval(), *strategies)
-        if path_prototypes:  # before them: k prototype states of the greedy path times the action cores
-            strategies = (PathPrototypes(ks=prototype_ks), *strategies)
-        if core_removal:  # first of all: whole inner cores, least used first (the rules stay a full grid)
-            strategies = (CoreRemoval(), *strategies)
-        # --refit: every candidate's consequents refit to the unreduced conclusions on greedy episodes of other reset
-        # seeds (25,000 + i) than the validation's and the held-out ones; ConsequentRefit's defaults otherwise.
-        consequent_refit = ConsequentRefit(episodes=validation_episodes, seed=25_000) if refit else None
-        with contextlib.redirect_stdout(sys.stderr):  # --verbose: the reduction's progress on stderr, stdout stays JSON
-            report = reduce_rule_base(
-                model, validator, strategies=strategies, max_candidates=max_candidates, refit=consequent_refit,
-                verbose=verbose, confirm=confirm,
-            )  # fmt: skip
-        reduced_ok = True
-    except _Replayed as replayed:
-        report, reduced_ok, confirm = str(replayed), True, None
-    except ValueError as error:  # the unreduced rule base fails its own validation
-        report, reduced_ok = str(error), False
+    if rules_from is not None:  # --rules-from: the committed reduced rules instead of a reduction
+        import_rules(model.policy, Path(rules_from) / file_name)
+        report, reduced_ok, confirm = f"rules from {Path(rules_from) / file_name}", True, None
+    else:
+        report, reduced_ok = reduce_model(
+            model, validator, confirm, max_candidates, validation_episodes, verbose, least_used=least_used,
+            path_prototypes=path_prototypes, prototype_ks=prototype_ks, core_removal=core_removal, refit=refit,
+        )  # fmt: skip
     reduce_s = time.perf_counter() - start
     after = greedy_returns(model, make_env, held_out)
     if export_dir is not None:  # the reduced controller, readable: one row per rule (sb3_friq.rule_io)
