@@ -16,7 +16,7 @@ and the reduced rule base are then both evaluated on 20 other greedy episodes (r
     python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0
     python benchmarks/gym_reduction.py --env CartPole-v1 --settings defaults --seeds 1 --least-used
     python benchmarks/gym_reduction.py --env Pendulum-v1 --settings yml --seeds 0 --max-candidates 0 --core-removal \
-        --least-used --refit --validation-episodes 100 --validation-tolerance 0.025 --held-out-episodes 100
+        --least-used --refit --validation-episodes 100 --validation-tolerance 0.01 --held-out-episodes 100
     python benchmarks/gym_reduction.py --env MountainCar-v0 --settings yml --seeds 0 --max-candidates 0 --least-used \
         --validation-episodes 30 --nearest-rules 9
 
@@ -27,8 +27,8 @@ instead of from every rule. --nearest-rules 0 builds it without (friq.yml's Moun
 
 --core-removal: before every other strategy, CoreRemoval: whole inner cores of the state dimensions, least used first,
 so that the rules stay a full grid on fewer cores (issue 12, twenty-eighth round). The Pendulum-v1 command above, with
-it, is the pendulum's reduction protocol since that round (3 of 5 evaluation seeds within 100 rules and 5 %, against
-2 of 5 without it; benchmarks/RESULTS.md).
+it and a 1 % validation tolerance, is the pendulum's reduction protocol since that round (5 of 5 evaluation seeds within
+100 rules and 5 %; 3 of 5 at 2.5 %, 2 of 5 without core removal; benchmarks/RESULTS.md).
 
 --verbose 2: every candidate's outcome on stderr as it is validated (a long reduction stopped by hand keeps its log).
 
